@@ -1,0 +1,40 @@
+cmake_minimum_required(VERSION 3.22)
+project(FlexiStickers VERSION 0.1.0 LANGUAGES CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+set(FLEXI_TOP_LEVEL OFF)
+if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
+  set(FLEXI_TOP_LEVEL ON)
+endif()
+option(FLEXI_BUILD_TESTS "Build the unit and integration tests" ${FLEXI_TOP_LEVEL})
+option(FLEXI_BUILD_BENCH "Build the Google Benchmark suites" ${FLEXI_TOP_LEVEL})
+
+list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(draco REQUIRED)
+find_package(TinyGLTF REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(Threads REQUIRED)
+find_package(Cholmod REQUIRED)
+
+# Warnings for our own targets only (never global flags).
+add_library(flexi_warnings INTERFACE)
+target_compile_options(flexi_warnings INTERFACE -Wall -Wextra -Wno-unused-parameter)
+
+add_subdirectory(core)
+add_subdirectory(protocol)
+add_subdirectory(cli)
+
+if(FLEXI_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(FLEXI_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

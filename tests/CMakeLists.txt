@@ -1,0 +1,38 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Tests mirror the source tree: tests/core/<module>/<name>_test.cpp tests core/<module>/<name>.
+set(FLEXI_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH
+    "Optional shared test data (meshes, photographs); tests that need it skip when it is absent")
+
+add_library(flexi_test_support INTERFACE)
+target_include_directories(flexi_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/..)
+target_compile_definitions(flexi_test_support INTERFACE
+  FLEXI_SHARED_DATA_DIR="${FLEXI_SHARED_DATA_DIR}"
+  FLEXI_TEST_FIXTURES_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
+  FLEXI_CLI_PATH="$<TARGET_FILE:flexistickers>")
+target_link_libraries(flexi_test_support INTERFACE GTest::gtest GTest::gtest_main)
+
+file(GLOB_RECURSE FLEXI_CORE_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/core/*_test.cpp)
+add_executable(flexi_core_tests ${FLEXI_CORE_TESTS})
+target_link_libraries(flexi_core_tests PRIVATE flexi::core flexi_test_support flexi_warnings)
+gtest_discover_tests(flexi_core_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+file(GLOB_RECURSE FLEXI_PROTOCOL_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/protocol/*_test.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/cli/*_test.cpp)
+if(FLEXI_PROTOCOL_TESTS)
+  add_executable(flexi_protocol_tests ${FLEXI_PROTOCOL_TESTS})
+  target_link_libraries(flexi_protocol_tests PRIVATE flexi::protocol flexi_test_support flexi_warnings)
+  add_dependencies(flexi_protocol_tests flexistickers)
+  gtest_discover_tests(flexi_protocol_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+endif()
+
+# The JSON Schema check of the golden examples runs the reference validator (npm ajv) when the
+# test command has installed it (tools/test.sh does).
+find_program(NODE_EXECUTABLE node)
+if(NODE_EXECUTABLE)
+  add_test(NAME protocol.schema_examples
+           COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/protocol/validate_examples.mjs
+                   ${PROJECT_SOURCE_DIR}/protocol)
+  set_tests_properties(protocol.schema_examples PROPERTIES SKIP_RETURN_CODE 77)
+endif()
