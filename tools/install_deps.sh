@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Installs the Debian 12 packages FlexiStickers builds and tests with, only those missing.
+# Run as root (or with sudo). Safe to run repeatedly: it does nothing when all are present.
+set -euo pipefail
+packages=(
+  build-essential cmake ninja-build pkg-config git
+  libeigen3-dev            # dense and sparse linear algebra
+  libsuitesparse-dev       # CHOLMOD: supernodal Cholesky for the heat method
+  libopenblas-dev libmetis-dev  # fast BLAS and fill-reducing ordering for CHOLMOD
+  nlohmann-json3-dev       # JSON
+  libtinygltf-dev libstb-dev   # glTF 2.0 / GLB reading
+  libdraco-dev draco       # Draco meshes (.drc) and the reference draco tools
+  libcli11-dev             # command line
+  libgtest-dev libgmock-dev libbenchmark-dev  # tests and benchmarks
+  nodejs npm               # the JSON Schema reference validator (ajv) used by the protocol tests
+)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+# Node and npm may come from elsewhere than Debian (e.g. a preinstalled Node 20); accept any working one.
+if command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1; then
+  missing=("${missing[@]/nodejs}"); missing=("${missing[@]/npm}")
+fi
+todo=()
+for p in "${missing[@]}"; do [ -n "$p" ] && todo+=("$p"); done
+if [ ${#todo[@]} -gt 0 ]; then
+  echo "installing: ${todo[*]}"
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -q
+  apt-get install -y -q --no-install-recommends "${todo[@]}"
+fi

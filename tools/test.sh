@@ -1,0 +1,8 @@
+#!/usr/bin/env bash
+# Installs what is missing, builds everything (tests and benchmarks included) and runs every test.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash tools/install_deps.sh
+npm ci --prefix tests/protocol --no-audit --no-fund --loglevel=error
+bash tools/build.sh -DFLEXI_BUILD_TESTS=ON -DFLEXI_BUILD_BENCH=ON
+ctest --test-dir build --output-on-failure -j2
