@@ -1,1 +1,148 @@
-int main(){return 0;}
+// flexistickers — command-line front end of the texturing engine.
+//
+//   flexistickers map  --mesh MESH --constraints C.json [--mode M] [--alpha A] [--beta B] --out mapping.json
+//   flexistickers demo --out DIR     (writes a generated photographed-object case to map)
+//
+// Any bad input ends with a non-zero exit code and one line on stderr.
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <string>
+
+#include "core/io/mesh_reader.h"
+#include "core/io/obj_writer.h"
+#include "core/mapping/mapping_solver.h"
+#include "core/synthetic/photo_scene.h"
+#include "protocol/constraints_json.h"
+#include "protocol/mapping_json.h"
+
+namespace {
+
+using namespace flexi;
+
+int fail(const std::string& message) {
+  std::cerr << "flexistickers: error: " << message << "\n";
+  return 1;
+}
+
+Status writeText(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary);
+  if (!out) return ioError(path + ": cannot open for writing");
+  out << text;
+  out.close();
+  if (!out) return ioError(path + ": write failed");
+  return Status::ok();
+}
+
+struct MapArgs {
+  std::string mesh, constraints, out, mode;
+  double alpha = 1e-3, beta = 2.0;
+  bool cameras = false, quiet = false;
+};
+
+int runMap(const MapArgs& a) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto mesh = readMesh(a.mesh);
+  if (!mesh) return fail(mesh.status().message());
+  auto set = protocol::readConstraintSet(a.constraints);
+  if (!set) return fail(set.status().message());
+  MappingMode mode = set->mode.value_or(MappingMode::kSimilarity);
+  if (!a.mode.empty() && !parseMappingMode(a.mode, &mode))
+    return fail("--mode: expected affine, similarity, global-affine or global-perspective, got '" + a.mode + "'");
+  const Status in_mesh = protocol::validateAgainstMesh(*set, mesh->numVertices(), mesh->numFaces());
+  if (!in_mesh) return fail(a.constraints + ": " + in_mesh.message());
+
+  MappingOptions options;
+  options.weights.alpha = a.alpha;
+  options.weights.beta = a.beta;
+  auto solver = MappingSolver::create(*mesh, options);
+  if (!solver) return fail(a.mesh + ": " + solver.status().message());
+  const auto t1 = std::chrono::steady_clock::now();
+  if (Status s = solver->setConstraints(set->constraints); !s) return fail(a.constraints + ": " + s.message());
+  const double distance_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+  auto mapping = solver->solve(mode);
+  if (!mapping) return fail(mapping.status().message());
+
+  protocol::MappingJsonOptions jo;
+  jo.cameras = a.cameras;
+  jo.distance_seconds = distance_seconds;
+  if (Status s = writeText(a.out, protocol::toJson(**mapping, jo).dump() + "\n"); !s) return fail(s.message());
+  if (!a.quiet) {
+    const MappingStats& st = (*mapping)->stats;
+    std::fprintf(stderr,
+                 "mapped %d vertices (%d faces) with %d constraints, mode %s: distances %.1f ms, mapping %.1f ms, "
+                 "total %.1f ms; constraint error max %.3g px\n",
+                 mesh->numVertices(), mesh->numFaces(), st.num_constraints, toString(mode), 1e3 * distance_seconds,
+                 1e3 * st.seconds, 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
+                 st.constraint_error_max);
+    std::fprintf(stderr, "wrote %s\n", a.out.c_str());
+  }
+  return 0;
+}
+
+int runDemo(const std::string& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return fail(dir + ": cannot create directory: " + ec.message());
+  const PhotoScene scene = makePhotoScene();
+  const std::string mesh_path = (std::filesystem::path(dir) / "model.obj").string();
+  const std::string c_path = (std::filesystem::path(dir) / "constraints.json").string();
+  if (Status s = writeObj(scene.model, mesh_path); !s) return fail(s.message());
+  protocol::ConstraintSet set;
+  set.mode = MappingMode::kSimilarity;
+  set.constraints = scene.constraints;
+  set.ids.assign(scene.constraints.size(), "");
+  if (Status s = writeText(c_path, protocol::toJson(set).dump(2) + "\n"); !s) return fail(s.message());
+  std::fprintf(stderr,
+               "demo case: a %d-face cylinder and %zu constraints from a %dx%d perspective photo of a tapered, bent "
+               "cylinder\nwrote %s and %s\n",
+               scene.model.numFaces(), scene.constraints.size(), scene.image_width, scene.image_height,
+               mesh_path.c_str(), c_path.c_str());
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"FlexiStickers: texture 3D models from casual photographs"};
+  app.require_subcommand(1);
+  app.failure_message([](const CLI::App*, const CLI::Error& e) { return std::string(e.what()) + "\n"; });
+
+  MapArgs map;
+  CLI::App* map_cmd = app.add_subcommand("map", "Recover the per-vertex mapping of a mesh into a photo");
+  map_cmd->add_option("--mesh", map.mesh, "Mesh file (.obj .ply .off .gltf .glb .drc)")->required();
+  map_cmd->add_option("--constraints", map.constraints, "Constraint set (JSON, protocol/schemas/constraints.schema.json)")
+      ->required();
+  map_cmd->add_option("--mode", map.mode, "affine | similarity | global-affine | global-perspective (default: the file's, else similarity)");
+  map_cmd->add_option("--alpha", map.alpha, "Weight offset alpha of w = 1/(alpha + D^beta)")->capture_default_str();
+  map_cmd->add_option("--beta", map.beta, "Weight exponent beta")->capture_default_str();
+  map_cmd->add_option("--out", map.out, "Output mapping JSON (protocol/schemas/mapping.schema.json)")->required();
+  map_cmd->add_flag("--cameras", map.cameras, "Also write the per-vertex local cameras");
+  map_cmd->add_flag("--quiet", map.quiet, "No summary on stderr");
+
+  std::string demo_dir;
+  CLI::App* demo_cmd = app.add_subcommand("demo", "Write a generated demo case (mesh + constraints) to map");
+  demo_cmd->add_option("--out", demo_dir, "Output directory")->required();
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    return fail(e.what());
+  }
+  try {
+    if (*map_cmd) return runMap(map);
+    if (*demo_cmd) return runDemo(demo_dir);
+  } catch (const std::exception& e) {
+    // Only broken invariants throw; report them as one line rather than aborting.
+    return fail(std::string("internal error: ") + e.what());
+  }
+  return 0;
+}

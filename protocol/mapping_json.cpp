@@ -4,8 +4,8 @@
 
 namespace flexi::protocol {
 
-nlohmann::json toJson(const Mapping& m, const MappingJsonOptions& options) {
-  using nlohmann::json;
+nlohmann::ordered_json toJson(const Mapping& m, const MappingJsonOptions& options) {
+  using json = nlohmann::ordered_json;
   json vertices = json::array(), fsum = json::array();
   for (Eigen::Index v = 0; v < m.image.rows(); ++v) vertices.push_back({m.image(v, 0), m.image(v, 1)});
   for (Eigen::Index v = 0; v < m.distance_sum.size(); ++v) {

@@ -14,6 +14,6 @@ struct MappingJsonOptions {
 };
 
 /// F(v) = +inf (no constraint reaches v) is written as null.
-nlohmann::json toJson(const Mapping& mapping, const MappingJsonOptions& options = {});
+nlohmann::ordered_json toJson(const Mapping& mapping, const MappingJsonOptions& options = {});
 
 }  // namespace flexi::protocol

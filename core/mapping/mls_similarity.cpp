@@ -1,6 +1,5 @@
 #include "core/mapping/mls_similarity.h"
 
-#include <Eigen/Cholesky>
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
 #include <algorithm>
@@ -19,6 +18,37 @@ Eigen::Matrix3d rodrigues(const Eigen::Vector3d& phi) {
   Eigen::Matrix3d W;
   W << 0, -w.z(), w.y(), w.z(), 0, -w.x(), -w.y(), w.x(), 0;
   return Eigen::Matrix3d::Identity() + std::sin(theta) * W + (1.0 - std::cos(theta)) * (W * W);
+}
+
+// Solves (N + εI) x = r for the symmetric positive definite 4x4 N by an unrolled Cholesky
+// factorization (Eigen's pivoting LDLT costs more than the rest of an iteration). Returns false
+// when N is not numerically positive definite.
+bool solveSpd4(const Eigen::Matrix4d& N, const Eigen::Vector4d& r, Eigen::Vector4d* x) {
+  double L[4][4] = {};
+  for (int j = 0; j < 4; ++j) {
+    double d = N(j, j);
+    for (int k = 0; k < j; ++k) d -= L[j][k] * L[j][k];
+    if (!(d > 0)) return false;
+    L[j][j] = std::sqrt(d);
+    const double inv = 1.0 / L[j][j];
+    for (int i = j + 1; i < 4; ++i) {
+      double v = N(i, j);
+      for (int k = 0; k < j; ++k) v -= L[i][k] * L[j][k];
+      L[i][j] = v * inv;
+    }
+  }
+  double y[4];
+  for (int i = 0; i < 4; ++i) {
+    double v = r[i];
+    for (int k = 0; k < i; ++k) v -= L[i][k] * y[k];
+    y[i] = v / L[i][i];
+  }
+  for (int i = 3; i >= 0; --i) {
+    double v = y[i];
+    for (int k = i + 1; k < 4; ++k) v -= L[k][i] * (*x)[k];
+    (*x)[i] = v / L[i][i];
+  }
+  return true;
 }
 
 // Gram–Schmidt on the rows, keeping R in SO(3) over long BFS chains of relative updates.
@@ -55,8 +85,8 @@ int refineSimilarity(const Eigen::Matrix3d& P, const Eigen::Matrix<double, 2, 3>
     const Eigen::Vector4d rhs = b - N.col(0);
     Eigen::Matrix4d Nd = N;
     Nd.diagonal().array() += 1e-12 * scale;
-    const Eigen::Vector4d delta = Nd.ldlt().solve(rhs);
-    if (!delta.allFinite()) break;
+    Eigen::Vector4d delta;
+    if (!solveSpd4(Nd, rhs, &delta) || !delta.allFinite()) break;
     double ds = delta[0];
     ds = std::clamp(ds, -0.5, 1.0);  // scale changes by at most a factor 2 per step
     Eigen::Vector3d phi = delta.tail<3>() / (1.0 + ds);

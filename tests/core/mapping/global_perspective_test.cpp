@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
+
 #include "core/mesh/primitives.h"
 #include "tests/core/mapping/mls_test_util.h"
 

@@ -1,0 +1,266 @@
+#include "core/mapping/mapping_solver.h"
+
+#include <Eigen/Eigenvalues>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include "core/mapping/global_perspective.h"
+
+namespace flexi {
+
+namespace {
+double secondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+}  // namespace
+
+Expected<MappingSolver> MappingSolver::create(const Mesh& mesh, const MappingOptions& options) {
+  FLEXI_RETURN_IF_ERROR(validateMesh(mesh));
+  if (!(options.weights.alpha > 0) || !std::isfinite(options.weights.alpha))
+    return invalidArgument("alpha must be a positive number, got " + std::to_string(options.weights.alpha));
+  if (!(options.weights.beta > 0) || !std::isfinite(options.weights.beta))
+    return invalidArgument("beta must be a positive number, got " + std::to_string(options.weights.beta));
+  MappingSolver s;
+  s.options_ = options;
+  s.faces_ = mesh.faces;
+  auto welded = std::make_shared<WeldedMesh>(weldByPosition(mesh));
+  FLEXI_ASSIGN_OR_RETURN(HeatDistanceSolver heat, HeatDistanceSolver::create(welded->positions, welded->faces, options.geodesic));
+  s.adjacency_ = std::make_shared<VertexAdjacency>(vertexAdjacency(welded->numVertices(), welded->faces));
+  s.heat_ = std::make_shared<HeatDistanceSolver>(std::move(heat));
+  s.welded_ = std::move(welded);
+  s.distances_ = std::make_unique<ConstraintDistances>(*s.heat_);
+  s.points_.resize(0, 3);
+  s.q_.resize(0, 2);
+  return s;
+}
+
+Status MappingSolver::validatePoint(const SurfacePoint& p, const std::string& where) const {
+  if (p.isVertex()) {
+    if (p.vertex >= static_cast<int32_t>(welded_->to_welded.size()))
+      return invalidArgument(where + ".vertex: vertex " + std::to_string(p.vertex) + " does not exist (the mesh has " +
+                             std::to_string(welded_->to_welded.size()) + " vertices)");
+    return Status::ok();
+  }
+  if (p.face < 0 || p.face >= faces_.rows())
+    return invalidArgument(where + ".face: face " + std::to_string(p.face) + " does not exist (the mesh has " +
+                           std::to_string(faces_.rows()) + " triangles)");
+  const Status s = heat_->validate(p);
+  if (!s.isOk()) return invalidArgument(where + ": " + s.message());
+  return Status::ok();
+}
+
+Eigen::Vector3d MappingSolver::position(const SurfacePoint& p) const {
+  const SurfacePoint w = welded_->toWelded(p);
+  if (w.isVertex()) return welded_->positions.row(w.vertex).transpose();
+  Eigen::Vector3d x = Eigen::Vector3d::Zero();
+  for (int k = 0; k < 3; ++k) x += w.bary[k] * welded_->positions.row(welded_->faces(w.face, k)).transpose();
+  return x;
+}
+
+Status MappingSolver::setConstraints(const std::vector<Constraint>& constraints) {
+  std::vector<SurfacePoint> sources;
+  sources.reserve(constraints.size());
+  for (size_t i = 0; i < constraints.size(); ++i) {
+    const std::string where = "constraints[" + std::to_string(i) + "]";
+    FLEXI_RETURN_IF_ERROR(validatePoint(constraints[i].mesh, where + ".mesh"));
+    if (!constraints[i].image.allFinite()) return invalidArgument(where + ".image: expected finite numbers");
+    sources.push_back(welded_->toWelded(constraints[i].mesh));
+  }
+  FLEXI_RETURN_IF_ERROR(distances_->setSources(sources));
+  constraints_ = constraints;
+  const auto n = static_cast<Eigen::Index>(constraints.size());
+  points_.resize(n, 3);
+  q_.resize(n, 2);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    points_.row(i) = position(constraints[i].mesh).transpose();
+    q_.row(i) = constraints[i].image.transpose();
+  }
+  weights_valid_ = affine_valid_ = false;
+  return Status::ok();
+}
+
+Status MappingSolver::moveImagePoint(int i, const Eigen::Vector2d& image) {
+  if (i < 0 || i >= numConstraints())
+    return invalidArgument("constraint " + std::to_string(i) + " does not exist (there are " +
+                           std::to_string(numConstraints()) + ")");
+  if (!image.allFinite()) return invalidArgument("constraints[" + std::to_string(i) + "].image: expected finite numbers");
+  constraints_[i].image = image;
+  q_.row(i) = image.transpose();
+  return Status::ok();
+}
+
+Status MappingSolver::moveMeshPoint(int i, const SurfacePoint& p) {
+  if (i < 0 || i >= numConstraints())
+    return invalidArgument("constraint " + std::to_string(i) + " does not exist (there are " +
+                           std::to_string(numConstraints()) + ")");
+  FLEXI_RETURN_IF_ERROR(validatePoint(p, "constraints[" + std::to_string(i) + "].mesh"));
+  FLEXI_RETURN_IF_ERROR(distances_->moveSource(i, welded_->toWelded(p)));
+  constraints_[i].mesh = p;
+  points_.row(i) = position(p).transpose();
+  weights_valid_ = affine_valid_ = false;
+  return Status::ok();
+}
+
+Status MappingSolver::addConstraint(const Constraint& c) {
+  const std::string where = "constraints[" + std::to_string(numConstraints()) + "]";
+  FLEXI_RETURN_IF_ERROR(validatePoint(c.mesh, where + ".mesh"));
+  if (!c.image.allFinite()) return invalidArgument(where + ".image: expected finite numbers");
+  FLEXI_RETURN_IF_ERROR(distances_->addSource(welded_->toWelded(c.mesh)));
+  constraints_.push_back(c);
+  const Eigen::Index n = numConstraints();
+  points_.conservativeResize(n, 3);
+  q_.conservativeResize(n, 2);
+  points_.row(n - 1) = position(c.mesh).transpose();
+  q_.row(n - 1) = c.image.transpose();
+  weights_valid_ = affine_valid_ = false;
+  return Status::ok();
+}
+
+Status MappingSolver::removeConstraint(int i) {
+  if (i < 0 || i >= numConstraints())
+    return invalidArgument("constraint " + std::to_string(i) + " does not exist (there are " +
+                           std::to_string(numConstraints()) + ")");
+  FLEXI_RETURN_IF_ERROR(distances_->removeSource(i));
+  constraints_.erase(constraints_.begin() + i);
+  const Eigen::Index n = numConstraints();
+  for (Eigen::Index k = i; k < n; ++k) {
+    points_.row(k) = points_.row(k + 1);
+    q_.row(k) = q_.row(k + 1);
+  }
+  points_.conservativeResize(n, 3);
+  q_.conservativeResize(n, 2);
+  weights_valid_ = affine_valid_ = false;
+  return Status::ok();
+}
+
+Status MappingSolver::setWeightOptions(const MlsWeightOptions& weights) {
+  if (!(weights.alpha > 0) || !std::isfinite(weights.alpha)) return invalidArgument("alpha must be a positive number");
+  if (!(weights.beta > 0) || !std::isfinite(weights.beta)) return invalidArgument("beta must be a positive number");
+  options_.weights = weights;
+  weights_valid_ = affine_valid_ = false;
+  return Status::ok();
+}
+
+const Eigen::MatrixXd& MappingSolver::distanceColumns() const { return distances_->columns(); }
+
+void MappingSolver::refreshWeights() {
+  if (weights_valid_) return;
+  const Eigen::MatrixXd& D = distances_->columns();
+  weights_ = mlsWeights(D, options_.weights, &unreachable_);
+  distance_sum_ = distances_->distanceSum();
+  weights_valid_ = true;
+  affine_valid_ = false;
+}
+
+Status MappingSolver::checkSolvable(MappingMode mode) const {
+  const int n = numConstraints();
+  if (n < minimumConstraints(mode))
+    return failedPrecondition(std::string(toString(mode)) + " mapping needs at least " +
+                              std::to_string(minimumConstraints(mode)) + " constraints, got " + std::to_string(n));
+  // Coincident or collinear mesh points leave the camera undetermined in two directions.
+  const Eigen::RowVector3d c = points_.colwise().mean();
+  const Eigen::Matrix3d S = (points_.rowwise() - c).transpose() * (points_.rowwise() - c);
+  const Eigen::Vector3d lambda = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(S, Eigen::EigenvaluesOnly).eigenvalues();
+  if (!(lambda[1] > 1e-12 * lambda[2]))
+    return failedPrecondition("the constraints' mesh points are " +
+                              std::string(lambda[2] > 0 ? "collinear" : "all at one point") +
+                              ": at least 3 points not on one line are needed");
+  return Status::ok();
+}
+
+void MappingSolver::expand(MappingMode mode, const ImagePoints& T, const std::vector<LocalCamera>& cams) {
+  const auto& to_welded = welded_->to_welded;
+  const auto nv = static_cast<Eigen::Index>(to_welded.size());
+  mapping_.mode = mode;
+  mapping_.image.resize(nv, 2);
+  mapping_.cameras.resize(static_cast<size_t>(nv));
+  mapping_.distance_sum.resize(nv);
+  int unreachable = 0;
+  for (Eigen::Index v = 0; v < nv; ++v) {
+    const int32_t w = to_welded[v];
+    mapping_.image.row(v) = T.row(w);
+    mapping_.cameras[v] = cams[w];
+    mapping_.distance_sum[v] = distance_sum_[w];
+    if (!std::isfinite(distance_sum_[w])) ++unreachable;
+  }
+  MappingStats& st = mapping_.stats;
+  st.num_constraints = numConstraints();
+  st.unreachable_vertices = unreachable;
+  double worst = 0, sq = 0;
+  for (int i = 0; i < numConstraints(); ++i) {
+    const double e = (mapping_.mapPoint(faces_, constraints_[i].mesh) - constraints_[i].image).norm();
+    worst = std::max(worst, e);
+    sq += e * e;
+  }
+  st.constraint_error_max = worst;
+  st.constraint_error_rms = numConstraints() ? std::sqrt(sq / numConstraints()) : 0.0;
+}
+
+Expected<const Mapping*> MappingSolver::solve(MappingMode mode) {
+  FLEXI_RETURN_IF_ERROR(checkSolvable(mode));
+  const auto t0 = std::chrono::steady_clock::now();
+  refreshWeights();
+  const Positions& V = welded_->positions;
+  MappingStats stats;
+  ImagePoints T_local;
+  std::vector<LocalCamera> cams_local;
+  const ImagePoints* T = &T_local;
+  const std::vector<LocalCamera>* cams = &cams_local;
+  switch (mode) {
+    case MappingMode::kAffine: {
+      if (!affine_valid_) {
+        affine_ = MlsAffineSolver(V, points_, weights_);
+        affine_.map(q_, &affine_T_, &affine_cams_);
+        affine_q_ = q_;
+        affine_valid_ = true;
+      } else {
+        for (Eigen::Index i = 0; i < q_.rows(); ++i)
+          if (q_.row(i) != affine_q_.row(i)) {
+            affine_.applyImageDelta(static_cast<int>(i), (q_.row(i) - affine_q_.row(i)).transpose(), &affine_T_, &affine_cams_);
+            affine_q_.row(i) = q_.row(i);
+          }
+      }
+      T = &affine_T_;
+      cams = &affine_cams_;
+      break;
+    }
+    case MappingMode::kSimilarity:
+      solveMlsSimilarity(V, points_, weights_, q_, *adjacency_, distance_sum_, options_.similarity, &T_local, &cams_local,
+                         &stats);
+      stats.seed_vertex = stats.seed_vertex >= 0 ? welded_->from_welded[stats.seed_vertex] : -1;
+      break;
+    case MappingMode::kGlobalAffine: {
+      LocalCamera cam;
+      const Eigen::VectorXd ones = Eigen::VectorXd::Ones(numConstraints());
+      weightedAffineCamera(points_, q_, ones.data(), &cam.M, &cam.c);
+      T_local.resize(V.rows(), 2);
+      for (Eigen::Index v = 0; v < V.rows(); ++v) T_local.row(v) = cam.apply(V.row(v).transpose()).transpose();
+      cams_local.assign(static_cast<size_t>(V.rows()), cam);
+      break;
+    }
+    case MappingMode::kGlobalPerspective: {
+      FLEXI_ASSIGN_OR_RETURN(const ProjectionMatrix P, estimateProjectionDlt(points_, q_));
+      T_local.resize(V.rows(), 2);
+      cams_local.resize(static_cast<size_t>(V.rows()));
+      for (Eigen::Index v = 0; v < V.rows(); ++v)
+        T_local.row(v) = projectPoint(P, V.row(v).transpose(), &cams_local[v]).transpose();
+      break;
+    }
+  }
+  mapping_.stats = stats;
+  expand(mode, *T, *cams);
+  mapping_.stats.seconds = secondsSince(t0);
+  return &mapping_;
+}
+
+Expected<Mapping> computeMapping(const Mesh& mesh, const std::vector<Constraint>& constraints, MappingMode mode,
+                                 const MappingOptions& options) {
+  FLEXI_ASSIGN_OR_RETURN(MappingSolver solver, MappingSolver::create(mesh, options));
+  FLEXI_RETURN_IF_ERROR(solver.setConstraints(constraints));
+  FLEXI_ASSIGN_OR_RETURN(const Mapping* m, solver.solve(mode));
+  return *m;
+}
+
+}  // namespace flexi

@@ -1,0 +1,110 @@
+#pragma once
+// The interactive mapping engine for one mesh: keeps the heat-method factorization, one geodesic
+// distance column per constraint, the MLS weights and the affine coefficient cache, and redoes
+// only what an edit touches:
+//   - moving a constraint in the image   → affine: O(#V) cached mat-vec; similarity: re-solve
+//   - moving a constraint on the mesh    → one distance column, then weights and the mapping
+//   - adding / removing a constraint     → one column
+//
+//   auto solver = MappingSolver::create(mesh);           // factor once
+//   solver->setConstraints(constraints);                  // all columns, solved together
+//   auto mapping = solver->solve(MappingMode::kAffine);    // T(v) for every input vertex
+//   solver->moveImagePoint(3, {412.0, 96.5});              // a drag
+//   mapping = solver->solve(MappingMode::kAffine);         // a small mat-vec
+//
+// Not thread-safe: one solver per session, used from one thread at a time.
+
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "core/common/status.h"
+#include "core/geodesic/constraint_distances.h"
+#include "core/geodesic/heat_distance.h"
+#include "core/mapping/constraint.h"
+#include "core/mapping/mapping.h"
+#include "core/mapping/mls_affine.h"
+#include "core/mapping/mls_moments.h"
+#include "core/mapping/mls_similarity.h"
+#include "core/mesh/mesh.h"
+#include "core/mesh/topology.h"
+#include "core/mesh/weld.h"
+
+namespace flexi {
+
+struct MappingOptions {
+  MlsWeightOptions weights;        // alpha, beta of w = 1/(alpha + D^beta)
+  HeatDistanceOptions geodesic;    // heat-method time step, normalization by the bbox diagonal
+  SimilarityOptions similarity;    // iteration tolerance and limits
+};
+
+class MappingSolver {
+ public:
+  /// Validates the mesh, welds it by position and factors the heat-method systems.
+  static Expected<MappingSolver> create(const Mesh& mesh, const MappingOptions& options = {});
+
+  /// Replaces all constraints; computes every distance column in one solve. Mesh points are in
+  /// the input mesh's indexing (vertex order of the file, triangle order after triangulation).
+  Status setConstraints(const std::vector<Constraint>& constraints);
+  /// Moves constraint i in the image. Cheap: no distances, weights or moments change.
+  Status moveImagePoint(int i, const Eigen::Vector2d& image);
+  /// Moves constraint i on the mesh: recomputes its distance column only.
+  Status moveMeshPoint(int i, const SurfacePoint& mesh_point);
+  Status addConstraint(const Constraint& constraint);
+  Status removeConstraint(int i);
+  /// Changes alpha and beta; distances are kept.
+  Status setWeightOptions(const MlsWeightOptions& weights);
+
+  /// Computes the mapping in `mode` for the current constraints. The result stays valid until
+  /// the next call on this solver. Errors: too few constraints for the mode (see
+  /// minimumConstraints), constraint mesh points that are coincident or collinear, and for
+  /// global-perspective coplanar points.
+  Expected<const Mapping*> solve(MappingMode mode);
+
+  const std::vector<Constraint>& constraints() const { return constraints_; }
+  int numConstraints() const { return static_cast<int>(constraints_.size()); }
+  const WeldedMesh& welded() const { return *welded_; }
+  const Triangles& faces() const { return faces_; }
+  const HeatDistanceSolver& geodesics() const { return *heat_; }
+  /// #W by n distance columns over the welded vertices (normalized, +inf where unreachable).
+  const Eigen::MatrixXd& distanceColumns() const;
+  const MappingOptions& options() const { return options_; }
+
+ private:
+  MappingSolver() = default;
+  Status validatePoint(const SurfacePoint& p, const std::string& where) const;
+  Eigen::Vector3d position(const SurfacePoint& p) const;  // on the welded mesh
+  void refreshWeights();
+  void expand(MappingMode mode, const ImagePoints& T, const std::vector<LocalCamera>& cams);
+  Status checkSolvable(MappingMode mode) const;
+
+  MappingOptions options_;
+  Triangles faces_;                              // input face table (for mapPoint)
+  std::shared_ptr<const WeldedMesh> welded_;
+  std::shared_ptr<const VertexAdjacency> adjacency_;
+  std::shared_ptr<const HeatDistanceSolver> heat_;
+  std::unique_ptr<ConstraintDistances> distances_;
+
+  std::vector<Constraint> constraints_;          // input indexing
+  ConstraintPoints points_;                      // n by 3 mesh positions p_i
+  ImagePoints q_;                                // n by 2 image positions q_i
+
+  bool weights_valid_ = false;
+  RowMatrix weights_;                            // #W by n
+  Eigen::VectorXd distance_sum_;                 // #W
+  int unreachable_ = 0;                          // welded vertices no constraint reaches
+
+  bool affine_valid_ = false;
+  MlsAffineSolver affine_;
+  ImagePoints affine_q_;                         // the q the affine state reflects
+  ImagePoints affine_T_;                         // #W by 2
+  std::vector<LocalCamera> affine_cams_;         // #W
+
+  Mapping mapping_;
+};
+
+/// One-shot: the mapping of `mesh` for `constraints` in `mode`.
+Expected<Mapping> computeMapping(const Mesh& mesh, const std::vector<Constraint>& constraints, MappingMode mode,
+                                 const MappingOptions& options = {});
+
+}  // namespace flexi
