@@ -133,6 +133,8 @@ Expected<ConstraintSet> parseConstraintSet(std::string_view text) {
   } catch (const json::parse_error& e) {
     // e.byte is the offset where parsing stopped.
     return parseError("not valid JSON at byte " + std::to_string(e.byte) + ": " + e.what());
+  } catch (const json::exception& e) {
+    return parseError(std::string("not valid JSON: ") + e.what());  // e.g. a number that overflows a double
   }
   return constraintSetFromJson(doc);
 }
