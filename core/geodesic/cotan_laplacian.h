@@ -1,0 +1,119 @@
+#pragma once
+// Cotangent Laplacian, lumped mass matrix and the per-face gradient / vertex divergence operators
+// of a triangle mesh (the discrete exterior calculus used by the heat method).
+//
+// Conventions
+//   * L is positive semi-definite:  (L u)_i = ½ Σ_{j ~ i} (cot α_ij + cot β_ij) (u_i − u_j),
+//     so uᵀ L u = ∫ |∇u|² for the piecewise-linear interpolant of u. Units: dimensionless.
+//   * M is the lumped (barycentric) mass: M_ii = Σ_{faces ∋ i} area / 3. Units: length².
+//   * gradient(u) is constant per face, in units of u per length; divergence(X) is the integrated
+//     divergence over the barycentric dual cell (units: X · length), with the sign of the
+//     continuous operator, so that  divergence(gradient(u)) = −L u  (exactly, for faces whose
+//     cotangents were not clamped).
+//
+// Degenerate faces — repeated vertex indices, or area below degenerate_area_ratio · h̄² where h̄ is
+// the mean edge length over all faces — contribute nothing to L, M, the gradient or the
+// divergence. A vertex touched only by degenerate faces therefore has an empty row in L and M.
+//
+// Needle triangles have cotangents that grow without bound as an angle goes to 0 or π. When the
+// largest |cot| of a face exceeds max_cotangent, all three cotangents of that face are scaled by
+// the same factor so that the largest becomes max_cotangent. A common factor keeps the face's
+// 3×3 stiffness matrix positive semi-definite (cot A·cot B + cot B·cot C + cot C·cot A = 1 > 0 for
+// a triangle, and scaling multiplies it by s² > 0), whereas clamping each cotangent separately
+// can make it indefinite. For such faces L ≠ Gᵀ A G; gradient and divergence still use the exact
+// geometry.
+//
+// Thread-safety: a built CotanOperators is immutable; all const methods may be called
+// concurrently.
+
+#include <Eigen/Core>
+#include <Eigen/SparseCore>
+#include <cstdint>
+#include <vector>
+
+#include "core/common/status.h"
+#include "core/mesh/mesh.h"
+
+namespace flexi {
+
+struct CotanOptions {
+  // A face is degenerate when its area < degenerate_area_ratio · h̄² (h̄: mean edge length over all
+  // faces, so the test is scale-invariant). Faces with repeated vertex indices are always degenerate.
+  double degenerate_area_ratio = 1e-12;
+  // Upper bound on |cot| of any corner after per-face uniform scaling (see the file comment).
+  // 1e5 corresponds to an angle of about 1e-5 rad; it bounds the condition number contributed by
+  // one face without touching any triangle a modeller would produce on purpose.
+  double max_cotangent = 1e5;
+};
+
+/// Per-face vectors (one 3-vector per face), e.g. a gradient field. #F by 3.
+using FaceVectors = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
+
+/// The operators of one mesh, assembled once.
+class CotanOperators {
+ public:
+  /// Precomputed data of one non-degenerate face: its corners, area and the gradients of its three
+  /// hat (barycentric) basis functions, ∇φ_k = N × e_k / (2A) with e_k the edge opposite corner k
+  /// (counter-clockwise). The gradient of a linear u on the face is Σ_k u[v_k] · grad_basis[k].
+  struct FaceData {
+    int32_t v[3];               // corner vertex indices
+    int32_t face;               // index of the face in the input table
+    double area;                // length²
+    double grad_basis[3][3];    // grad_basis[k] = ∇φ_k (xyz), length⁻¹
+  };
+
+  /// Builds L, M and the face data. `V` is #V by 3 (finite), `F` is #F by 3 with indices in
+  /// [0, #V). Errors: invalidArgument for empty input, non-finite coordinates or out-of-range
+  /// indices; failedPrecondition when every face is degenerate.
+  static Expected<CotanOperators> create(const Positions& V, const Triangles& F, const CotanOptions& options = {});
+
+  int32_t numVertices() const { return num_vertices_; }
+  int32_t numFaces() const { return num_faces_; }  // #F of the input, degenerate faces included
+
+  /// #V by #V, symmetric PSD, compressed column storage. Its pattern is the diagonal plus the edge
+  /// graph of the non-degenerate faces (entries whose cotangent weights cancel are stored as 0).
+  const Eigen::SparseMatrix<double>& laplacian() const { return laplacian_; }
+  /// #V lumped masses, length². Zero for vertices of degenerate faces only and unreferenced ones.
+  const Eigen::VectorXd& mass() const { return mass_; }
+
+  /// The non-degenerate faces, in input order.
+  const std::vector<FaceData>& faceData() const { return face_data_; }
+  /// True when face f (input index) was classified degenerate.
+  bool isDegenerate(int32_t f) const { return degenerate_[static_cast<size_t>(f)] != 0; }
+  /// True when vertex v belongs to at least one non-degenerate face.
+  bool isLive(int32_t v) const { return live_[static_cast<size_t>(v)] != 0; }
+  /// Number of non-degenerate faces whose cotangents were scaled down to max_cotangent.
+  int32_t numClampedFaces() const { return num_clamped_; }
+
+  /// Mean edge length over the non-degenerate faces (each face contributes its three edges).
+  double meanEdgeLength() const { return mean_edge_; }
+  /// Sum of the non-degenerate face areas (= mass().sum()).
+  double totalArea() const { return total_area_; }
+
+  /// Per-face gradient of the piecewise-linear function u (#V). #F by 3; rows of degenerate
+  /// faces are 0.
+  FaceVectors gradient(const Eigen::Ref<const Eigen::VectorXd>& u) const;
+  /// Integrated divergence of the per-face field X (#F by 3) at each vertex: −Σ_f A_f ∇φ_i · X_f.
+  /// Rows of X for degenerate faces are ignored. Returns #V.
+  Eigen::VectorXd divergence(const FaceVectors& X) const;
+
+ private:
+  int32_t num_vertices_ = 0;
+  int32_t num_faces_ = 0;
+  Eigen::SparseMatrix<double> laplacian_;
+  Eigen::VectorXd mass_;
+  std::vector<FaceData> face_data_;
+  std::vector<uint8_t> degenerate_;  // #F
+  std::vector<uint8_t> live_;        // #V
+  int32_t num_clamped_ = 0;
+  double mean_edge_ = 0.0;
+  double total_area_ = 0.0;
+};
+
+/// One-shot: the PSD cotangent Laplacian of (V, F) (see CotanOperators::laplacian).
+Expected<Eigen::SparseMatrix<double>> cotanLaplacian(const Positions& V, const Triangles& F,
+                                                     const CotanOptions& options = {});
+/// One-shot: the lumped (area/3) mass of each vertex of (V, F) (see CotanOperators::mass).
+Expected<Eigen::VectorXd> lumpedMass(const Positions& V, const Triangles& F, const CotanOptions& options = {});
+
+}  // namespace flexi

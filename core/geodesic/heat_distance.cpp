@@ -1,0 +1,484 @@
+#include "core/geodesic/heat_distance.h"
+
+#include <cholmod.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <functional>
+#include <limits>
+#include <queue>
+#include <string>
+#include <utility>
+
+namespace flexi {
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// The backward-Euler heat kernel decays by roughly e^{-1} per edge length when t = h², so on a
+// mesh a thousand edges across the far field is ~1e-430 of the source value: below the double
+// range. Scaling the initial heat so that u peaks near 1e250 (instead of ~1/h²) buys 250 decades;
+// X = −∇u/|∇u| does not depend on the scale, and the gradient step rescales each face by its
+// largest corner value so nothing overflows. The bound keeps every intermediate of the
+// triangular solves below ~1e250 · max(√t, 1/√t) for any sane unit.
+constexpr double kHeatPeak = 1e250;
+
+// RAII for a cholmod_common used by one thread at a time.
+struct CholmodCommon {
+  cholmod_common c;
+  CholmodCommon() {
+    cholmod_start(&c);
+    c.print = 0;  // errors come back as Status, not on stdout
+  }
+  ~CholmodCommon() { cholmod_finish(&c); }
+  CholmodCommon(const CholmodCommon&) = delete;
+  CholmodCommon& operator=(const CholmodCommon&) = delete;
+};
+
+// Symmetric matrix sharing the pattern of `pattern` (compressed column, full storage) as a
+// CHOLMOD view using the lower triangle.
+cholmod_sparse viewLower(const Eigen::SparseMatrix<double>& pattern, double* values) {
+  cholmod_sparse s;
+  std::memset(&s, 0, sizeof s);
+  s.nrow = static_cast<size_t>(pattern.rows());
+  s.ncol = static_cast<size_t>(pattern.cols());
+  s.nzmax = static_cast<size_t>(pattern.nonZeros());
+  s.p = const_cast<int*>(pattern.outerIndexPtr());
+  s.i = const_cast<int*>(pattern.innerIndexPtr());
+  s.x = values;
+  s.stype = -1;
+  s.itype = CHOLMOD_INT;
+  s.xtype = CHOLMOD_REAL;
+  s.dtype = CHOLMOD_DOUBLE;
+  s.sorted = 1;
+  s.packed = 1;
+  return s;
+}
+
+cholmod_dense viewDense(Eigen::MatrixXd& m) {
+  cholmod_dense d;
+  std::memset(&d, 0, sizeof d);
+  d.nrow = static_cast<size_t>(m.rows());
+  d.ncol = static_cast<size_t>(m.cols());
+  d.nzmax = d.nrow * d.ncol;
+  d.d = d.nrow;
+  d.x = m.data();
+  d.xtype = CHOLMOD_REAL;
+  d.dtype = CHOLMOD_DOUBLE;
+  return d;
+}
+
+}  // namespace
+
+struct HeatDistanceSolver::Impl {
+  HeatDistanceOptions options;
+  Positions positions;
+  Triangles faces;
+  CotanOperators ops;
+  Components components;           // welded face graph, degenerate faces included
+  std::vector<int32_t> heat_label;  // component of the non-degenerate face graph; -1: not live
+  std::vector<uint8_t> needs_relaxation;  // per component: holds a vertex the heat cannot reach
+  VertexAdjacency adjacency;       // all faces; used by the Dijkstra relaxation
+  std::vector<uint8_t> zero_rhs;   // Poisson rows whose right-hand side is forced to 0 (pinned, not live)
+  double mean_edge = 0.0;
+  double time = 0.0;
+  double diagonal = 0.0;
+  double out_scale = 1.0;  // 1/diagonal when normalizing
+  double heat_scale = 1.0;  // initial heat per unit barycentric weight
+
+  mutable CholmodCommon common;  // used only while building and destroying (single-threaded)
+  cholmod_factor* heat_factor = nullptr;
+  cholmod_factor* poisson_factor = nullptr;
+
+  Impl() = default;
+  Impl(const Impl&) = delete;
+  Impl& operator=(const Impl&) = delete;
+  ~Impl() {
+    if (heat_factor) cholmod_free_factor(&heat_factor, &common.c);
+    if (poisson_factor) cholmod_free_factor(&poisson_factor, &common.c);
+  }
+
+  // X = A⁻¹ B for all columns of B at once. Each call has its own cholmod_common, so concurrent
+  // calls only share the (read-only) factor.
+  Eigen::MatrixXd solve(cholmod_factor* factor, Eigen::MatrixXd& B) const {
+    Eigen::MatrixXd X(B.rows(), B.cols());
+    if (B.cols() == 0) return X;
+    CholmodCommon local;
+    cholmod_dense b = viewDense(B);
+    cholmod_dense* x = cholmod_solve(CHOLMOD_A, factor, &b, &local.c);
+    FLEXI_ASSERT(x != nullptr, "CHOLMOD solve failed (status " + std::to_string(local.c.status) + ")");
+    std::memcpy(X.data(), x->x, sizeof(double) * static_cast<size_t>(X.size()));
+    cholmod_free_dense(&x, &local.c);
+    return X;
+  }
+
+  Eigen::MatrixXd solveColumns(const std::vector<SurfacePoint>& sources) const;
+  void finishColumn(const SurfacePoint& source, Eigen::Ref<Eigen::VectorXd> phi) const;
+};
+
+namespace {
+
+// The seeds of a source: corners with their barycentric weight and exact in-face distance.
+struct Seed {
+  int32_t vertex;
+  double weight;
+  double offset;  // distance from the source point to this vertex, mesh units
+};
+
+int seedsOf(const SurfacePoint& p, const Positions& V, const Triangles& F, Seed out[3]) {
+  if (p.isVertex()) {
+    out[0] = {p.vertex, 1.0, 0.0};
+    return 1;
+  }
+  Eigen::Vector3d x = Eigen::Vector3d::Zero();
+  double wsum = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double w = std::max(p.bary[k], 0.0);
+    x += w * V.row(F(p.face, k)).transpose();
+    wsum += w;
+  }
+  x /= wsum;
+  for (int k = 0; k < 3; ++k) {
+    const int32_t v = F(p.face, k);
+    out[k] = {v, std::max(p.bary[k], 0.0) / wsum, (V.row(v).transpose() - x).norm()};
+  }
+  return 3;
+}
+
+}  // namespace
+
+Expected<HeatDistanceSolver> HeatDistanceSolver::create(const Positions& V, const Triangles& F,
+                                                        const HeatDistanceOptions& options) {
+  if (!(options.time_scale > 0.0) || !std::isfinite(options.time_scale))
+    return invalidArgument("time_scale must be finite and > 0");
+  FLEXI_ASSIGN_OR_RETURN(CotanOperators ops, CotanOperators::create(V, F, options.cotan));
+
+  auto impl = std::make_shared<Impl>();
+  impl->options = options;
+  impl->positions = V;
+  impl->faces = F;
+  const int32_t nv = ops.numVertices();
+  impl->adjacency = vertexAdjacency(nv, F);
+  impl->components = connectedComponents(impl->adjacency);
+
+  // Components of the non-degenerate part: these are the blocks the linear systems decouple into.
+  {
+    Triangles live(static_cast<Eigen::Index>(ops.faceData().size()), 3);
+    for (size_t i = 0; i < ops.faceData().size(); ++i)
+      for (int k = 0; k < 3; ++k) live(static_cast<Eigen::Index>(i), k) = ops.faceData()[i].v[k];
+    const Components heat_components = connectedComponents(vertexAdjacency(nv, live));
+    impl->heat_label.assign(static_cast<size_t>(nv), -1);
+    std::vector<int32_t> first_heat(static_cast<size_t>(impl->components.count), -1);
+    impl->needs_relaxation.assign(static_cast<size_t>(impl->components.count), 0);
+    for (int32_t v = 0; v < nv; ++v) {
+      const int32_t c = impl->components.label[v];
+      if (!ops.isLive(v)) {
+        impl->needs_relaxation[c] = 1;
+        continue;
+      }
+      impl->heat_label[v] = heat_components.label[v];
+      if (first_heat[c] < 0) first_heat[c] = heat_components.label[v];
+      if (first_heat[c] != heat_components.label[v]) impl->needs_relaxation[c] = 1;
+    }
+  }
+
+  impl->mean_edge = ops.meanEdgeLength();
+  impl->time = options.time_scale * impl->mean_edge * impl->mean_edge;
+  impl->diagonal = boundingBoxDiagonal(V, F);
+  impl->out_scale = options.normalize ? 1.0 / impl->diagonal : 1.0;
+  impl->heat_scale = kHeatPeak * std::min(impl->time, 1.0);
+
+  // Both matrices on the pattern of L. Vertices outside every non-degenerate face have an empty
+  // row: give them a unit-scale diagonal (their right-hand sides are always 0).
+  const Eigen::SparseMatrix<double>& L = ops.laplacian();
+  const Eigen::VectorXd& M = ops.mass();
+  const Eigen::Index nnz = L.nonZeros();
+  const int* outer = L.outerIndexPtr();
+  const int* inner = L.innerIndexPtr();
+  const double* lval = L.valuePtr();
+  double diag_mean = 0.0;
+  int32_t live_count = 0;
+  for (int32_t v = 0; v < nv; ++v)
+    if (ops.isLive(v)) {
+      for (int p = outer[v]; p < outer[v + 1]; ++p)
+        if (inner[p] == v) diag_mean += lval[p];
+      ++live_count;
+    }
+  diag_mean /= live_count;
+
+  std::vector<double> heat_values(static_cast<size_t>(nnz)), poisson_values(static_cast<size_t>(nnz));
+  // Pin one vertex per heat component in the Poisson system (L is singular there, its null space
+  // being the constants of each component): row and column zeroed, unit diagonal, rhs 0. This is
+  // exact — the divergence sums to zero over a component, so the dropped equation holds — and
+  // keeps the pattern, unlike deleting the row, so both systems share one symbolic analysis.
+  std::vector<uint8_t> pinned(static_cast<size_t>(nv), 0);
+  {
+    std::vector<uint8_t> seen(static_cast<size_t>(nv), 0);
+    for (int32_t v = 0; v < nv; ++v) {
+      const int32_t h = impl->heat_label[v];
+      if (h >= 0 && !seen[static_cast<size_t>(h)]) {
+        seen[static_cast<size_t>(h)] = 1;
+        pinned[v] = 1;
+      }
+    }
+  }
+  for (int32_t col = 0; col < nv; ++col) {
+    for (int p = outer[col]; p < outer[col + 1]; ++p) {
+      const int32_t row = inner[p];
+      const bool d = row == col;
+      if (!ops.isLive(col)) {  // empty row and column
+        heat_values[p] = d ? diag_mean * impl->time : 0.0;
+        poisson_values[p] = d ? diag_mean : 0.0;
+        continue;
+      }
+      heat_values[p] = impl->time * lval[p] + (d ? M[col] : 0.0);
+      if (pinned[col] || pinned[row])
+        poisson_values[p] = d ? lval[p] : 0.0;
+      else
+        poisson_values[p] = lval[p];
+    }
+  }
+
+  cholmod_common& cc = impl->common.c;
+  cc.supernodal = CHOLMOD_SUPERNODAL;
+  cholmod_sparse A_heat = viewLower(L, heat_values.data());
+  cholmod_sparse A_poisson = viewLower(L, poisson_values.data());
+  impl->heat_factor = cholmod_analyze(&A_heat, &cc);
+  if (!impl->heat_factor) return failedPrecondition("CHOLMOD analysis failed (status " + std::to_string(cc.status) + ")");
+  impl->poisson_factor = cholmod_copy_factor(impl->heat_factor, &cc);
+  if (!impl->poisson_factor) return resourceExhausted("CHOLMOD could not copy the symbolic factor");
+  if (!cholmod_factorize(&A_heat, impl->heat_factor, &cc) || impl->heat_factor->minor != static_cast<size_t>(nv))
+    return failedPrecondition("heat system M + tL is not positive definite (CHOLMOD status " +
+                              std::to_string(cc.status) + ")");
+  if (!cholmod_factorize(&A_poisson, impl->poisson_factor, &cc) ||
+      impl->poisson_factor->minor != static_cast<size_t>(nv))
+    return failedPrecondition("Poisson system is not positive definite (CHOLMOD status " + std::to_string(cc.status) +
+                              ")");
+  for (int32_t v = 0; v < nv; ++v)
+    if (!ops.isLive(v)) pinned[v] = 1;
+  impl->zero_rhs = std::move(pinned);
+  impl->ops = std::move(ops);
+  return HeatDistanceSolver(std::move(impl));
+}
+
+Eigen::MatrixXd HeatDistanceSolver::Impl::solveColumns(const std::vector<SurfacePoint>& sources) const {
+  const int32_t nv = ops.numVertices();
+  const Eigen::Index n = static_cast<Eigen::Index>(sources.size());
+  Eigen::MatrixXd B = Eigen::MatrixXd::Zero(nv, n);
+  for (Eigen::Index c = 0; c < n; ++c) {
+    Seed seeds[3];
+    const int ns = seedsOf(sources[static_cast<size_t>(c)], positions, faces, seeds);
+    for (int k = 0; k < ns; ++k)
+      if (ops.isLive(seeds[k].vertex)) B(seeds[k].vertex, c) += heat_scale * seeds[k].weight;
+  }
+  const Eigen::MatrixXd U = solve(heat_factor, B);
+
+  // Poisson right-hand side b_i = Σ_f A_f ∇φ_i · X_f with X = −∇u/|∇u|, column by column (the
+  // face data of a column pass stays in cache for moderate meshes; the vertex values of one
+  // column are contiguous). No per-face field is stored.
+  B.setZero();
+  const std::vector<CotanOperators::FaceData>& fdata = ops.faceData();
+  for (Eigen::Index c = 0; c < n; ++c) {
+    const double* u = U.col(c).data();
+    double* b = B.col(c).data();
+    for (const CotanOperators::FaceData& fd : fdata) {
+      const double u0 = u[fd.v[0]], u1 = u[fd.v[1]], u2 = u[fd.v[2]];
+      const double m = std::max({std::abs(u0), std::abs(u1), std::abs(u2)});
+      if (!(m > 0.0)) continue;  // no heat reached this face: no direction (see kHeatPeak)
+      const double inv = 1.0 / m;
+      const double a0 = u0 * inv, a1 = u1 * inv, a2 = u2 * inv;
+      const auto& g = fd.grad_basis;
+      const double gx = a0 * g[0][0] + a1 * g[1][0] + a2 * g[2][0];
+      const double gy = a0 * g[0][1] + a1 * g[1][1] + a2 * g[2][1];
+      const double gz = a0 * g[0][2] + a1 * g[1][2] + a2 * g[2][2];
+      const double n2 = gx * gx + gy * gy + gz * gz;
+      if (!(n2 > 0.0)) continue;
+      const double s = fd.area / std::sqrt(n2);
+      b[fd.v[0]] -= s * (g[0][0] * gx + g[0][1] * gy + g[0][2] * gz);
+      b[fd.v[1]] -= s * (g[1][0] * gx + g[1][1] * gy + g[1][2] * gz);
+      b[fd.v[2]] -= s * (g[2][0] * gx + g[2][1] * gy + g[2][2] * gz);
+    }
+    for (int32_t v = 0; v < nv; ++v)
+      if (zero_rhs[static_cast<size_t>(v)]) b[v] = 0.0;
+  }
+  Eigen::MatrixXd phi = solve(poisson_factor, B);
+  for (Eigen::Index c = 0; c < n; ++c) finishColumn(sources[static_cast<size_t>(c)], phi.col(c));
+  return phi;
+}
+
+void HeatDistanceSolver::Impl::finishColumn(const SurfacePoint& source, Eigen::Ref<Eigen::VectorXd> phi) const {
+  const int32_t nv = ops.numVertices();
+  Seed seeds[3];
+  const int ns = seedsOf(source, positions, faces, seeds);
+  const int32_t comp = components.label[static_cast<size_t>(seeds[0].vertex)];
+
+  // Which heat components the source put heat into (one, unless the source face is degenerate
+  // and straddles components).
+  int32_t reached[3];
+  int nr = 0;
+  for (int k = 0; k < ns; ++k) {
+    const int32_t h = heat_label[static_cast<size_t>(seeds[k].vertex)];
+    if (h < 0 || !(seeds[k].weight > 0.0)) continue;
+    int r = 0;
+    while (r < nr && reached[r] != h) ++r;
+    if (r == nr) reached[nr++] = h;
+  }
+  // Anchors: vertices whose exact polyhedral distance r to the source is known — the corners of a
+  // source face (r = |v_k − p|, a segment inside the face) and the one-ring of a source vertex
+  // (r = the edge length). No path between two points is shorter than the straight segment, and
+  // here the segment lies on the surface, so r is exact.
+  struct Anchor {
+    int32_t vertex;
+    double r;
+  };
+  Anchor anchors[3];
+  const Anchor* anchor_begin = anchors;
+  const Anchor* anchor_end = anchors;
+  std::vector<Anchor> ring;
+  if (source.isVertex()) {
+    const int32_t s = source.vertex;
+    ring.reserve(static_cast<size_t>(adjacency.degree(s)));
+    for (int32_t i = adjacency.offsets[s]; i < adjacency.offsets[s + 1]; ++i) {
+      const int32_t j = adjacency.neighbors[i];
+      ring.push_back({j, (positions.row(j) - positions.row(s)).norm()});
+    }
+    anchor_begin = ring.data();
+    anchor_end = ring.data() + ring.size();
+  } else {
+    for (int k = 0; k < ns; ++k) anchors[k] = {seeds[k].vertex, seeds[k].offset};
+    anchor_end = anchors + ns;
+  }
+
+  // One shift per reached component: the mean of φ − r over its anchors, weighted by r. The heat
+  // method rounds the distance cone off within about an edge of the source, so φ there is too
+  // small; anchoring to exact values at about one edge, instead of setting φ(source) = 0, lowers
+  // the far-field error on the 82K-face sphere from 0.49–0.68% to 0.20–0.46% (vertex sources) and
+  // from 0.6–1.2% to 0.2–0.4% (face sources, compared with making the interpolation at p vanish).
+  // The weight r makes the anchors nearest the source count least (the rounding is worst there)
+  // and makes a face source tend continuously to the vertex source as p approaches a corner: the
+  // columns then differ by < 0.01 h, against 0.13–0.17 h with uniform weights.
+  double num[3] = {0, 0, 0}, den[3] = {0, 0, 0}, fallback[3] = {0, 0, 0}, fallback_w[3] = {0, 0, 0};
+  auto reachedIndex = [&](int32_t v) {
+    const int32_t h = heat_label[static_cast<size_t>(v)];
+    for (int r = 0; r < nr; ++r)
+      if (reached[r] == h) return r;
+    return -1;
+  };
+  for (const Anchor* a = anchor_begin; a != anchor_end; ++a) {
+    const int r = reachedIndex(a->vertex);
+    if (r < 0) continue;
+    num[r] += a->r * (phi[a->vertex] - a->r);
+    den[r] += a->r;
+  }
+  for (int k = 0; k < ns; ++k) {  // only used when every anchor coincides with the source
+    const int r = reachedIndex(seeds[k].vertex);
+    if (r < 0) continue;
+    fallback[r] += seeds[k].weight * (phi[seeds[k].vertex] - seeds[k].offset);
+    fallback_w[r] += seeds[k].weight;
+  }
+  double shift[3];
+  for (int r = 0; r < nr; ++r) shift[r] = den[r] > 0.0 ? num[r] / den[r] : fallback[r] / fallback_w[r];
+
+  std::vector<uint8_t> fixed;
+  const bool relax = needs_relaxation[static_cast<size_t>(comp)] != 0;
+  if (relax) fixed.assign(static_cast<size_t>(nv), 0);
+  for (int32_t v = 0; v < nv; ++v) {
+    double d = kInf;
+    if (components.label[static_cast<size_t>(v)] == comp) {
+      const int r = reachedIndex(v);
+      if (r >= 0) {
+        d = std::max(phi[v] - shift[r], 0.0) * out_scale;
+        if (relax) fixed[static_cast<size_t>(v)] = 1;
+      }
+    }
+    phi[v] = d;
+  }
+  // The anchors and a source vertex take their exact distances.
+  for (const Anchor* a = anchor_begin; a != anchor_end; ++a)
+    if (reachedIndex(a->vertex) >= 0) phi[a->vertex] = a->r * out_scale;
+  if (source.isVertex()) phi[source.vertex] = 0.0;
+  if (!relax) return;
+
+  // Dijkstra relaxation into the vertices of the source's component that the heat did not reach.
+  for (int k = 0; k < ns; ++k) {
+    const int32_t v = seeds[k].vertex;
+    if (!fixed[static_cast<size_t>(v)]) phi[v] = std::min(phi[v], seeds[k].offset * out_scale);
+  }
+  using Item = std::pair<double, int32_t>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue;
+  for (int32_t v = 0; v < nv; ++v) {
+    if (!std::isfinite(phi[v])) continue;
+    bool frontier = !fixed[static_cast<size_t>(v)];
+    for (int32_t i = adjacency.offsets[v]; i < adjacency.offsets[v + 1] && !frontier; ++i)
+      frontier = !fixed[static_cast<size_t>(adjacency.neighbors[i])];
+    if (frontier) queue.emplace(phi[v], v);
+  }
+  while (!queue.empty()) {
+    const auto [d, v] = queue.top();
+    queue.pop();
+    if (d > phi[v]) continue;
+    for (int32_t i = adjacency.offsets[v]; i < adjacency.offsets[v + 1]; ++i) {
+      const int32_t w = adjacency.neighbors[i];
+      if (fixed[static_cast<size_t>(w)]) continue;
+      const double nd = d + (positions.row(v) - positions.row(w)).norm() * out_scale;
+      if (nd < phi[w]) {
+        phi[w] = nd;
+        queue.emplace(nd, w);
+      }
+    }
+  }
+}
+
+Status HeatDistanceSolver::validate(const SurfacePoint& p) const {
+  const int32_t nv = numVertices(), nf = numFaces();
+  if (p.isVertex()) {
+    if (p.vertex >= nv)
+      return invalidArgument("vertex = " + std::to_string(p.vertex) + " is outside [0, " + std::to_string(nv) + ")");
+    return Status::ok();
+  }
+  if (p.face < 0 || p.face >= nf)
+    return invalidArgument("face = " + std::to_string(p.face) + " is outside [0, " + std::to_string(nf) +
+                           ") and vertex = " + std::to_string(p.vertex) + " is not a vertex index");
+  double sum = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double b = p.bary[k];
+    if (!std::isfinite(b)) return invalidArgument("bary[" + std::to_string(k) + "] is not finite");
+    if (b < -1e-9) return invalidArgument("bary[" + std::to_string(k) + "] = " + std::to_string(b) + " is negative");
+    sum += b;
+  }
+  if (std::abs(sum - 1.0) > 1e-6)
+    return invalidArgument("bary sums to " + std::to_string(sum) + " instead of 1 (tolerance 1e-6)");
+  return Status::ok();
+}
+
+Eigen::VectorXd HeatDistanceSolver::distance(const SurfacePoint& source) const {
+  return distances({source}).col(0);
+}
+
+Eigen::MatrixXd HeatDistanceSolver::distances(const std::vector<SurfacePoint>& sources) const {
+  for (size_t i = 0; i < sources.size(); ++i) {
+    const Status s = validate(sources[i]);
+    FLEXI_ASSERT(s.isOk(), "invalid heat-distance source " + std::to_string(i) + ": " + s.message());
+  }
+  return impl_->solveColumns(sources);
+}
+
+int32_t HeatDistanceSolver::numVertices() const { return impl_->ops.numVertices(); }
+int32_t HeatDistanceSolver::numFaces() const { return impl_->ops.numFaces(); }
+double HeatDistanceSolver::diagonal() const { return impl_->diagonal; }
+double HeatDistanceSolver::timeStep() const { return impl_->time; }
+double HeatDistanceSolver::meanEdgeLength() const { return impl_->mean_edge; }
+const Components& HeatDistanceSolver::components() const { return impl_->components; }
+const HeatDistanceOptions& HeatDistanceSolver::options() const { return impl_->options; }
+const CotanOperators& HeatDistanceSolver::operators() const { return impl_->ops; }
+
+Expected<Eigen::VectorXd> heatDistance(const Positions& V, const Triangles& F, const SurfacePoint& source,
+                                       const HeatDistanceOptions& options) {
+  FLEXI_ASSIGN_OR_RETURN(HeatDistanceSolver solver, HeatDistanceSolver::create(V, F, options));
+  FLEXI_RETURN_IF_ERROR(solver.validate(source));
+  return solver.distance(source);
+}
+
+}  // namespace flexi
