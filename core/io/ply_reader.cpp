@@ -125,14 +125,19 @@ class BinarySource {
 class AsciiSource {
  public:
   AsciiSource(std::string_view bytes, size_t offset, int64_t first_line, const std::string& name)
-      : p_(bytes.data() + offset), end_(bytes.data() + bytes.size()), line_(first_line), name_(name) {}
+      : p_(bytes.data() + offset), end_(bytes.data() + bytes.size()), line_(first_line), token_line_(first_line),
+        name_(name) {}
 
   ReadResult read(PlyType type, double* out) {
     while (p_ != end_ && (isBlank(*p_) || *p_ == '\n')) {
       if (*p_ == '\n') ++line_;
       ++p_;
     }
-    if (p_ == end_) return ReadResult::kEnd;
+    if (p_ == end_) {
+      line_ = token_line_;  // report the last line with data, not the one after the final newline
+      return ReadResult::kEnd;
+    }
+    token_line_ = line_;
     const char* e = p_;
     while (e != end_ && !isBlank(*e) && *e != '\n') ++e;
     token_ = std::string_view(p_, static_cast<size_t>(e - p_));
@@ -154,6 +159,7 @@ class AsciiSource {
   const char* p_;
   const char* end_;
   int64_t line_;
+  int64_t token_line_;
   const std::string& name_;
   std::string_view token_;
 };
