@@ -5,10 +5,15 @@
 #include <sys/resource.h>
 
 #include <cstdlib>
+#include <cmath>
 #include <memory>
 
 #include "core/mapping/mapping_solver.h"
 #include "core/synthetic/photo_scene.h"
+
+// OpenBLAS (behind CHOLMOD) reads OPENBLAS_NUM_THREADS when it is loaded, before main; its idle
+// worker threads spin and steal the second core. Pin it to one thread through its API instead.
+extern "C" void openblas_set_num_threads(int) __attribute__((weak));
 
 namespace {
 
@@ -32,7 +37,7 @@ Fixture& fixture(bool large) {
   static std::unique_ptr<Fixture> cache[2];
   auto& f = cache[large ? 1 : 0];
   if (!f) {
-    setenv("OPENBLAS_NUM_THREADS", "1", 1);
+    if (openblas_set_num_threads) openblas_set_num_threads(1);
     f = std::make_unique<Fixture>();
     f->scene = makePhotoScene(sceneOptions(large));
     auto s = MappingSolver::create(f->scene.model);

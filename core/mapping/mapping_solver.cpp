@@ -77,7 +77,7 @@ Status MappingSolver::setConstraints(const std::vector<Constraint>& constraints)
     points_.row(i) = position(constraints[i].mesh).transpose();
     q_.row(i) = constraints[i].image.transpose();
   }
-  weights_valid_ = affine_valid_ = false;
+  weights_valid_ = affine_valid_ = affine_cached_ = false;
   return Status::ok();
 }
 
@@ -99,7 +99,7 @@ Status MappingSolver::moveMeshPoint(int i, const SurfacePoint& p) {
   FLEXI_RETURN_IF_ERROR(distances_->moveSource(i, welded_->toWelded(p)));
   constraints_[i].mesh = p;
   points_.row(i) = position(p).transpose();
-  weights_valid_ = affine_valid_ = false;
+  weights_valid_ = affine_valid_ = affine_cached_ = false;
   return Status::ok();
 }
 
@@ -114,7 +114,7 @@ Status MappingSolver::addConstraint(const Constraint& c) {
   q_.conservativeResize(n, 2);
   points_.row(n - 1) = position(c.mesh).transpose();
   q_.row(n - 1) = c.image.transpose();
-  weights_valid_ = affine_valid_ = false;
+  weights_valid_ = affine_valid_ = affine_cached_ = false;
   return Status::ok();
 }
 
@@ -131,7 +131,7 @@ Status MappingSolver::removeConstraint(int i) {
   }
   points_.conservativeResize(n, 3);
   q_.conservativeResize(n, 2);
-  weights_valid_ = affine_valid_ = false;
+  weights_valid_ = affine_valid_ = affine_cached_ = false;
   return Status::ok();
 }
 
@@ -139,7 +139,7 @@ Status MappingSolver::setWeightOptions(const MlsWeightOptions& weights) {
   if (!(weights.alpha > 0) || !std::isfinite(weights.alpha)) return invalidArgument("alpha must be a positive number");
   if (!(weights.beta > 0) || !std::isfinite(weights.beta)) return invalidArgument("beta must be a positive number");
   options_.weights = weights;
-  weights_valid_ = affine_valid_ = false;
+  weights_valid_ = affine_valid_ = affine_cached_ = false;
   return Status::ok();
 }
 
@@ -148,10 +148,10 @@ const Eigen::MatrixXd& MappingSolver::distanceColumns() const { return distances
 void MappingSolver::refreshWeights() {
   if (weights_valid_) return;
   const Eigen::MatrixXd& D = distances_->columns();
-  weights_ = mlsWeights(D, options_.weights, &unreachable_);
+  mlsWeights(D, options_.weights, &weights_, &unreachable_);
   distance_sum_ = distances_->distanceSum();
   weights_valid_ = true;
-  affine_valid_ = false;
+  affine_valid_ = affine_cached_ = false;
 }
 
 Status MappingSolver::checkSolvable(MappingMode mode) const {
@@ -204,18 +204,21 @@ Expected<const Mapping*> MappingSolver::solve(MappingMode mode) {
   refreshWeights();
   const Positions& V = welded_->positions;
   MappingStats stats;
-  ImagePoints T_local;
-  std::vector<LocalCamera> cams_local;
+  ImagePoints& T_local = T_;
+  std::vector<LocalCamera>& cams_local = cams_;
   const ImagePoints* T = &T_local;
   const std::vector<LocalCamera>* cams = &cams_local;
   switch (mode) {
     case MappingMode::kAffine: {
       if (!affine_valid_) {
-        affine_ = MlsAffineSolver(V, points_, weights_);
-        affine_.map(q_, &affine_T_, &affine_cams_);
+        solveMlsAffine(V, points_, weights_, q_, &moments_, &affine_T_, &affine_cams_);
         affine_q_ = q_;
         affine_valid_ = true;
-      } else {
+      } else if (affine_q_ != q_) {
+        if (!affine_cached_) {
+          affine_.rebuild(V, points_, weights_);
+          affine_cached_ = true;
+        }
         for (Eigen::Index i = 0; i < q_.rows(); ++i)
           if (q_.row(i) != affine_q_.row(i)) {
             affine_.applyImageDelta(static_cast<int>(i), (q_.row(i) - affine_q_.row(i)).transpose(), &affine_T_, &affine_cams_);
@@ -227,8 +230,8 @@ Expected<const Mapping*> MappingSolver::solve(MappingMode mode) {
       break;
     }
     case MappingMode::kSimilarity:
-      solveMlsSimilarity(V, points_, weights_, q_, *adjacency_, distance_sum_, options_.similarity, &T_local, &cams_local,
-                         &stats);
+      similarity_.solve(V, points_, weights_, q_, *adjacency_, heat_->components(), distance_sum_, options_.similarity,
+                        &T_local, &cams_local, &stats);
       stats.seed_vertex = stats.seed_vertex >= 0 ? welded_->from_welded[stats.seed_vertex] : -1;
       break;
     case MappingMode::kGlobalAffine: {
@@ -237,7 +240,7 @@ Expected<const Mapping*> MappingSolver::solve(MappingMode mode) {
       weightedAffineCamera(points_, q_, ones.data(), &cam.M, &cam.c);
       T_local.resize(V.rows(), 2);
       for (Eigen::Index v = 0; v < V.rows(); ++v) T_local.row(v) = cam.apply(V.row(v).transpose()).transpose();
-      cams_local.assign(static_cast<size_t>(V.rows()), cam);
+      cams_local.assign(static_cast<size_t>(V.rows()), cam);  // same size: no reallocation
       break;
     }
     case MappingMode::kGlobalPerspective: {

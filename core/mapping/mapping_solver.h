@@ -90,15 +90,24 @@ class MappingSolver {
   ImagePoints q_;                                // n by 2 image positions q_i
 
   bool weights_valid_ = false;
-  RowMatrix weights_;                            // #W by n
+  WeightMatrix weights_;                            // #W by n
   Eigen::VectorXd distance_sum_;                 // #W
   int unreachable_ = 0;                          // welded vertices no constraint reaches
 
-  bool affine_valid_ = false;
+  // Affine state: computed directly from the moments after a mesh-side change; the coefficient
+  // cache is built at the first image-side change that follows (the start of a drag), after
+  // which every image-side change is a column update.
+  bool affine_valid_ = false;                    // affine_T_/affine_cams_ reflect the current weights
+  bool affine_cached_ = false;                   // affine_ holds the coefficients for the current weights
   MlsAffineSolver affine_;
+  MomentTable moments_;                          // scratch of the direct solve
   ImagePoints affine_q_;                         // the q the affine state reflects
   ImagePoints affine_T_;                         // #W by 2
   std::vector<LocalCamera> affine_cams_;         // #W
+
+  MlsSimilaritySolver similarity_;
+  ImagePoints T_;                                // #W by 2 scratch for the non-cached modes
+  std::vector<LocalCamera> cams_;                // #W scratch
 
   Mapping mapping_;
 };

@@ -6,30 +6,37 @@
 
 namespace flexi {
 
-RowMatrix mlsWeights(const Eigen::MatrixXd& distances, const MlsWeightOptions& options, int* unreachable) {
+WeightMatrix mlsWeights(const Eigen::MatrixXd& distances, const MlsWeightOptions& options, int* unreachable) {
+  WeightMatrix w;
+  mlsWeights(distances, options, &w, unreachable);
+  return w;
+}
+
+void mlsWeights(const Eigen::MatrixXd& distances, const MlsWeightOptions& options, WeightMatrix* out, int* unreachable) {
   const Eigen::Index nv = distances.rows(), n = distances.cols();
-  RowMatrix w(nv, n);
-  int lost = 0;
-  const bool square = options.beta == 2.0;
-  for (Eigen::Index v = 0; v < nv; ++v) {
-    bool any = false;
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const double d = distances(v, i);
-      if (!std::isfinite(d)) {
-        w(v, i) = 0.0;
-        continue;
+  WeightMatrix& w = *out;
+  w.resize(nv, n);
+  const double alpha = options.alpha, beta = options.beta;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double* d = distances.col(i).data();
+    double* wi = w.col(i).data();
+    if (beta == 2.0) {
+      for (Eigen::Index v = 0; v < nv; ++v) {
+        const double dm = d[v] > 0 ? d[v] : 0.0;  // +inf stays +inf: weight 0
+        wi[v] = 1.0 / (alpha + dm * dm);
       }
-      const double dm = d < 0 ? 0.0 : d;
-      w(v, i) = 1.0 / (options.alpha + (square ? dm * dm : std::pow(dm, options.beta)));
-      any = true;
-    }
-    if (!any && n > 0) {
-      w.row(v).setOnes();
-      ++lost;
+    } else {
+      for (Eigen::Index v = 0; v < nv; ++v) wi[v] = 1.0 / (alpha + std::pow(d[v] > 0 ? d[v] : 0.0, beta));
     }
   }
+  int lost = 0;
+  if (n > 0)
+    for (Eigen::Index v = 0; v < nv; ++v)
+      if (!(w.row(v).maxCoeff() > 0)) {
+        w.row(v).setOnes();  // no constraint reaches v: uniform weights (the global camera)
+        ++lost;
+      }
   if (unreachable) *unreachable = lost;
-  return w;
 }
 
 WeightedMoments weightedMoments(const ConstraintPoints& points, const double* weights) {
@@ -50,6 +57,50 @@ WeightedMoments weightedMoments(const ConstraintPoints& points, const double* we
   }
   m.scatter << s00, s01, s02, s01, s11, s12, s02, s12, s22;
   return m;
+}
+
+MomentTable momentTable(const WeightMatrix& weights, const ConstraintPoints& points,
+                        const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>* image) {
+  MomentTable t;
+  momentTable(weights, points, image, &t);
+  return t;
+}
+
+void momentTable(const WeightMatrix& weights, const ConstraintPoints& points,
+                 const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>* image, MomentTable* out) {
+  const Eigen::Index n = points.rows(), nv = weights.rows();
+  MomentTable& t = *out;
+  t.origin.setZero();
+  if (n > 0) t.origin = points.colwise().mean().transpose();
+  const int k = image ? 18 : 10;
+  // Columns: 1 | x y z | xx yy zz xy xz yz | qx qy | qx·(x y z) qy·(x y z)
+  Eigen::MatrixXd basis(n, k);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double x = points(i, 0) - t.origin[0], y = points(i, 1) - t.origin[1], z = points(i, 2) - t.origin[2];
+    basis.row(i).head<10>() << 1.0, x, y, z, x * x, y * y, z * z, x * y, x * z, y * z;
+    if (image) {
+      const double qx = (*image)(i, 0), qy = (*image)(i, 1);
+      basis.row(i).tail<8>() << qx, qy, qx * x, qx * y, qx * z, qy * x, qy * y, qy * z;
+    }
+  }
+  t.products.resize(nv, k);
+  t.products.noalias() = weights * basis;  // #V by k
+  const Eigen::MatrixXd& m = t.products;
+  t.wsum = m.col(0);
+  const auto inv = t.wsum.unaryExpr([](double w) { return w > 0 ? 1.0 / w : 0.0; }).array();
+  t.p_star = m.middleCols<3>(1).array().colwise() * inv;
+  t.scatter.resize(nv, 6);
+  const int a[6] = {0, 1, 2, 0, 0, 1}, b[6] = {0, 1, 2, 1, 2, 2};
+  for (int c = 0; c < 6; ++c)
+    t.scatter.col(c) = m.col(4 + c).array() - t.wsum.array() * t.p_star.col(a[c]).array() * t.p_star.col(b[c]).array();
+  if (image) {
+    t.q_star = m.middleCols<2>(10).array().colwise() * inv;
+    t.cross.resize(nv, 6);
+    for (int r = 0; r < 2; ++r)
+      for (int c = 0; c < 3; ++c)
+        t.cross.col(3 * r + c) =
+            m.col(12 + 3 * r + c).array() - t.wsum.array() * t.q_star.col(r).array() * t.p_star.col(c).array();
+  }
 }
 
 Eigen::Matrix3d regularizedInverse(const Eigen::Matrix3d& P) {

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 namespace flexi {
 
@@ -12,12 +13,21 @@ namespace {
 
 // Rodrigues' formula for the rotation by |phi| about phi/|phi|.
 Eigen::Matrix3d rodrigues(const Eigen::Vector3d& phi) {
-  const double theta = phi.norm();
-  if (theta < 1e-300) return Eigen::Matrix3d::Identity();
-  const Eigen::Vector3d w = phi / theta;
+  // R = I + sinθ/θ Φ + (1 − cosθ)/θ² Φ², Φ = [phi]×; the coefficients by their Taylor series for
+  // small θ (truncation error < θ⁶/5040 < 1e-22 below θ = 1e-3), which spares a sincos per step.
+  const double t2 = phi.squaredNorm();
+  double a, b;
+  if (t2 < 1e-6) {
+    a = 1.0 - t2 / 6.0 * (1.0 - t2 / 20.0);
+    b = 0.5 - t2 / 24.0 * (1.0 - t2 / 30.0);
+  } else {
+    const double theta = std::sqrt(t2);
+    a = std::sin(theta) / theta;
+    b = (1.0 - std::cos(theta)) / t2;
+  }
   Eigen::Matrix3d W;
-  W << 0, -w.z(), w.y(), w.z(), 0, -w.x(), -w.y(), w.x(), 0;
-  return Eigen::Matrix3d::Identity() + std::sin(theta) * W + (1.0 - std::cos(theta)) * (W * W);
+  W << 0, -phi.z(), phi.y(), phi.z(), 0, -phi.x(), -phi.y(), phi.x(), 0;
+  return Eigen::Matrix3d::Identity() + a * W + b * (W * W);
 }
 
 // Solves (N + εI) x = r for the symmetric positive definite 4x4 N by an unrolled Cholesky
@@ -72,7 +82,15 @@ int refineSimilarity(const Eigen::Matrix3d& P, const Eigen::Matrix<double, 2, 3>
   // constraints leave a direction undetermined (coplanar points seen edge-on).
   int it = 0;
   for (; it < options.max_iterations; ++it) {
-    const Eigen::Matrix3d S = cam->s * cam->s * (cam->R * P * cam->R.transpose());
+    const Eigen::Matrix3d RP = cam->R * P;
+    const double s2 = cam->s * cam->s;
+    // Only the entries of the symmetric S = s² R P R^T that the normal equations use.
+    Eigen::Matrix3d S;
+    S(0, 0) = s2 * RP.row(0).dot(cam->R.row(0));
+    S(1, 1) = s2 * RP.row(1).dot(cam->R.row(1));
+    S(2, 2) = s2 * RP.row(2).dot(cam->R.row(2));
+    S(0, 2) = s2 * RP.row(0).dot(cam->R.row(2));
+    S(1, 2) = s2 * RP.row(1).dot(cam->R.row(2));
     const Eigen::Matrix<double, 2, 3> C = cam->s * (Q * cam->R.transpose());
     Eigen::Matrix4d N;
     N << S(0, 0) + S(1, 1), -S(1, 2), S(0, 2), 0.0,  //
@@ -120,79 +138,80 @@ SimilarityCamera similarityFromAffine(const Eigen::Matrix<double, 2, 3>& M_affin
   return cam;
 }
 
-void solveMlsSimilarity(const Positions& V, const ConstraintPoints& points, const RowMatrix& weights,
-                        const ImagePoints& q, const VertexAdjacency& adjacency, const Eigen::VectorXd& distance_sum,
-                        const SimilarityOptions& options, ImagePoints* T, std::vector<LocalCamera>* cameras,
-                        MappingStats* stats) {
+void MlsSimilaritySolver::solve(const Positions& V, const ConstraintPoints& points, const WeightMatrix& weights,
+                                const ImagePoints& q, const VertexAdjacency& adjacency, const Components& components,
+                                const Eigen::VectorXd& distance_sum, const SimilarityOptions& options, ImagePoints* T,
+                                std::vector<LocalCamera>* cameras, MappingStats* stats) {
   const int32_t nv = static_cast<int32_t>(V.rows());
-  const Eigen::Index n = points.rows();
   T->resize(nv, 2);
-  cameras->assign(static_cast<size_t>(nv), LocalCamera{});
-  std::vector<SimilarityCamera> solved(static_cast<size_t>(nv));
-  std::vector<char> done(static_cast<size_t>(nv), 0);
+  cameras->resize(static_cast<size_t>(nv));
+  solved_.resize(static_cast<size_t>(nv));
+  done_.assign(static_cast<size_t>(nv), 0);
+  parent_.assign(static_cast<size_t>(nv), -1);
+  queue_.clear();
+  queue_.reserve(static_cast<size_t>(nv));
 
-  // Seeds: vertices sorted by F; a BFS starts from each vertex not yet reached, so every
-  // component is seeded at its least-F vertex.
-  std::vector<int32_t> order(static_cast<size_t>(nv));
-  for (int32_t v = 0; v < nv; ++v) order[v] = v;
-  std::stable_sort(order.begin(), order.end(), [&](int32_t a, int32_t b) {
-    const double fa = distance_sum[a], fb = distance_sum[b];
-    return fa < fb || (std::isfinite(fa) && !std::isfinite(fb));
-  });
+  // Seeds: the least-F vertex of every component (O(#V), no sort).
+  seed_.assign(static_cast<size_t>(components.count), -1);
+  size_.assign(static_cast<size_t>(components.count), 0);
+  for (int32_t v = 0; v < nv; ++v) {
+    const int32_t c = components.label[v];
+    ++size_[c];
+    const int32_t s = seed_[c];
+    if (s < 0 || distance_sum[v] < distance_sum[s]) seed_[c] = v;
+  }
 
+  momentTable(weights, points, &q, &moments_);
   long long total = 0;
-  int worst = 0, not_converged = 0, largest = 0;
-  std::vector<int32_t> queue;
-  queue.reserve(static_cast<size_t>(nv));
-  std::vector<int32_t> parent(static_cast<size_t>(nv), -1);
-
+  int worst = 0, not_converged = 0;
   auto solveVertex = [&](int32_t v, const SimilarityCamera* init) {
-    const double* w = weights.row(v).data();
-    const WeightedMoments m = weightedMoments(points, w);
-    Eigen::Vector2d q_star = Eigen::Vector2d::Zero();
-    for (Eigen::Index i = 0; i < n; ++i) q_star += w[i] * q.row(i).transpose();
-    if (m.wsum > 0) q_star /= m.wsum;
-    Eigen::Matrix<double, 2, 3> Q = Eigen::Matrix<double, 2, 3>::Zero();
-    for (Eigen::Index i = 0; i < n; ++i)
-      Q += w[i] * (q.row(i).transpose() - q_star) * (points.row(i).transpose() - m.p_star).transpose();
-    SimilarityCamera cam = init ? *init : similarityFromAffine(Q * regularizedInverse(m.scatter));
-    const int iters = refineSimilarity(m.scatter, Q, options, &cam);
+    const Eigen::Matrix3d P = moments_.scatterAt(v);
+    const Eigen::Matrix<double, 2, 3> Q = moments_.crossAt(v);
+    SimilarityCamera cam = init ? *init : similarityFromAffine(Q * regularizedInverse(P));
+    const int iters = refineSimilarity(P, Q, options, &cam);
     total += iters;
     worst = std::max(worst, iters);
     if (iters >= options.max_iterations) ++not_converged;
-    solved[v] = cam;
+    solved_[v] = cam;
     LocalCamera& lc = (*cameras)[v];
     lc.M = cam.s * cam.R.topRows<2>();
-    lc.c = q_star - lc.M * m.p_star;
+    lc.c = moments_.q_star.row(v).transpose() - lc.M * (moments_.p_star.row(v).transpose() + moments_.origin);
     T->row(v) = (lc.M * V.row(v).transpose() + lc.c).transpose();
   };
 
-  for (int32_t seed : order) {
-    if (done[seed]) continue;
-    queue.clear();
-    queue.push_back(seed);
-    done[seed] = 1;
-    for (size_t head = 0; head < queue.size(); ++head) {
-      const int32_t v = queue[head];
-      solveVertex(v, parent[v] >= 0 ? &solved[parent[v]] : nullptr);
+  int largest = -1;
+  for (int32_t c = 0; c < components.count; ++c) {
+    const int32_t seed = seed_[c];
+    if (largest < 0 || size_[c] > size_[largest]) largest = c;
+    const size_t first = queue_.size();
+    queue_.push_back(seed);
+    done_[seed] = 1;
+    for (size_t head = first; head < queue_.size(); ++head) {
+      const int32_t v = queue_[head];
+      solveVertex(v, parent_[v] >= 0 ? &solved_[parent_[v]] : nullptr);
       for (int32_t k = adjacency.offsets[v]; k < adjacency.offsets[v + 1]; ++k) {
         const int32_t u = adjacency.neighbors[k];
-        if (!done[u]) {
-          done[u] = 1;
-          parent[u] = v;
-          queue.push_back(u);
+        if (!done_[u]) {
+          done_[u] = 1;
+          parent_[u] = v;
+          queue_.push_back(u);
         }
       }
     }
-    if (static_cast<int>(queue.size()) > largest) {
-      largest = static_cast<int>(queue.size());
-      stats->seed_vertex = seed;
-    }
   }
+  stats->seed_vertex = largest >= 0 ? seed_[largest] : -1;
   stats->iterations_total = total;
   stats->iterations_max = worst;
   stats->iterations_mean = nv > 0 ? double(total) / nv : 0.0;
   stats->not_converged = not_converged;
+}
+
+void solveMlsSimilarity(const Positions& V, const ConstraintPoints& points, const WeightMatrix& weights,
+                        const ImagePoints& q, const VertexAdjacency& adjacency, const Eigen::VectorXd& distance_sum,
+                        const SimilarityOptions& options, ImagePoints* T, std::vector<LocalCamera>* cameras,
+                        MappingStats* stats) {
+  MlsSimilaritySolver solver;
+  solver.solve(V, points, weights, q, adjacency, connectedComponents(adjacency), distance_sum, options, T, cameras, stats);
 }
 
 }  // namespace flexi

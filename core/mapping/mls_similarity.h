@@ -32,11 +32,27 @@ int refineSimilarity(const Eigen::Matrix3d& P, const Eigen::Matrix<double, 2, 3>
 /// The seed of §4.2: M_aff = U D V^T, s = (d1 + d2)/2, R's rows 1-2 = U K V^T, row 3 = row1 × row2.
 SimilarityCamera similarityFromAffine(const Eigen::Matrix<double, 2, 3>& M_affine);
 
-/// All vertices. V: #V by 3; points: n by 3; weights: #V by n; q: n by 2; adjacency over V;
-/// distance_sum: #V (F(v), +inf where unreachable). Every connected component is seeded at its
-/// vertex of least F (lowest index on ties). Fills T (#V by 2), cameras (#V) and the iteration
-/// fields of *stats.
-void solveMlsSimilarity(const Positions& V, const ConstraintPoints& points, const RowMatrix& weights,
+/// All vertices, with scratch buffers kept between solves (an interactive session re-solves on
+/// every drag). Not thread-safe.
+class MlsSimilaritySolver {
+ public:
+  /// V: #V by 3; points: n by 3; weights: #V by n; q: n by 2; adjacency and components over V;
+  /// distance_sum: #V (F(v), +inf where unreachable). Every connected component is seeded at its
+  /// vertex of least F (lowest index on ties). Fills T (#V by 2), cameras (#V) and the iteration
+  /// fields and seed_vertex (welded index) of *stats.
+  void solve(const Positions& V, const ConstraintPoints& points, const WeightMatrix& weights, const ImagePoints& q,
+             const VertexAdjacency& adjacency, const Components& components, const Eigen::VectorXd& distance_sum,
+             const SimilarityOptions& options, ImagePoints* T, std::vector<LocalCamera>* cameras, MappingStats* stats);
+
+ private:
+  MomentTable moments_;
+  std::vector<SimilarityCamera> solved_;
+  std::vector<int32_t> parent_, queue_, seed_, size_;
+  std::vector<char> done_;
+};
+
+/// One-shot form of MlsSimilaritySolver::solve.
+void solveMlsSimilarity(const Positions& V, const ConstraintPoints& points, const WeightMatrix& weights,
                         const ImagePoints& q, const VertexAdjacency& adjacency, const Eigen::VectorXd& distance_sum,
                         const SimilarityOptions& options, ImagePoints* T, std::vector<LocalCamera>* cameras,
                         MappingStats* stats);
