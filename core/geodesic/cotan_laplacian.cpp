@@ -48,12 +48,7 @@ Expected<CotanOperators> CotanOperators::create(const Positions& V, const Triang
   const double mean_all = edge_sum / (3.0 * nf);
   const double area_threshold = options.degenerate_area_ratio * mean_all * mean_all;
 
-  // Per-face geometry. Corner cotangents are kept for the Laplacian assembly below.
-  struct Cot {
-    double c[3];
-  };
-  std::vector<Cot> cots;
-  cots.reserve(static_cast<size_t>(nf));
+  // Per-face geometry.
   op.face_data_.reserve(static_cast<size_t>(nf));
   double live_edge_sum = 0.0;
   for (int32_t f = 0; f < nf; ++f) {
@@ -62,16 +57,15 @@ Expected<CotanOperators> CotanOperators::create(const Positions& V, const Triang
       op.degenerate_[f] = 1;
       continue;
     }
-    const Eigen::Vector3d p[3] = {V.row(i0).transpose(), V.row(i1).transpose(), V.row(i2).transpose()};
+    const Eigen::Vector3d p0 = V.row(i0).transpose(), p1 = V.row(i1).transpose(), p2 = V.row(i2).transpose();
     // e[k] is the edge opposite corner k, counter-clockwise.
-    const Eigen::Vector3d e[3] = {p[2] - p[1], p[0] - p[2], p[1] - p[0]};
+    const Eigen::Vector3d e[3] = {p2 - p1, p0 - p2, p1 - p0};
     const double len2[3] = {e[0].squaredNorm(), e[1].squaredNorm(), e[2].squaredNorm()};
     // Cross product of the two shorter edges (the apex is the corner opposite the longest edge):
-    // the most accurate of the three equivalent expressions for needles.
+    // the most accurate of the three equivalent expressions for needles. e[a] and e[b] meet at
+    // the apex, and e[a] × e[b] is the counter-clockwise normal for any cyclic (a, b).
     const int longest = (len2[0] >= len2[1] && len2[0] >= len2[2]) ? 0 : (len2[1] >= len2[2] ? 1 : 2);
-    const int a = (longest + 1) % 3, b = (longest + 2) % 3;  // edges e[a], e[b] meet at corner `longest`
-    // (p_a' - p_apex) x (p_b' - p_apex) with counter-clockwise order: -e[b] x e[a] = e[a] x e[b].
-    const Eigen::Vector3d n = e[a].cross(e[b]);
+    const Eigen::Vector3d n = e[(longest + 1) % 3].cross(e[(longest + 2) % 3]);
     const double twice_area = n.norm();
     const double area = 0.5 * twice_area;
     if (!(area > area_threshold) || !(twice_area > 0.0)) {
@@ -79,30 +73,18 @@ Expected<CotanOperators> CotanOperators::create(const Positions& V, const Triang
       continue;
     }
     const Eigen::Vector3d unit_n = n / twice_area;
+    const Eigen::Vector3d g0 = unit_n.cross(e[0]) / twice_area, g1 = unit_n.cross(e[1]) / twice_area;
     FaceData fd;
     fd.v[0] = i0;
     fd.v[1] = i1;
     fd.v[2] = i2;
     fd.face = f;
     fd.area = area;
-    for (int k = 0; k < 3; ++k) {
-      const Eigen::Vector3d g = unit_n.cross(e[k]) / twice_area;
-      for (int d = 0; d < 3; ++d) fd.grad_basis[k][d] = g[d];
+    for (int d = 0; d < 3; ++d) {
+      fd.grad0[d] = g0[d];
+      fd.grad1[d] = g1[d];
     }
     op.face_data_.push_back(fd);
-    Cot c;
-    double max_abs = 0.0;
-    for (int k = 0; k < 3; ++k) {
-      // cot at corner k = (edge to next)·(edge to previous) / 2A = −e[k+1]·e[k+2] / 2A.
-      c.c[k] = -e[(k + 1) % 3].dot(e[(k + 2) % 3]) / twice_area;
-      max_abs = std::max(max_abs, std::abs(c.c[k]));
-    }
-    if (max_abs > options.max_cotangent) {
-      const double s = options.max_cotangent / max_abs;
-      for (double& x : c.c) x *= s;
-      ++op.num_clamped_;
-    }
-    cots.push_back(c);
     for (int k = 0; k < 3; ++k) {
       op.mass_[fd.v[k]] += area / 3.0;
       op.live_[static_cast<size_t>(fd.v[k])] = 1;
@@ -114,19 +96,30 @@ Expected<CotanOperators> CotanOperators::create(const Positions& V, const Triang
     return failedPrecondition("all " + std::to_string(nf) + " faces are degenerate (zero area or repeated indices)");
   op.mean_edge_ = live_edge_sum / (3.0 * static_cast<double>(op.face_data_.size()));
 
-  // Compressed-column assembly on the pattern {diagonal} ∪ {edges of non-degenerate faces}.
-  // Building the pattern from the adjacency and then scattering into it avoids a triplet list of
-  // 12 entries per face (a quarter of a gigabyte at a million faces).
-  Triangles live_faces(static_cast<Eigen::Index>(op.face_data_.size()), 3);
-  for (size_t i = 0; i < op.face_data_.size(); ++i)
-    for (int k = 0; k < 3; ++k) live_faces(static_cast<Eigen::Index>(i), k) = op.face_data_[i].v[k];
-  const VertexAdjacency adj = vertexAdjacency(nv, live_faces);
-  std::vector<int32_t> outer(static_cast<size_t>(nv) + 1, 0);
-  for (int32_t v = 0; v < nv; ++v) outer[v + 1] = outer[v] + adj.degree(v) + 1;
-  const size_t nnz = static_cast<size_t>(outer[nv]);
-  std::vector<int32_t> inner(nnz);
-  std::vector<double> values(nnz, 0.0);
+  // Compressed-column assembly, straight into the matrix's arrays, on the pattern
+  // {diagonal} ∪ {edges of non-degenerate faces}. Building the pattern from the adjacency and
+  // scattering into it avoids a triplet list of 12 entries per face (a quarter of a gigabyte at a
+  // million faces).
+  VertexAdjacency adj;
+  if (op.face_data_.size() == static_cast<size_t>(nf)) {
+    adj = vertexAdjacency(nv, F);
+  } else {
+    Triangles live_faces(static_cast<Eigen::Index>(op.face_data_.size()), 3);
+    for (size_t i = 0; i < op.face_data_.size(); ++i)
+      for (int k = 0; k < 3; ++k) live_faces(static_cast<Eigen::Index>(i), k) = op.face_data_[i].v[k];
+    adj = vertexAdjacency(nv, live_faces);
+  }
+  const Eigen::Index nnz = static_cast<Eigen::Index>(adj.neighbors.size()) + nv;
+  Eigen::SparseMatrix<double>& L = op.laplacian_;
+  L.resize(nv, nv);
+  L.makeCompressed();
+  L.resizeNonZeros(nnz);
+  int* outer = L.outerIndexPtr();
+  int* inner = L.innerIndexPtr();
+  double* values = L.valuePtr();
+  std::fill(values, values + nnz, 0.0);
   std::vector<int32_t> diag(static_cast<size_t>(nv));
+  outer[0] = 0;
   for (int32_t v = 0; v < nv; ++v) {
     int32_t out = outer[v];
     bool placed = false;
@@ -143,26 +136,36 @@ Expected<CotanOperators> CotanOperators::create(const Positions& V, const Triang
       diag[v] = out;
       inner[out++] = v;
     }
+    outer[v + 1] = out;
   }
+  adj = VertexAdjacency();  // release before the value pass
   auto at = [&](int32_t row, int32_t col) -> double& {
-    const auto b = inner.begin() + outer[col], e = inner.begin() + outer[col + 1];
-    const auto it = std::lower_bound(b, e, row);
+    const int* b = inner + outer[col];
+    const int* e = inner + outer[col + 1];
+    const int* it = std::lower_bound(b, e, row);
     FLEXI_ASSERT(it != e && *it == row, "Laplacian pattern misses an edge of a live face");
-    return values[static_cast<size_t>(it - inner.begin())];
+    return values[it - inner];
   };
-  for (size_t i = 0; i < op.face_data_.size(); ++i) {
-    const FaceData& fd = op.face_data_[i];
+  for (const FaceData& fd : op.face_data_) {
+    // Stiffness K_ij = A ∇φ_i·∇φ_j = −½ cot of the corner opposite edge ij (i ≠ j).
+    const Eigen::Vector3d g0(fd.grad0[0], fd.grad0[1], fd.grad0[2]), g1(fd.grad1[0], fd.grad1[1], fd.grad1[2]);
+    const Eigen::Vector3d g2 = -(g0 + g1);
+    double cot[3] = {-2.0 * fd.area * g1.dot(g2), -2.0 * fd.area * g2.dot(g0), -2.0 * fd.area * g0.dot(g1)};
+    const double max_abs = std::max({std::abs(cot[0]), std::abs(cot[1]), std::abs(cot[2])});
+    if (max_abs > options.max_cotangent) {
+      const double s = options.max_cotangent / max_abs;
+      for (double& c : cot) c *= s;
+      ++op.num_clamped_;
+    }
     for (int k = 0; k < 3; ++k) {
       const int32_t j = fd.v[(k + 1) % 3], l = fd.v[(k + 2) % 3];
-      const double w = 0.5 * cots[i].c[k];
+      const double w = 0.5 * cot[k];
       at(j, l) -= w;
       at(l, j) -= w;
-      values[static_cast<size_t>(diag[j])] += w;
-      values[static_cast<size_t>(diag[l])] += w;
+      values[diag[j]] += w;
+      values[diag[l]] += w;
     }
   }
-  op.laplacian_ = Eigen::Map<const Eigen::SparseMatrix<double>>(nv, nv, static_cast<Eigen::Index>(nnz), outer.data(),
-                                                                inner.data(), values.data());
   return op;
 }
 
@@ -170,9 +173,8 @@ FaceVectors CotanOperators::gradient(const Eigen::Ref<const Eigen::VectorXd>& u)
   FLEXI_ASSERT(u.size() == num_vertices_, "gradient: u must have one value per vertex");
   FaceVectors g = FaceVectors::Zero(num_faces_, 3);
   for (const FaceData& fd : face_data_) {
-    const double u0 = u[fd.v[0]], u1 = u[fd.v[1]], u2 = u[fd.v[2]];
-    for (int d = 0; d < 3; ++d)
-      g(fd.face, d) = u0 * fd.grad_basis[0][d] + u1 * fd.grad_basis[1][d] + u2 * fd.grad_basis[2][d];
+    const double d0 = u[fd.v[0]] - u[fd.v[2]], d1 = u[fd.v[1]] - u[fd.v[2]];
+    for (int d = 0; d < 3; ++d) g(fd.face, d) = d0 * fd.grad0[d] + d1 * fd.grad1[d];
   }
   return g;
 }
@@ -182,8 +184,11 @@ Eigen::VectorXd CotanOperators::divergence(const FaceVectors& X) const {
   Eigen::VectorXd div = Eigen::VectorXd::Zero(num_vertices_);
   for (const FaceData& fd : face_data_) {
     const double x0 = X(fd.face, 0), x1 = X(fd.face, 1), x2 = X(fd.face, 2);
-    for (int k = 0; k < 3; ++k)
-      div[fd.v[k]] -= fd.area * (fd.grad_basis[k][0] * x0 + fd.grad_basis[k][1] * x1 + fd.grad_basis[k][2] * x2);
+    const double p0 = fd.area * (fd.grad0[0] * x0 + fd.grad0[1] * x1 + fd.grad0[2] * x2);
+    const double p1 = fd.area * (fd.grad1[0] * x0 + fd.grad1[1] * x1 + fd.grad1[2] * x2);
+    div[fd.v[0]] -= p0;
+    div[fd.v[1]] -= p1;
+    div[fd.v[2]] += p0 + p1;  // ∇φ_2 = −(∇φ_0 + ∇φ_1)
   }
   return div;
 }

@@ -52,14 +52,16 @@ using FaceVectors = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
 /// The operators of one mesh, assembled once.
 class CotanOperators {
  public:
-  /// Precomputed data of one non-degenerate face: its corners, area and the gradients of its three
-  /// hat (barycentric) basis functions, ∇φ_k = N × e_k / (2A) with e_k the edge opposite corner k
-  /// (counter-clockwise). The gradient of a linear u on the face is Σ_k u[v_k] · grad_basis[k].
+  /// Precomputed data of one non-degenerate face: its corners, area and the gradients of two of
+  /// its hat (barycentric) basis functions, ∇φ_k = N × e_k / (2A) with e_k the edge opposite
+  /// corner k (counter-clockwise); the third is ∇φ_2 = −(∇φ_0 + ∇φ_1) because the φ_k sum to 1.
+  /// The gradient of a linear u on the face is (u0 − u2)·grad0 + (u1 − u2)·grad1. 72 bytes.
   struct FaceData {
-    int32_t v[3];               // corner vertex indices
-    int32_t face;               // index of the face in the input table
-    double area;                // length²
-    double grad_basis[3][3];    // grad_basis[k] = ∇φ_k (xyz), length⁻¹
+    int32_t v[3];     // corner vertex indices
+    int32_t face;     // index of the face in the input table
+    double area;      // length²
+    double grad0[3];  // ∇φ_0 (xyz), length⁻¹
+    double grad1[3];  // ∇φ_1 (xyz), length⁻¹
   };
 
   /// Builds L, M and the face data. `V` is #V by 3 (finite), `F` is #F by 3 with indices in

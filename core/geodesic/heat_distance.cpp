@@ -25,6 +25,11 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // triangular solves below ~1e250 · max(√t, 1/√t) for any sane unit.
 constexpr double kHeatPeak = 1e250;
 
+// Fill-reducing ordering: AMD is fast to compute and as good as METIS on small meshes; nested
+// dissection (METIS) wins for large ones.
+constexpr int32_t kMetisMinVertices = 50000;
+constexpr int32_t kSupernodalMinVertices = 20000;
+
 // RAII for a cholmod_common used by one thread at a time.
 struct CholmodCommon {
   cholmod_common c;
@@ -70,6 +75,38 @@ cholmod_dense viewDense(Eigen::MatrixXd& m) {
   return d;
 }
 
+// Multi-right-hand-side solves writing into caller-owned memory. Each instance has its own
+// cholmod_common and workspace, so concurrent solves share only the read-only factors. The
+// workspace Y persists across the calls of one instance (both systems have the same size), and
+// X is the caller's matrix, so a distances() call allocates three #V × n buffers in all.
+class Solve {
+ public:
+  Solve() = default;
+  Solve(const Solve&) = delete;
+  Solve& operator=(const Solve&) = delete;
+  ~Solve() {
+    if (y_) cholmod_free_dense(&y_, &common_.c);
+    if (e_) cholmod_free_dense(&e_, &common_.c);
+  }
+  /// X = A⁻¹ B with A = factor·factorᵀ. X must already have B's shape.
+  void operator()(cholmod_factor* factor, Eigen::MatrixXd& B, Eigen::MatrixXd& X) {
+    FLEXI_ASSERT(X.rows() == B.rows() && X.cols() == B.cols(), "solve: X and B differ in shape");
+    if (B.cols() == 0) return;
+    cholmod_dense b = viewDense(B);
+    cholmod_dense x = viewDense(X);
+    cholmod_dense* xp = &x;
+    // CHOLMOD keeps X when its dimensions and type match the system (they do by construction);
+    // it would otherwise free and reallocate it, which the assertion below would catch.
+    const int ok = cholmod_solve2(CHOLMOD_A, factor, &b, nullptr, &xp, nullptr, &y_, &e_, &common_.c);
+    FLEXI_ASSERT(ok && xp == &x, "CHOLMOD solve failed (status " + std::to_string(common_.c.status) + ")");
+  }
+
+ private:
+  CholmodCommon common_;
+  cholmod_dense* y_ = nullptr;
+  cholmod_dense* e_ = nullptr;
+};
+
 }  // namespace
 
 struct HeatDistanceSolver::Impl {
@@ -80,7 +117,7 @@ struct HeatDistanceSolver::Impl {
   Components components;           // welded face graph, degenerate faces included
   std::vector<int32_t> heat_label;  // component of the non-degenerate face graph; -1: not live
   std::vector<uint8_t> needs_relaxation;  // per component: holds a vertex the heat cannot reach
-  VertexAdjacency adjacency;       // all faces; used by the Dijkstra relaxation
+  VertexAdjacency adjacency;       // all faces, for the Dijkstra relaxation; empty without degenerate faces
   std::vector<uint8_t> zero_rhs;   // Poisson rows whose right-hand side is forced to 0 (pinned, not live)
   double mean_edge = 0.0;
   double time = 0.0;
@@ -98,20 +135,6 @@ struct HeatDistanceSolver::Impl {
   ~Impl() {
     if (heat_factor) cholmod_free_factor(&heat_factor, &common.c);
     if (poisson_factor) cholmod_free_factor(&poisson_factor, &common.c);
-  }
-
-  // X = A⁻¹ B for all columns of B at once. Each call has its own cholmod_common, so concurrent
-  // calls only share the (read-only) factor.
-  Eigen::MatrixXd solve(cholmod_factor* factor, Eigen::MatrixXd& B) const {
-    Eigen::MatrixXd X(B.rows(), B.cols());
-    if (B.cols() == 0) return X;
-    CholmodCommon local;
-    cholmod_dense b = viewDense(B);
-    cholmod_dense* x = cholmod_solve(CHOLMOD_A, factor, &b, &local.c);
-    FLEXI_ASSERT(x != nullptr, "CHOLMOD solve failed (status " + std::to_string(local.c.status) + ")");
-    std::memcpy(X.data(), x->x, sizeof(double) * static_cast<size_t>(X.size()));
-    cholmod_free_dense(&x, &local.c);
-    return X;
   }
 
   Eigen::MatrixXd solveColumns(const std::vector<SurfacePoint>& sources) const;
@@ -160,27 +183,35 @@ Expected<HeatDistanceSolver> HeatDistanceSolver::create(const Positions& V, cons
   impl->positions = V;
   impl->faces = F;
   const int32_t nv = ops.numVertices();
-  impl->adjacency = vertexAdjacency(nv, F);
-  impl->components = connectedComponents(impl->adjacency);
-
-  // Components of the non-degenerate part: these are the blocks the linear systems decouple into.
+  // Components of the non-degenerate part, read off the pattern of L (its edge graph plus the
+  // diagonal): these are the blocks the linear systems decouple into.
+  const Eigen::SparseMatrix<double>& L = ops.laplacian();
+  Components heat_components;
   {
-    Triangles live(static_cast<Eigen::Index>(ops.faceData().size()), 3);
-    for (size_t i = 0; i < ops.faceData().size(); ++i)
-      for (int k = 0; k < 3; ++k) live(static_cast<Eigen::Index>(i), k) = ops.faceData()[i].v[k];
-    const Components heat_components = connectedComponents(vertexAdjacency(nv, live));
-    impl->heat_label.assign(static_cast<size_t>(nv), -1);
+    VertexAdjacency pattern;
+    pattern.offsets.assign(L.outerIndexPtr(), L.outerIndexPtr() + nv + 1);
+    pattern.neighbors.assign(L.innerIndexPtr(), L.innerIndexPtr() + L.nonZeros());  // self loops are harmless
+    heat_components = connectedComponents(pattern);
+  }
+  const bool any_degenerate = ops.faceData().size() != static_cast<size_t>(ops.numFaces());
+  impl->heat_label.assign(static_cast<size_t>(nv), -1);
+  for (int32_t v = 0; v < nv; ++v)
+    if (ops.isLive(v)) impl->heat_label[v] = heat_components.label[v];
+  if (!any_degenerate) {
+    // Same graph: the only vertices outside a live face are unreferenced ones, which are
+    // components of their own, so nothing ever needs the Dijkstra relaxation.
+    impl->components = std::move(heat_components);
+    impl->needs_relaxation.assign(static_cast<size_t>(impl->components.count), 0);
+  } else {
+    impl->adjacency = vertexAdjacency(nv, F);
+    impl->components = connectedComponents(impl->adjacency);
     std::vector<int32_t> first_heat(static_cast<size_t>(impl->components.count), -1);
     impl->needs_relaxation.assign(static_cast<size_t>(impl->components.count), 0);
     for (int32_t v = 0; v < nv; ++v) {
       const int32_t c = impl->components.label[v];
-      if (!ops.isLive(v)) {
-        impl->needs_relaxation[c] = 1;
-        continue;
-      }
-      impl->heat_label[v] = heat_components.label[v];
-      if (first_heat[c] < 0) first_heat[c] = heat_components.label[v];
-      if (first_heat[c] != heat_components.label[v]) impl->needs_relaxation[c] = 1;
+      const int32_t h = impl->heat_label[v];
+      if (h < 0 || (first_heat[c] >= 0 && first_heat[c] != h)) impl->needs_relaxation[c] = 1;
+      if (first_heat[c] < 0) first_heat[c] = h;
     }
   }
 
@@ -192,7 +223,6 @@ Expected<HeatDistanceSolver> HeatDistanceSolver::create(const Positions& V, cons
 
   // Both matrices on the pattern of L. Vertices outside every non-degenerate face have an empty
   // row: give them a unit-scale diagonal (their right-hand sides are always 0).
-  const Eigen::SparseMatrix<double>& L = ops.laplacian();
   const Eigen::VectorXd& M = ops.mass();
   const Eigen::Index nnz = L.nonZeros();
   const int* outer = L.outerIndexPtr();
@@ -242,7 +272,12 @@ Expected<HeatDistanceSolver> HeatDistanceSolver::create(const Positions& V, cons
   }
 
   cholmod_common& cc = impl->common.c;
-  cc.supernodal = CHOLMOD_SUPERNODAL;
+  // Supernodal (BLAS-3) for large meshes; below kSupernodalMinVertices the simplicial factor is
+  // faster (24K faces: ~75 against ~105 ms for both factorizations; at 40K faces they tie).
+  cc.supernodal = nv < kSupernodalMinVertices ? CHOLMOD_SIMPLICIAL : CHOLMOD_SUPERNODAL;
+  cc.final_ll = 1;
+  cc.nmethods = 1;
+  cc.method[0].ordering = nv < kMetisMinVertices ? CHOLMOD_AMD : CHOLMOD_METIS;
   cholmod_sparse A_heat = viewLower(L, heat_values.data());
   cholmod_sparse A_poisson = viewLower(L, poisson_values.data());
   impl->heat_factor = cholmod_analyze(&A_heat, &cc);
@@ -273,7 +308,9 @@ Eigen::MatrixXd HeatDistanceSolver::Impl::solveColumns(const std::vector<Surface
     for (int k = 0; k < ns; ++k)
       if (ops.isLive(seeds[k].vertex)) B(seeds[k].vertex, c) += heat_scale * seeds[k].weight;
   }
-  const Eigen::MatrixXd U = solve(heat_factor, B);
+  Solve solve;
+  Eigen::MatrixXd U(nv, n);
+  solve(heat_factor, B, U);
 
   // Poisson right-hand side b_i = Σ_f A_f ∇φ_i · X_f with X = −∇u/|∇u|, column by column (the
   // face data of a column pass stays in cache for moderate meshes; the vertex values of one
@@ -281,31 +318,33 @@ Eigen::MatrixXd HeatDistanceSolver::Impl::solveColumns(const std::vector<Surface
   B.setZero();
   const std::vector<CotanOperators::FaceData>& fdata = ops.faceData();
   for (Eigen::Index c = 0; c < n; ++c) {
-    const double* u = U.col(c).data();
+    const double* u = U.col(c).data();  // NOLINT: read before U is overwritten by φ below
     double* b = B.col(c).data();
     for (const CotanOperators::FaceData& fd : fdata) {
       const double u0 = u[fd.v[0]], u1 = u[fd.v[1]], u2 = u[fd.v[2]];
       const double m = std::max({std::abs(u0), std::abs(u1), std::abs(u2)});
       if (!(m > 0.0)) continue;  // no heat reached this face: no direction (see kHeatPeak)
       const double inv = 1.0 / m;
-      const double a0 = u0 * inv, a1 = u1 * inv, a2 = u2 * inv;
-      const auto& g = fd.grad_basis;
-      const double gx = a0 * g[0][0] + a1 * g[1][0] + a2 * g[2][0];
-      const double gy = a0 * g[0][1] + a1 * g[1][1] + a2 * g[2][1];
-      const double gz = a0 * g[0][2] + a1 * g[1][2] + a2 * g[2][2];
+      const double d0 = (u0 - u2) * inv, d1 = (u1 - u2) * inv;
+      const double gx = d0 * fd.grad0[0] + d1 * fd.grad1[0];
+      const double gy = d0 * fd.grad0[1] + d1 * fd.grad1[1];
+      const double gz = d0 * fd.grad0[2] + d1 * fd.grad1[2];
       const double n2 = gx * gx + gy * gy + gz * gz;
       if (!(n2 > 0.0)) continue;
       const double s = fd.area / std::sqrt(n2);
-      b[fd.v[0]] -= s * (g[0][0] * gx + g[0][1] * gy + g[0][2] * gz);
-      b[fd.v[1]] -= s * (g[1][0] * gx + g[1][1] * gy + g[1][2] * gz);
-      b[fd.v[2]] -= s * (g[2][0] * gx + g[2][1] * gy + g[2][2] * gz);
+      const double p0 = s * (fd.grad0[0] * gx + fd.grad0[1] * gy + fd.grad0[2] * gz);
+      const double p1 = s * (fd.grad1[0] * gx + fd.grad1[1] * gy + fd.grad1[2] * gz);
+      b[fd.v[0]] -= p0;
+      b[fd.v[1]] -= p1;
+      b[fd.v[2]] += p0 + p1;  // ∇φ_2 = −(∇φ_0 + ∇φ_1)
     }
     for (int32_t v = 0; v < nv; ++v)
       if (zero_rhs[static_cast<size_t>(v)]) b[v] = 0.0;
   }
-  Eigen::MatrixXd phi = solve(poisson_factor, B);
-  for (Eigen::Index c = 0; c < n; ++c) finishColumn(sources[static_cast<size_t>(c)], phi.col(c));
-  return phi;
+  // φ overwrites u, which is no longer needed.
+  solve(poisson_factor, B, U);
+  for (Eigen::Index c = 0; c < n; ++c) finishColumn(sources[static_cast<size_t>(c)], U.col(c));
+  return U;
 }
 
 void HeatDistanceSolver::Impl::finishColumn(const SurfacePoint& source, Eigen::Ref<Eigen::VectorXd> phi) const {
@@ -338,11 +377,13 @@ void HeatDistanceSolver::Impl::finishColumn(const SurfacePoint& source, Eigen::R
   const Anchor* anchor_end = anchors;
   std::vector<Anchor> ring;
   if (source.isVertex()) {
+    // The one-ring through non-degenerate faces: the off-diagonal pattern of column s of L.
     const int32_t s = source.vertex;
-    ring.reserve(static_cast<size_t>(adjacency.degree(s)));
-    for (int32_t i = adjacency.offsets[s]; i < adjacency.offsets[s + 1]; ++i) {
-      const int32_t j = adjacency.neighbors[i];
-      ring.push_back({j, (positions.row(j) - positions.row(s)).norm()});
+    const Eigen::SparseMatrix<double>& L = ops.laplacian();
+    ring.reserve(static_cast<size_t>(L.outerIndexPtr()[s + 1] - L.outerIndexPtr()[s]));
+    for (int p = L.outerIndexPtr()[s]; p < L.outerIndexPtr()[s + 1]; ++p) {
+      const int32_t j = L.innerIndexPtr()[p];
+      if (j != s) ring.push_back({j, (positions.row(j) - positions.row(s)).norm()});
     }
     anchor_begin = ring.data();
     anchor_end = ring.data() + ring.size();
