@@ -22,6 +22,8 @@ find_package(TinyGLTF REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(Cholmod REQUIRED)
+set(BLA_VENDOR OpenBLAS)
+find_package(BLAS REQUIRED)
 
 # Warnings for our own targets only (never global flags).
 add_library(flexi_warnings INTERFACE)

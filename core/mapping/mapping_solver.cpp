@@ -148,8 +148,7 @@ const Eigen::MatrixXd& MappingSolver::distanceColumns() const { return distances
 void MappingSolver::refreshWeights() {
   if (weights_valid_) return;
   const Eigen::MatrixXd& D = distances_->columns();
-  mlsWeights(D, options_.weights, &weights_, &unreachable_);
-  distance_sum_ = distances_->distanceSum();
+  mlsWeights(D, options_.weights, &weights_, &distance_sum_, &unreachable_);
   weights_valid_ = true;
   affine_valid_ = affine_cached_ = false;
 }

@@ -1,3 +1,5 @@
+// Eigen forwards large products to the BLAS here (OpenBLAS: runtime-dispatched AVX2/AVX-512 kernels).
+#define EIGEN_USE_BLAS
 #include "core/mapping/mls_moments.h"
 
 #include <Eigen/Eigenvalues>
@@ -8,32 +10,40 @@ namespace flexi {
 
 WeightMatrix mlsWeights(const Eigen::MatrixXd& distances, const MlsWeightOptions& options, int* unreachable) {
   WeightMatrix w;
-  mlsWeights(distances, options, &w, unreachable);
+  mlsWeights(distances, options, &w, nullptr, unreachable);
   return w;
 }
 
-void mlsWeights(const Eigen::MatrixXd& distances, const MlsWeightOptions& options, WeightMatrix* out, int* unreachable) {
+void mlsWeights(const Eigen::MatrixXd& distances, const MlsWeightOptions& options, WeightMatrix* out,
+                Eigen::VectorXd* distance_sum, int* unreachable) {
   const Eigen::Index nv = distances.rows(), n = distances.cols();
   WeightMatrix& w = *out;
   w.resize(nv, n);
+  Eigen::VectorXd local_sum;
+  Eigen::VectorXd& fsum = distance_sum ? *distance_sum : local_sum;
+  fsum.setZero(nv);
+  Eigen::VectorXd wmax = Eigen::VectorXd::Zero(nv);
   const double alpha = options.alpha, beta = options.beta;
+  double* f = fsum.data();
+  double* m = wmax.data();
+  // Column sweeps (vectorizable); +inf distances give weight 0 and add nothing to F.
   for (Eigen::Index i = 0; i < n; ++i) {
     const double* d = distances.col(i).data();
     double* wi = w.col(i).data();
-    if (beta == 2.0) {
-      for (Eigen::Index v = 0; v < nv; ++v) {
-        const double dm = d[v] > 0 ? d[v] : 0.0;  // +inf stays +inf: weight 0
-        wi[v] = 1.0 / (alpha + dm * dm);
-      }
-    } else {
-      for (Eigen::Index v = 0; v < nv; ++v) wi[v] = 1.0 / (alpha + std::pow(d[v] > 0 ? d[v] : 0.0, beta));
+    for (Eigen::Index v = 0; v < nv; ++v) {
+      const double dm = d[v] > 0 ? d[v] : 0.0;
+      const double wv = 1.0 / (alpha + (beta == 2.0 ? dm * dm : std::pow(dm, beta)));
+      wi[v] = wv;
+      f[v] += std::isfinite(dm) ? dm : 0.0;
+      m[v] = std::max(m[v], wv);
     }
   }
   int lost = 0;
   if (n > 0)
     for (Eigen::Index v = 0; v < nv; ++v)
-      if (!(w.row(v).maxCoeff() > 0)) {
+      if (!(m[v] > 0)) {
         w.row(v).setOnes();  // no constraint reaches v: uniform weights (the global camera)
+        f[v] = std::numeric_limits<double>::infinity();
         ++lost;
       }
   if (unreachable) *unreachable = lost;

@@ -9,7 +9,6 @@
 
 namespace flexi {
 
-using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using WeightMatrix = Eigen::MatrixXd;  // #V by n, column-major: one column per constraint
 using ConstraintPoints = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;  // n by 3 mesh points p_i
 
@@ -23,8 +22,11 @@ struct MlsWeightOptions {
 /// reaches gets uniform weights 1, i.e. the global camera of the same family, so that every
 /// vertex has a finite, documented mapping. Sets *unreachable to the number of such vertices.
 WeightMatrix mlsWeights(const Eigen::MatrixXd& distances, const MlsWeightOptions& options, int* unreachable = nullptr);
-/// The same into *out, reusing its storage (no allocation when the size is unchanged).
-void mlsWeights(const Eigen::MatrixXd& distances, const MlsWeightOptions& options, WeightMatrix* out, int* unreachable);
+/// The same into *out, reusing its storage (no allocation when the size is unchanged), and in the
+/// same pass over the distances F(v) = Σ_i D(v, p_i) over the constraints that reach v (+inf
+/// where none does) into *distance_sum when it is not null.
+void mlsWeights(const Eigen::MatrixXd& distances, const MlsWeightOptions& options, WeightMatrix* out,
+                Eigen::VectorXd* distance_sum, int* unreachable);
 
 /// Σ_i w_i, the weighted centroid p* and the scatter P = Σ_i w_i (p_i - p*)(p_i - p*)^T.
 struct WeightedMoments {

@@ -195,9 +195,9 @@ TEST(MappingSolver, CoplanarConstraintsOnAFlatModelGiveFiniteMappings) {
     auto mapping = solver->solve(mode);
     ASSERT_TRUE(mapping.hasValue()) << mapping.status().toString();
     ASSERT_TRUE((*mapping)->image.allFinite());
-    if (mode != MappingMode::kSimilarity)  // M is not a similarity: only the affine family is exact
-      for (Eigen::Index v = 0; v < m.positions.rows(); ++v)
-        ASSERT_LT(((*mapping)->image.row(v).transpose() - camera(m.positions.row(v).transpose())).norm(), 1e-6);
+    if (mode == MappingMode::kSimilarity) continue;  // M is not a similarity: only the affine family is exact
+    for (Eigen::Index v = 0; v < m.positions.rows(); ++v)
+      ASSERT_LT(((*mapping)->image.row(v).transpose() - camera(m.positions.row(v).transpose())).norm(), 1e-6);
   }
   EXPECT_FALSE(solver->solve(MappingMode::kGlobalPerspective).hasValue());
 }

@@ -14,7 +14,7 @@ using testing::spreadVertices;
 struct Scene {
   Positions V;
   ConstraintPoints P;
-  RowMatrix W;
+  WeightMatrix W;
 };
 
 Scene makeScene(int n) {
@@ -126,7 +126,7 @@ TEST(MlsAffine, CoplanarConstraintsStayFiniteAndExactInPlane) {
   const Eigen::Vector2d c(40, 60);
   ImagePoints q(5, 2);
   for (int i = 0; i < 5; ++i) q.row(i) = (M * P.row(i).transpose() + c).transpose();
-  const RowMatrix W = mlsWeights(euclideanDistances(Vtest, P, 2.3), MlsWeightOptions{});
+  const WeightMatrix W = mlsWeights(euclideanDistances(Vtest, P, 2.3), MlsWeightOptions{});
   MlsAffineSolver solver(Vtest, P, W);
   ImagePoints T;
   std::vector<LocalCamera> cams;
@@ -143,13 +143,39 @@ TEST(MlsWeights, UnreachableConstraintsGetZeroAndLonelyVerticesUniform) {
   const double inf = std::numeric_limits<double>::infinity();
   D << 0.0, 0.5, inf, 0.25, inf, inf;
   int lost = -1;
-  const RowMatrix W = mlsWeights(D, MlsWeightOptions{}, &lost);
+  const WeightMatrix W = mlsWeights(D, MlsWeightOptions{}, &lost);
   EXPECT_DOUBLE_EQ(W(0, 0), 1e3);
   EXPECT_DOUBLE_EQ(W(0, 1), 1.0 / (1e-3 + 0.25));
   EXPECT_EQ(W(1, 0), 0.0);
   EXPECT_EQ(W(2, 0), 1.0);
   EXPECT_EQ(W(2, 1), 1.0);
   EXPECT_EQ(lost, 1);
+}
+
+}  // namespace
+}  // namespace flexi
+
+namespace flexi {
+namespace {
+
+TEST(MlsAffine, DirectSolveEqualsTheCoefficientCache) {
+  Mesh m = makeIcosphere(1.0, 3);
+  m.positions.col(1) *= 1.4;
+  const auto ids = testing::spreadVertices(m.positions, 15);
+  ConstraintPoints P(15, 3);
+  ImagePoints q(15, 2);
+  for (int i = 0; i < 15; ++i) {
+    P.row(i) = m.positions.row(ids[i]);
+    q.row(i) << 500 + 200 * std::sin(1.7 * i), 400 + 150 * std::cos(0.9 * i);
+  }
+  const WeightMatrix W = mlsWeights(testing::euclideanDistances(m.positions, P, 3.0), MlsWeightOptions{});
+  ImagePoints T_direct, T_cached;
+  std::vector<LocalCamera> c_direct, c_cached;
+  MomentTable scratch;
+  solveMlsAffine(m.positions, P, W, q, &scratch, &T_direct, &c_direct);
+  MlsAffineSolver(m.positions, P, W).map(q, &T_cached, &c_cached);
+  EXPECT_LT((T_direct - T_cached).cwiseAbs().maxCoeff(), 1e-9);
+  for (size_t v = 0; v < c_direct.size(); ++v) ASSERT_LT((c_direct[v].M - c_cached[v].M).cwiseAbs().maxCoeff(), 1e-9);
 }
 
 }  // namespace

@@ -75,7 +75,7 @@ struct SphereScene {
   WeldedMesh mesh;
   VertexAdjacency adjacency;
   ConstraintPoints P;
-  RowMatrix W;
+  WeightMatrix W;
   Eigen::VectorXd F;
 };
 
@@ -149,7 +149,8 @@ TEST(MlsSimilarity, ConvergedVertexIsAStationaryPointOfItsEnergy) {
   MappingStats stats;
   solveMlsSimilarity(s.mesh.positions, s.P, s.W, q, s.adjacency, s.F, SimilarityOptions{}, &T, &cams, &stats);
   for (Eigen::Index v = 0; v < T.rows(); v += 53) {
-    const double* w = s.W.row(v).data();
+    const Eigen::VectorXd wrow = s.W.row(v).transpose();
+    const double* w = wrow.data();
     auto energy = [&](const Eigen::Matrix<double, 2, 3>& M, const Eigen::Vector2d& c) {
       double e = 0;
       for (Eigen::Index i = 0; i < q.rows(); ++i) e += w[i] * (M * s.P.row(i).transpose() + c - q.row(i).transpose()).squaredNorm();
