@@ -20,6 +20,8 @@
 #include <ctime>
 #include <vector>
 
+#include <unistd.h>
+
 #include "core/geodesic/constraint_distances.h"
 #include "core/geodesic/heat_distance.h"
 #include "core/mesh/primitives.h"
@@ -72,6 +74,8 @@ void setCounters(benchmark::State& state, const WeldedMesh& m) {
   state.counters["faces"] = m.numFaces();
   state.counters["vertices"] = m.numVertices();
   state.counters["blas_threads"] = openblas_get_num_threads ? openblas_get_num_threads() : -1;
+  const char* limit = std::getenv("OMP_THREAD_LIMIT");
+  state.counters["omp_thread_limit"] = limit ? std::atoi(limit) : -1;
   rusage ru{};
   getrusage(RUSAGE_SELF, &ru);
   state.counters["peak_rss_MB"] = static_cast<double>(ru.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
@@ -161,10 +165,16 @@ BENCHMARK_CAPTURE(BM_CreateAndDistances19, 1M, mesh1M)->Unit(benchmark::kMillise
 }  // namespace flexi
 
 int main(int argc, char** argv) {
-  // Single-threaded targets. OpenBLAS reads OPENBLAS_NUM_THREADS when it is loaded, before main,
-  // so the environment variable only helps child processes; the call is what takes effect here.
-  setenv("OPENBLAS_NUM_THREADS", "1", 1);
-  setenv("OMP_NUM_THREADS", "1", 1);
+  // Single-threaded targets. OpenBLAS and libgomp read their environment when they are loaded,
+  // before main, and CHOLMOD's supernodal factorization asks for 4 OpenMP threads explicitly
+  // (num_threads(4)), which only OMP_THREAD_LIMIT caps. So set the variables and re-execute once.
+  if (!std::getenv("FLEXI_BENCH_ENV_SET")) {
+    setenv("FLEXI_BENCH_ENV_SET", "1", 1);
+    setenv("OPENBLAS_NUM_THREADS", "1", 1);
+    setenv("OMP_NUM_THREADS", "1", 1);
+    setenv("OMP_THREAD_LIMIT", "1", 1);
+    execv("/proc/self/exe", argv);  // returns only on failure; then the calls below still apply
+  }
   if (openblas_set_num_threads) openblas_set_num_threads(1);
   if (omp_set_num_threads) omp_set_num_threads(1);
   benchmark::Initialize(&argc, argv);

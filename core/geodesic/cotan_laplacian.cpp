@@ -169,6 +169,21 @@ Expected<CotanOperators> CotanOperators::create(const Positions& V, const Triang
   return op;
 }
 
+CotanOperators& CotanOperators::operator=(CotanOperators&& other) noexcept {
+  if (this == &other) return *this;
+  num_vertices_ = other.num_vertices_;
+  num_faces_ = other.num_faces_;
+  laplacian_.swap(other.laplacian_);
+  mass_ = std::move(other.mass_);
+  face_data_ = std::move(other.face_data_);
+  degenerate_ = std::move(other.degenerate_);
+  live_ = std::move(other.live_);
+  num_clamped_ = other.num_clamped_;
+  mean_edge_ = other.mean_edge_;
+  total_area_ = other.total_area_;
+  return *this;
+}
+
 FaceVectors CotanOperators::gradient(const Eigen::Ref<const Eigen::VectorXd>& u) const {
   FLEXI_ASSERT(u.size() == num_vertices_, "gradient: u must have one value per vertex");
   FaceVectors g = FaceVectors::Zero(num_faces_, 3);

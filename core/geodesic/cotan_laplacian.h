@@ -29,6 +29,7 @@
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "core/common/status.h"
@@ -68,6 +69,14 @@ class CotanOperators {
   /// [0, #V). Errors: invalidArgument for empty input, non-finite coordinates or out-of-range
   /// indices; failedPrecondition when every face is degenerate.
   static Expected<CotanOperators> create(const Positions& V, const Triangles& F, const CotanOptions& options = {});
+
+  CotanOperators() = default;
+  CotanOperators(const CotanOperators&) = default;
+  CotanOperators& operator=(const CotanOperators&) = default;
+  // Eigen 3.4's SparseMatrix has no move constructor (a "move" is a deep copy: 40 MB at a million
+  // faces, paid at every hand-over through Expected); these swap it instead.
+  CotanOperators(CotanOperators&& other) noexcept { *this = std::move(other); }
+  CotanOperators& operator=(CotanOperators&& other) noexcept;
 
   int32_t numVertices() const { return num_vertices_; }
   int32_t numFaces() const { return num_faces_; }  // #F of the input, degenerate faces included

@@ -1,6 +1,10 @@
 #include "core/geodesic/heat_distance.h"
 
 #include <cholmod.h>
+#if defined(__linux__)
+#include <sys/mman.h>
+#include <unistd.h>
+#endif
 
 #include <algorithm>
 #include <cmath>
@@ -29,6 +33,23 @@ constexpr double kHeatPeak = 1e250;
 // dissection (METIS) wins for large ones.
 constexpr int32_t kMetisMinVertices = 50000;
 constexpr int32_t kSupernodalMinVertices = 20000;
+
+// First-touch page faults are a large share of the cost of the big buffers (the two factors,
+// 0.6 GB at a million faces, and the #V × n query buffers): 4.5 ms per MB on the virtual
+// development machine, where advising transparent huge pages took the two factorizations at a
+// million faces from 6.0 to 5.1 s. Advisory only; a no-op where unsupported or small.
+void adviseHugePages(void* data, size_t bytes) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  if (bytes < (size_t{8} << 20)) return;
+  const uintptr_t page = static_cast<uintptr_t>(sysconf(_SC_PAGESIZE));
+  const uintptr_t begin = (reinterpret_cast<uintptr_t>(data) + page - 1) & ~(page - 1);
+  const uintptr_t end = (reinterpret_cast<uintptr_t>(data) + bytes) & ~(page - 1);
+  if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+#else
+  (void)data;
+  (void)bytes;
+#endif
+}
 
 // RAII for a cholmod_common used by one thread at a time.
 struct CholmodCommon {
@@ -92,6 +113,13 @@ class Solve {
   void operator()(cholmod_factor* factor, Eigen::MatrixXd& B, Eigen::MatrixXd& X) {
     FLEXI_ASSERT(X.rows() == B.rows() && X.cols() == B.cols(), "solve: X and B differ in shape");
     if (B.cols() == 0) return;
+    if (!y_ && factor->is_super) {
+      // The supernodal solve's workspace is #V × n, like X (CHOLMOD keeps it since the shape
+      // matches); allocated here so it can be advised before it is touched.
+      y_ = cholmod_allocate_dense(static_cast<size_t>(B.rows()), static_cast<size_t>(B.cols()),
+                                  static_cast<size_t>(B.rows()), CHOLMOD_REAL, &common_.c);
+      if (y_) adviseHugePages(y_->x, y_->nzmax * sizeof(double));
+    }
     cholmod_dense b = viewDense(B);
     cholmod_dense x = viewDense(X);
     cholmod_dense* xp = &x;
@@ -284,6 +312,15 @@ Expected<HeatDistanceSolver> HeatDistanceSolver::create(const Positions& V, cons
   if (!impl->heat_factor) return failedPrecondition("CHOLMOD analysis failed (status " + std::to_string(cc.status) + ")");
   impl->poisson_factor = cholmod_copy_factor(impl->heat_factor, &cc);
   if (!impl->poisson_factor) return resourceExhausted("CHOLMOD could not copy the symbolic factor");
+  if (impl->heat_factor->is_super) {
+    // Allocate the numeric supernodal storage now (untouched), so it can be advised before the
+    // factorization writes it; cholmod_factorize then fills it in place.
+    for (cholmod_factor* f : {impl->heat_factor, impl->poisson_factor}) {
+      if (!cholmod_change_factor(CHOLMOD_REAL, 1, 1, 1, 1, f, &cc))
+        return resourceExhausted("CHOLMOD could not allocate the factor (status " + std::to_string(cc.status) + ")");
+      adviseHugePages(f->x, f->xsize * sizeof(double));
+    }
+  }
   if (!cholmod_factorize(&A_heat, impl->heat_factor, &cc) || impl->heat_factor->minor != static_cast<size_t>(nv))
     return failedPrecondition("heat system M + tL is not positive definite (CHOLMOD status " +
                               std::to_string(cc.status) + ")");
@@ -301,7 +338,9 @@ Expected<HeatDistanceSolver> HeatDistanceSolver::create(const Positions& V, cons
 Eigen::MatrixXd HeatDistanceSolver::Impl::solveColumns(const std::vector<SurfacePoint>& sources) const {
   const int32_t nv = ops.numVertices();
   const Eigen::Index n = static_cast<Eigen::Index>(sources.size());
-  Eigen::MatrixXd B = Eigen::MatrixXd::Zero(nv, n);
+  Eigen::MatrixXd B(nv, n);
+  adviseHugePages(B.data(), sizeof(double) * static_cast<size_t>(B.size()));
+  B.setZero();
   for (Eigen::Index c = 0; c < n; ++c) {
     Seed seeds[3];
     const int ns = seedsOf(sources[static_cast<size_t>(c)], positions, faces, seeds);
@@ -310,6 +349,7 @@ Eigen::MatrixXd HeatDistanceSolver::Impl::solveColumns(const std::vector<Surface
   }
   Solve solve;
   Eigen::MatrixXd U(nv, n);
+  adviseHugePages(U.data(), sizeof(double) * static_cast<size_t>(U.size()));
   solve(heat_factor, B, U);
 
   // Poisson right-hand side b_i = Σ_f A_f ∇φ_i · X_f with X = −∇u/|∇u|, column by column (the

@@ -7,8 +7,11 @@
 //   4. shift         per column so that the source is at distance 0
 //
 // L is the PSD cotangent Laplacian and M the lumped mass (core/geodesic/cotan_laplacian.h). Both
-// systems are factored once per mesh by CHOLMOD's supernodal Cholesky, on one symbolic analysis
-// (they have the same sparsity pattern), and every query is a multi-right-hand-side solve.
+// systems are factored once per mesh by CHOLMOD (LLᵀ: supernodal from 20K vertices, simplicial
+// below, where it is faster; AMD ordering below 50K vertices, METIS above), on one symbolic
+// analysis (they have the same sparsity pattern), and every query is a multi-right-hand-side
+// solve. CHOLMOD's BLAS and OpenMP threading follow the process settings (OPENBLAS_NUM_THREADS,
+// OMP_THREAD_LIMIT); the library does not change them.
 //
 // The paper (§4) uses these distances in the MLS weights w = 1/(α + D^β) with α = 1e-3, β = 2,
 // which presumes distances on the scale of the model: by default they are divided by the
