@@ -3,7 +3,6 @@
 // of each supported format (binary fixtures are generated here rather than checked in).
 
 #include <gtest/gtest.h>
-#include <tiny_gltf.h>
 
 #include <cstdio>
 #include <cstring>
@@ -11,6 +10,7 @@
 #include <draco/mesh/mesh.h>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 #include <unistd.h>
@@ -155,89 +155,103 @@ inline std::string toPly(const Mesh& m, PlyEncoding encoding) {
   return s;
 }
 
-/// A glTF model holding `m` as one primitive (float positions, uint32 indices, and NORMAL /
-/// TEXCOORD_0 when the mesh has per-vertex attributes) in mesh 0, used by node 0 of scene 0.
-inline tinygltf::Model toGltfModel(const Mesh& m) {
-  tinygltf::Model model;
-  tinygltf::Buffer buffer;
-  auto append = [&](const void* data, size_t size) {
-    while (buffer.data.size() % 4) buffer.data.push_back(0);
-    const size_t offset = buffer.data.size();
-    buffer.data.insert(buffer.data.end(), static_cast<const unsigned char*>(data),
-                       static_cast<const unsigned char*>(data) + size);
-    tinygltf::BufferView view;
-    view.buffer = 0;
-    view.byteOffset = offset;
-    view.byteLength = size;
-    model.bufferViews.push_back(view);
-    return static_cast<int>(model.bufferViews.size() - 1);
-  };
-  auto addAccessor = [&](int view, int component_type, int type, size_t count) {
-    tinygltf::Accessor a;
-    a.bufferView = view;
-    a.componentType = component_type;
-    a.type = type;
-    a.count = count;
-    model.accessors.push_back(a);
-    return static_cast<int>(model.accessors.size() - 1);
-  };
-  auto floats = [&](const auto& matrix) {
+/// A glTF document under construction: the JSON and the bytes of its only buffer.
+struct GltfDoc {
+  nlohmann::json json;
+  std::string bin;
+
+  /// Appends `size` bytes (4-byte aligned) as a new bufferView; returns its index.
+  int addView(const void* data, size_t size) {
+    bin.resize((bin.size() + 3) / 4 * 4, '\0');
+    const size_t offset = bin.size();
+    bin.append(static_cast<const char*>(data), size);
+    json["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", offset}, {"byteLength", size}});
+    return static_cast<int>(json["bufferViews"].size() - 1);
+  }
+  /// Adds an accessor (view < 0: none); returns its index.
+  int addAccessor(int view, int component_type, const char* type, size_t count, bool normalized = false) {
+    nlohmann::json a = {{"componentType", component_type}, {"type", type}, {"count", count}};
+    if (view >= 0) a["bufferView"] = view;
+    if (normalized) a["normalized"] = true;
+    json["accessors"].push_back(a);
+    return static_cast<int>(json["accessors"].size() - 1);
+  }
+};
+
+/// `m` as one primitive (float positions, uint32 indices, and NORMAL / TEXCOORD_0 when the mesh
+/// has per-vertex attributes) of mesh 0, used by node 0 of scene 0. Accessors: 0 POSITION, then
+/// NORMAL and TEXCOORD_0 when present, then the indices.
+inline GltfDoc toGltfDoc(const Mesh& m) {
+  GltfDoc doc;
+  doc.json = {{"asset", {{"version", "2.0"}}}, {"scene", 0}, {"scenes", {{{"nodes", {0}}}}}, {"nodes", {{{"mesh", 0}}}}};
+  auto floats = [](const auto& matrix) {
     std::vector<float> out;
     for (Eigen::Index r = 0; r < matrix.rows(); ++r)
       for (Eigen::Index c = 0; c < matrix.cols(); ++c) out.push_back(static_cast<float>(matrix(r, c)));
     return out;
   };
-  tinygltf::Primitive primitive;
-  primitive.mode = TINYGLTF_MODE_TRIANGLES;
+  const size_t n = static_cast<size_t>(m.numVertices());
+  nlohmann::json attributes;
   const std::vector<float> p = floats(m.positions);
-  primitive.attributes["POSITION"] = addAccessor(append(p.data(), p.size() * 4), TINYGLTF_COMPONENT_TYPE_FLOAT,
-                                                 TINYGLTF_TYPE_VEC3, static_cast<size_t>(m.numVertices()));
-  model.accessors.back().minValues = {m.positions.col(0).minCoeff(), m.positions.col(1).minCoeff(),
-                                      m.positions.col(2).minCoeff()};
-  model.accessors.back().maxValues = {m.positions.col(0).maxCoeff(), m.positions.col(1).maxCoeff(),
-                                      m.positions.col(2).maxCoeff()};
+  attributes["POSITION"] = doc.addAccessor(doc.addView(p.data(), 4 * p.size()), 5126, "VEC3", n);
+  doc.json["accessors"][0]["min"] = {m.positions.col(0).minCoeff(), m.positions.col(1).minCoeff(),
+                                     m.positions.col(2).minCoeff()};
+  doc.json["accessors"][0]["max"] = {m.positions.col(0).maxCoeff(), m.positions.col(1).maxCoeff(),
+                                     m.positions.col(2).maxCoeff()};
   if (m.hasNormals() && m.face_normals == m.faces) {
-    const std::vector<float> n = floats(m.normals);
-    primitive.attributes["NORMAL"] = addAccessor(append(n.data(), n.size() * 4), TINYGLTF_COMPONENT_TYPE_FLOAT,
-                                                 TINYGLTF_TYPE_VEC3, static_cast<size_t>(m.numVertices()));
+    const std::vector<float> v = floats(m.normals);
+    attributes["NORMAL"] = doc.addAccessor(doc.addView(v.data(), 4 * v.size()), 5126, "VEC3", n);
   }
   if (m.hasUVs() && m.face_uvs == m.faces) {
-    const std::vector<float> t = floats(m.uvs);
-    primitive.attributes["TEXCOORD_0"] = addAccessor(append(t.data(), t.size() * 4), TINYGLTF_COMPONENT_TYPE_FLOAT,
-                                                     TINYGLTF_TYPE_VEC2, static_cast<size_t>(m.numVertices()));
+    const std::vector<float> v = floats(m.uvs);
+    attributes["TEXCOORD_0"] = doc.addAccessor(doc.addView(v.data(), 4 * v.size()), 5126, "VEC2", n);
   }
   std::vector<uint32_t> indices;
   for (int32_t f = 0; f < m.numFaces(); ++f)
     for (int k = 0; k < 3; ++k) indices.push_back(static_cast<uint32_t>(m.faces(f, k)));
-  primitive.indices = addAccessor(append(indices.data(), indices.size() * 4), TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT,
-                                  TINYGLTF_TYPE_SCALAR, indices.size());
-  model.buffers.push_back(buffer);
-  tinygltf::Mesh mesh;
-  mesh.primitives.push_back(primitive);
-  model.meshes.push_back(mesh);
-  tinygltf::Node node;
-  node.mesh = 0;
-  model.nodes.push_back(node);
-  tinygltf::Scene scene;
-  scene.nodes = {0};
-  model.scenes.push_back(scene);
-  model.defaultScene = 0;
-  model.asset.version = "2.0";
-  return model;
+  const int index_accessor = doc.addAccessor(doc.addView(indices.data(), 4 * indices.size()), 5125, "SCALAR", indices.size());
+  doc.json["meshes"] = {{{"primitives", {{{"attributes", attributes}, {"indices", index_accessor}, {"mode", 4}}}}}};
+  return doc;
 }
 
-/// GLB (binary: true) or .gltf JSON with the buffer as a data URI (binary: false).
-inline std::string gltfBytes(const tinygltf::Model& model, bool binary) {
-  tinygltf::TinyGLTF writer;
-  std::stringstream out;
-  tinygltf::Model copy = model;
-  if (!binary)
-    for (tinygltf::Buffer& b : copy.buffers) b.uri.clear();  // the writer embeds it as a data URI
-  writer.WriteGltfSceneToStream(&copy, out, false, binary);
-  return out.str();
+inline std::string base64(std::string_view bytes) {
+  static const char* kAlphabet = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  for (size_t i = 0; i < bytes.size(); i += 3) {
+    uint32_t v = static_cast<uint8_t>(bytes[i]) << 16;
+    if (i + 1 < bytes.size()) v |= static_cast<uint8_t>(bytes[i + 1]) << 8;
+    if (i + 2 < bytes.size()) v |= static_cast<uint8_t>(bytes[i + 2]);
+    out += kAlphabet[(v >> 18) & 63];
+    out += kAlphabet[(v >> 12) & 63];
+    out += i + 1 < bytes.size() ? kAlphabet[(v >> 6) & 63] : '=';
+    out += i + 2 < bytes.size() ? kAlphabet[v & 63] : '=';
+  }
+  return out;
 }
 
-inline std::string toGlb(const Mesh& m) { return gltfBytes(toGltfModel(m), true); }
+/// The document as GLB: the buffer becomes the BIN chunk.
+inline std::string toGlbBytes(const GltfDoc& doc) {
+  nlohmann::json json = doc.json;
+  json["buffers"] = {{{"byteLength", doc.bin.size()}}};
+  std::string text = json.dump();
+  text.resize((text.size() + 3) / 4 * 4, ' ');
+  std::string bin = doc.bin;
+  bin.resize((bin.size() + 3) / 4 * 4, '\0');
+  auto u32 = [](uint32_t v) { return std::string(reinterpret_cast<const char*>(&v), 4); };
+  return "glTF" + u32(2) + u32(static_cast<uint32_t>(12 + 8 + text.size() + 8 + bin.size())) +
+         u32(static_cast<uint32_t>(text.size())) + "JSON" + text + u32(static_cast<uint32_t>(bin.size())) +
+         std::string("BIN\0", 4) + bin;
+}
+
+/// The document as .gltf JSON with the buffer in a data URI (or at `uri` when given).
+inline std::string toGltfJson(const GltfDoc& doc, const std::string& uri = {}) {
+  nlohmann::json json = doc.json;
+  json["buffers"] = {{{"byteLength", doc.bin.size()},
+                      {"uri", uri.empty() ? "data:application/octet-stream;base64," + base64(doc.bin) : uri}}};
+  return json.dump(2);
+}
+
+inline std::string toGlb(const Mesh& m) { return toGlbBytes(toGltfDoc(m)); }
 
 /// Draco bytes of `m` (sequential encoding, unquantised float positions, per-vertex TEX_COORD
 /// stored with OBJ's bottom-left origin and NORMAL when the mesh has per-vertex attributes).
