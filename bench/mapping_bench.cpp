@@ -44,6 +44,9 @@ Fixture& fixture(bool large) {
     if (!s) std::abort();
     f->solver = std::make_unique<MappingSolver>(std::move(s).value());
     if (!f->solver->setConstraints(f->scene.constraints)) std::abort();
+    // Warm up: first-touch page faults of the large buffers belong to setup, not to a re-map.
+    for (MappingMode mode : {MappingMode::kAffine, MappingMode::kSimilarity, MappingMode::kGlobalAffine})
+      if (!f->solver->solve(mode)) std::abort();
   }
   return *f;
 }
@@ -71,7 +74,10 @@ void affineMapping(benchmark::State& state, bool large) {
 void affineDrag(benchmark::State& state, bool large) {
   Fixture& f = fixture(large);
   if (!f.solver->solve(MappingMode::kAffine)) std::abort();
+  // The first image-side change after a mesh-side one builds the coefficient cache; time the
+  // steady state of a drag.
   Eigen::Vector2d q = f.scene.constraints[7].image;
+  if (!f.solver->moveImagePoint(7, q + Eigen::Vector2d(1, 1)) || !f.solver->solve(MappingMode::kAffine)) std::abort();
   double t = 0;
   for (auto _ : state) {
     t += 0.01;
