@@ -21,16 +21,23 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 //
 // Measured with the default t = h² (time_scale 1) on this code (mean relative error, far field):
 //   icosphere(1, 6), 81,920 faces, h = 0.0189: vertex sources 0.20% / 0.43% / 0.46%,
-//     max 1.9%; face sources 0.18–0.41%.
+//     max 1.9%; face sources 0.39–0.41%.
 //   cylinder R = 1, height 2, 128 × 64, uncapped, welded: 1.15% / 1.33% / 1.41%, max 12.7% (a
 //     source two stacks from the open boundary, where the Neumann condition bends the level sets).
-// Time-step study (same meshes, plain shift φ(source) = 0, sphere / cylinder mean error):
-//   time_scale 0.25: 1.1–1.8% / 4.5–5.8%;  0.5: 0.7–1.1% / 2.5–3.1%;  1: 0.49–0.68% / 1.4–1.5%;
-//   2: 0.36–0.43% / 0.6–1.2%;  4: 0.28–0.30% / 0.7–1.2%.
-// t = h² already meets the 2% requirement; the remaining improvement came from anchoring the
-// shift to exact distances one edge from the source (see heat_distance.h), which took the
-// sphere from 0.49–0.68% to 0.20–0.46% at the same t. Larger t smooths the cut locus and sharp
-// features more, so the default stays at the paper's recommendation.
+// Time-step / refinement study (worst of the three sources above, mean relative error):
+//   time_scale            0.5     1      2      4      8
+//   sphere  20K faces    0.80%  0.39%  0.18%  0.10%  0.12%
+//   sphere  82K faces    0.90%  0.46%  0.22%  0.10%  0.05%
+//   sphere 328K faces    0.96%  0.51%  0.25%  0.12%  0.05%
+//   cylinder 128 × 64    2.89%  1.41%  1.22%  1.33%  2.07%
+//   cylinder 256 × 128   3.15%  1.46%  0.84%  0.76%  0.99%
+//   cylinder 512 × 256   3.29%  1.64%  0.71%  0.48%  0.45%
+// At a fixed t/h² the error does not fall under refinement (it creeps up): the backward-Euler
+// kernel at t ~ h² is in the discrete regime, whose level sets inherit the lattice's anisotropy
+// (the regular cylinder grid shows it most; signed error −1.1% to −1.5% in its interior). Larger
+// t is more accurate on these smooth meshes but smooths the cut locus, boundaries and sharp
+// features more; t = h² (the paper's choice and the option's default) meets 2% on both meshes.
+// The anchored shift (heat_distance.h) took the sphere from 0.49–0.68% to 0.20–0.46% at t = h².
 struct ErrorStats {
   double mean = 0.0;
   double max = 0.0;
@@ -171,6 +178,30 @@ TEST(HeatDistance, UncappedCylinderWithinTwoPercent) {
                 100 * e.mean, 100 * e.max, solver->timeStep());
     EXPECT_LT(e.mean, 0.02);
   }
+}
+
+// 320 × 160 is 51,200 vertices: above the thresholds for the supernodal factorization and the
+// METIS ordering, which the smaller meshes of this file do not reach.
+TEST(HeatDistance, LargeMeshTakesTheSupernodalMetisPath) {
+  const WeldedMesh w = weldByPosition(makeCylinder(1.0, 2.0, 320, 160, /*capped=*/false));
+  ASSERT_GT(w.numVertices(), 50000);
+  auto solver = HeatDistanceSolver::create(w.positions, w.faces);
+  ASSERT_TRUE(solver.hasValue()) << solver.status().toString();
+  const double h = solver->meanEdgeLength();
+  const std::vector<SurfacePoint> src = {SurfacePoint::atVertex(80 * 320 + 9),
+                                         SurfacePoint::inFace(12345, Eigen::Vector3d(0.3, 0.3, 0.4))};
+  const Eigen::MatrixXd D = solver->distances(src);
+  EXPECT_EQ(D(80 * 320 + 9, 0), 0.0);
+  EXPECT_LT((D.col(1) - solver->distance(src[1])).cwiseAbs().maxCoeff(), 1e-12);
+  const Eigen::Vector3d p = w.positions.row(80 * 320 + 9).transpose();
+  const ErrorStats e = relativeError(D.col(0), solver->diagonal(), 3 * h, [&](Eigen::Index v) {
+    const Eigen::Vector3d q = w.positions.row(v).transpose();
+    double dth = std::abs(std::atan2(q.y(), q.x()) - std::atan2(p.y(), p.x()));
+    if (dth > std::numbers::pi) dth = 2 * std::numbers::pi - dth;
+    return std::hypot(dth, q.z() - p.z());
+  });
+  std::printf("cylinder 320 x 160 vertex source: mean relative error %.3f%%\n", 100 * e.mean);
+  EXPECT_LT(e.mean, 0.02);  // measured 1.5%
 }
 
 TEST(HeatDistance, NormalizedDistancesAreScaleInvariant) {
