@@ -20,6 +20,8 @@ const draco::PointAttribute* findAttribute(const draco::Mesh& mesh, draco::Geome
 // Copies `columns` components of `attribute` for every point into the rows of `out`.
 template <typename Matrix>
 bool copyPerPoint(const draco::Mesh& mesh, const draco::PointAttribute& attribute, int columns, Matrix* out) {
+  // Numeric storage only: reading DT_BOOL bytes that are neither 0 nor 1 as bool is undefined.
+  if (attribute.data_type() < draco::DT_INT8 || attribute.data_type() > draco::DT_FLOAT64) return false;
   out->resize(mesh.num_points(), columns);
   double value[4];
   for (draco::PointIndex p(0); p < mesh.num_points(); ++p) {

@@ -288,6 +288,8 @@ TEST(GltfReader, EmptyGarbageTruncatedAndNonFiniteInputAreRejected) {
   expectMessage(readMeshFromMemory("{\"asset\": {\"version\": \"2.0\"}}", "nothing.gltf").status(),
                 "nothing.gltf: no triangles");
   expectMessage(readMeshFromMemory("[1, 2]", "array.gltf").status(), "array.gltf: the glTF JSON is not an object");
+  const std::string deep = std::string(200000, '[') + std::string(200000, ']');
+  expectMessage(readMeshFromMemory(deep, "deep.gltf").status(), "deep.gltf: the glTF JSON is not an object");
 
   Mesh cube = test::makeCube();
   cube.positions(3, 0) = std::numeric_limits<double>::infinity();

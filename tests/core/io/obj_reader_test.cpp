@@ -195,6 +195,12 @@ TEST(ObjReader, LimitsAreEnforced) {
   ASSERT_FALSE(q.hasValue());
   EXPECT_EQ(q.status().code(), StatusCode::kResourceExhausted);
   expectMessage(q.status(), "t.obj:5: more than 1 triangles");
+  options = {};
+  options.max_polygon_corners = 4;
+  const Expected<Mesh> p =
+      readObjFromMemory("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 2 0\nf 1 2 3 4 5\n", "t.obj", options);
+  EXPECT_EQ(p.status().code(), StatusCode::kResourceExhausted);
+  expectMessage(p.status(), "t.obj:6: face has more than 4 vertices (MeshReadOptions::max_polygon_corners)");
 }
 
 }  // namespace

@@ -167,6 +167,27 @@ TEST(PlyReader, TruncatedBinaryReportsTheByteOffset) {
                                 std::to_string(body + b.s.size()) + ")");
 }
 
+TEST(PlyReader, HugeListCountsEndInAnErrorNotAnAllocation) {
+  std::string ply = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                    "property float z\nelement face 1\nproperty list uint int vertex_indices\n"
+                    "element extra 1\nproperty list uint double values\nend_header\n";
+  Bytes b;
+  for (int i = 0; i < 9; ++i) b.put<float>(static_cast<float>(i));
+  b.put<uint32_t>(3).put<int32_t>(0).put<int32_t>(1).put<int32_t>(2);
+  b.put<uint32_t>(4294967295u);
+  const Expected<Mesh> m = readPlyFromMemory(ply + b.s, "huge_list.ply");
+  ASSERT_FALSE(m.hasValue());
+  expectMessage(m.status(), "huge_list.ply: unexpected end of data in extra 0 of 1");
+  MeshReadOptions options;
+  options.max_polygon_corners = 100;
+  Bytes f;
+  for (int i = 0; i < 9; ++i) f.put<float>(static_cast<float>(i));
+  f.put<uint32_t>(4294967295u).s += std::string(16, '\0');
+  const Expected<Mesh> big = readPlyFromMemory(ply + f.s, "huge_face.ply", options);
+  EXPECT_EQ(big.status().code(), StatusCode::kResourceExhausted);
+  expectMessage(big.status(), "huge_face.ply: face 0 has 4294967295 vertices, more than the limit of 100");
+}
+
 TEST(PlyReader, TruncatedAsciiReportsTheLine) {
   expectMessage(fixtureError("truncated_ascii.ply"), "truncated_ascii.ply:12: unexpected end of data in vertex 2 of 3");
 }
