@@ -28,6 +28,10 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // largest corner value so nothing overflows. The bound keeps every intermediate of the
 // triangular solves below ~1e250 · max(√t, 1/√t) for any sane unit.
 constexpr double kHeatPeak = 1e250;
+// Heat below this is treated as underflowed (it sits just above the subnormal range, where
+// doubles lose precision). Beyond about 1,300 edge lengths from the source at t = h² even the
+// scaled heat underflows; those vertices are then reached by the Dijkstra relaxation instead.
+constexpr double kHeatFloor = 1e-290;
 
 // Fill-reducing ordering: AMD is fast to compute and as good as METIS on small meshes; nested
 // dissection (METIS) wins for large ones.
@@ -166,7 +170,10 @@ struct HeatDistanceSolver::Impl {
   }
 
   Eigen::MatrixXd solveColumns(const std::vector<SurfacePoint>& sources) const;
-  void finishColumn(const SurfacePoint& source, Eigen::Ref<Eigen::VectorXd> phi) const;
+  void finishColumn(const SurfacePoint& source, const std::vector<int32_t>& underflow,
+                    Eigen::Ref<Eigen::VectorXd> phi) const;
+  template <typename Fn>
+  void forEachNeighbor(int32_t v, Fn&& fn) const;
 };
 
 namespace {
@@ -357,13 +364,17 @@ Eigen::MatrixXd HeatDistanceSolver::Impl::solveColumns(const std::vector<Surface
   // column are contiguous). No per-face field is stored.
   B.setZero();
   const std::vector<CotanOperators::FaceData>& fdata = ops.faceData();
+  std::vector<std::vector<int32_t>> underflow(static_cast<size_t>(n));
   for (Eigen::Index c = 0; c < n; ++c) {
-    const double* u = U.col(c).data();  // NOLINT: read before U is overwritten by φ below
+    const double* u = U.col(c).data();  // read before U is overwritten by φ below
     double* b = B.col(c).data();
+    for (int32_t v = 0; v < nv; ++v)
+      if (std::abs(u[v]) < kHeatFloor && ops.isLive(v)) underflow[static_cast<size_t>(c)].push_back(v);
     for (const CotanOperators::FaceData& fd : fdata) {
       const double u0 = u[fd.v[0]], u1 = u[fd.v[1]], u2 = u[fd.v[2]];
+      // No reliable direction where the heat underflowed (see kHeatPeak, kHeatFloor).
+      if (std::min({std::abs(u0), std::abs(u1), std::abs(u2)}) < kHeatFloor) continue;
       const double m = std::max({std::abs(u0), std::abs(u1), std::abs(u2)});
-      if (!(m > 0.0)) continue;  // no heat reached this face: no direction (see kHeatPeak)
       const double inv = 1.0 / m;
       const double d0 = (u0 - u2) * inv, d1 = (u1 - u2) * inv;
       const double gx = d0 * fd.grad0[0] + d1 * fd.grad1[0];
@@ -383,11 +394,25 @@ Eigen::MatrixXd HeatDistanceSolver::Impl::solveColumns(const std::vector<Surface
   }
   // φ overwrites u, which is no longer needed.
   solve(poisson_factor, B, U);
-  for (Eigen::Index c = 0; c < n; ++c) finishColumn(sources[static_cast<size_t>(c)], U.col(c));
+  for (Eigen::Index c = 0; c < n; ++c)
+    finishColumn(sources[static_cast<size_t>(c)], underflow[static_cast<size_t>(c)], U.col(c));
   return U;
 }
 
-void HeatDistanceSolver::Impl::finishColumn(const SurfacePoint& source, Eigen::Ref<Eigen::VectorXd> phi) const {
+template <typename Fn>
+void HeatDistanceSolver::Impl::forEachNeighbor(int32_t v, Fn&& fn) const {
+  if (!adjacency.offsets.empty()) {
+    for (int32_t i = adjacency.offsets[v]; i < adjacency.offsets[v + 1]; ++i) fn(adjacency.neighbors[i]);
+    return;
+  }
+  // Without degenerate faces the edge graph is the off-diagonal pattern of L.
+  const Eigen::SparseMatrix<double>& L = ops.laplacian();
+  for (int p = L.outerIndexPtr()[v]; p < L.outerIndexPtr()[v + 1]; ++p)
+    if (L.innerIndexPtr()[p] != v) fn(L.innerIndexPtr()[p]);
+}
+
+void HeatDistanceSolver::Impl::finishColumn(const SurfacePoint& source, const std::vector<int32_t>& underflow,
+                                            Eigen::Ref<Eigen::VectorXd> phi) const {
   const int32_t nv = ops.numVertices();
   Seed seeds[3];
   const int ns = seedsOf(source, positions, faces, seeds);
@@ -462,8 +487,15 @@ void HeatDistanceSolver::Impl::finishColumn(const SurfacePoint& source, Eigen::R
   double shift[3];
   for (int r = 0; r < nr; ++r) shift[r] = den[r] > 0.0 ? num[r] / den[r] : fallback[r] / fallback_w[r];
 
+  // Vertices of a reached component where the heat underflowed are left to the relaxation.
+  bool underflowed = false;
+  for (const int32_t v : underflow)
+    if (reachedIndex(v) >= 0) {
+      underflowed = true;
+      break;
+    }
   std::vector<uint8_t> fixed;
-  const bool relax = needs_relaxation[static_cast<size_t>(comp)] != 0;
+  const bool relax = needs_relaxation[static_cast<size_t>(comp)] != 0 || underflowed;
   if (relax) fixed.assign(static_cast<size_t>(nv), 0);
   for (int32_t v = 0; v < nv; ++v) {
     double d = kInf;
@@ -476,13 +508,19 @@ void HeatDistanceSolver::Impl::finishColumn(const SurfacePoint& source, Eigen::R
     }
     phi[v] = d;
   }
+  if (underflowed)
+    for (const int32_t v : underflow) {
+      phi[v] = kInf;
+      fixed[static_cast<size_t>(v)] = 0;
+    }
   // The anchors and a source vertex take their exact distances.
   for (const Anchor* a = anchor_begin; a != anchor_end; ++a)
     if (reachedIndex(a->vertex) >= 0) phi[a->vertex] = a->r * out_scale;
   if (source.isVertex()) phi[source.vertex] = 0.0;
   if (!relax) return;
 
-  // Dijkstra relaxation into the vertices of the source's component that the heat did not reach.
+  // Dijkstra relaxation into the vertices of the source's component that the heat did not reach
+  // (or reached only below kHeatFloor), along mesh edges from the solved ones.
   for (int k = 0; k < ns; ++k) {
     const int32_t v = seeds[k].vertex;
     if (!fixed[static_cast<size_t>(v)]) phi[v] = std::min(phi[v], seeds[k].offset * out_scale);
@@ -492,23 +530,21 @@ void HeatDistanceSolver::Impl::finishColumn(const SurfacePoint& source, Eigen::R
   for (int32_t v = 0; v < nv; ++v) {
     if (!std::isfinite(phi[v])) continue;
     bool frontier = !fixed[static_cast<size_t>(v)];
-    for (int32_t i = adjacency.offsets[v]; i < adjacency.offsets[v + 1] && !frontier; ++i)
-      frontier = !fixed[static_cast<size_t>(adjacency.neighbors[i])];
+    if (!frontier) forEachNeighbor(v, [&](int32_t w) { frontier = frontier || !fixed[static_cast<size_t>(w)]; });
     if (frontier) queue.emplace(phi[v], v);
   }
   while (!queue.empty()) {
     const auto [d, v] = queue.top();
     queue.pop();
     if (d > phi[v]) continue;
-    for (int32_t i = adjacency.offsets[v]; i < adjacency.offsets[v + 1]; ++i) {
-      const int32_t w = adjacency.neighbors[i];
-      if (fixed[static_cast<size_t>(w)]) continue;
+    forEachNeighbor(v, [&, d = d, v = v](int32_t w) {
+      if (fixed[static_cast<size_t>(w)]) return;
       const double nd = d + (positions.row(v) - positions.row(w)).norm() * out_scale;
       if (nd < phi[w]) {
         phi[w] = nd;
         queue.emplace(nd, w);
       }
-    }
+    });
   }
 }
 

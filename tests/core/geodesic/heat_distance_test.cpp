@@ -204,6 +204,39 @@ TEST(HeatDistance, LargeMeshTakesTheSupernodalMetisPath) {
   EXPECT_LT(e.mean, 0.02);  // measured 1.5%
 }
 
+// A thin tube 1,375 edge lengths long: at t = h² the heat decays by ~e^{-1} per edge, so its
+// far end is ~1e-580 of the source value. The 1e250 scaling of the initial heat (kHeatPeak)
+// carries it ~1,300 edges; the rest, where even the scaled heat underflows, is reached by the
+// Dijkstra relaxation. Measured: max 2.6% far-field error, 0.05% at the far end. Without the
+// scaling 17K of the 38K vertices were off by more than 5% (47% at the far end): their heat
+// was 0 and the Poisson solve left them flat.
+TEST(HeatDistance, HeatThatUnderflowsFarFromTheSourceIsRelaxed) {
+  const double R = 0.25, H = 100.0;
+  const WeldedMesh w = weldByPosition(makeCylinder(R, H, 24, 1600, /*capped=*/false));
+  HeatDistanceOptions raw;
+  raw.normalize = false;
+  auto solver = HeatDistanceSolver::create(w.positions, w.faces, raw);
+  ASSERT_TRUE(solver.hasValue());
+  ASSERT_GT(H / solver->meanEdgeLength(), 1300.0);
+  const Eigen::VectorXd d = solver->distance(SurfacePoint::atVertex(0));
+  ASSERT_TRUE(d.allFinite());
+  const Eigen::Vector3d p = w.positions.row(0).transpose();
+  double worst = 0.0, far_end = 0.0;
+  for (int v = 0; v < w.numVertices(); ++v) {
+    const Eigen::Vector3d q = w.positions.row(v).transpose();
+    double dth = std::abs(std::atan2(q.y(), q.x()) - std::atan2(p.y(), p.x()));
+    if (dth > std::numbers::pi) dth = 2 * std::numbers::pi - dth;
+    const double exact = std::hypot(R * dth, q.z() - p.z());
+    if (exact < 1.0) continue;
+    const double e = std::abs(d[v] - exact) / exact;
+    worst = std::max(worst, e);
+    if (q.z() > 99.0) far_end = std::max(far_end, e);
+  }
+  EXPECT_LT(worst, 0.05);
+  // With the scaling but without the relaxation the far end was 4% off (flat Poisson values).
+  EXPECT_LT(far_end, 0.01);
+}
+
 TEST(HeatDistance, NormalizedDistancesAreScaleInvariant) {
   const Mesh m = makeIcosphere(1.0, 3);
   Mesh big = m;
