@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <functional>
 #include <limits>
@@ -116,6 +117,7 @@ class Solve {
   /// X = A⁻¹ B with A = factor·factorᵀ. X must already have B's shape.
   void operator()(cholmod_factor* factor, Eigen::MatrixXd& B, Eigen::MatrixXd& X) {
     FLEXI_ASSERT(X.rows() == B.rows() && X.cols() == B.cols(), "solve: X and B differ in shape");
+    FLEXI_ASSERT(factor->n == static_cast<size_t>(B.rows()), "solve: B does not match the factor");
     if (B.cols() == 0) return;
     if (!y_ && factor->is_super) {
       // The supernodal solve's workspace is #V × n, like X (CHOLMOD keeps it since the shape
@@ -127,8 +129,9 @@ class Solve {
     cholmod_dense b = viewDense(B);
     cholmod_dense x = viewDense(X);
     cholmod_dense* xp = &x;
-    // CHOLMOD keeps X when its dimensions and type match the system (they do by construction);
-    // it would otherwise free and reallocate it, which the assertion below would catch.
+    // CHOLMOD writes into X when its shape and type match the system (n × nrhs, leading
+    // dimension n, real double), as asserted above; otherwise it would free X and allocate its
+    // own, which must never happen to this caller-owned header.
     const int ok = cholmod_solve2(CHOLMOD_A, factor, &b, nullptr, &xp, nullptr, &y_, &e_, &common_.c);
     FLEXI_ASSERT(ok && xp == &x, "CHOLMOD solve failed (status " + std::to_string(common_.c.status) + ")");
   }
@@ -275,7 +278,8 @@ Expected<HeatDistanceSolver> HeatDistanceSolver::create(const Positions& V, cons
 
   std::vector<double> heat_values(static_cast<size_t>(nnz)), poisson_values(static_cast<size_t>(nnz));
   // Pin one vertex per heat component in the Poisson system (L is singular there, its null space
-  // being the constants of each component): row and column zeroed, unit diagonal, rhs 0. This is
+  // being the constants of each component): off-diagonals of its row and column zeroed, its
+  // diagonal kept, rhs 0, so φ = 0 there. This is
   // exact — the divergence sums to zero over a component, so the dropped equation holds — and
   // keeps the pattern, unlike deleting the row, so both systems share one symbolic analysis.
   std::vector<uint8_t> pinned(static_cast<size_t>(nv), 0);

@@ -29,10 +29,12 @@
 // Connectivity. Components are those of the welded face graph, degenerate faces included
 // (components()). Vertices in a component that does not contain the source are at +infinity.
 // Inside the source's component, vertices the heat cannot reach — those touched only by
-// degenerate faces, or parts joined to the source's part only through degenerate faces — get a
-// finite distance by Dijkstra relaxation along mesh edges (Euclidean edge lengths) from the
-// vertices the heat method solved; an upper bound on the true geodesic distance. Unreferenced
-// vertices are components of their own: +infinity (0 if the source is that vertex).
+// degenerate faces, parts joined to the source's part only through degenerate faces, and
+// vertices so far from the source that the heat underflows (beyond ~1,300 edge lengths at
+// t = h², despite the initial heat being scaled to 1e250) — get a finite distance by Dijkstra
+// relaxation along mesh edges (Euclidean edge lengths) from the vertices the heat method solved:
+// an upper bound on the true geodesic distance. Unreferenced vertices are components of their
+// own: +infinity (0 if the source is that vertex).
 //
 // Boundaries use the natural (Neumann) condition of the cotangent Laplacian for both systems.
 //
@@ -53,7 +55,10 @@
 namespace flexi {
 
 struct HeatDistanceOptions {
-  double time_scale = 1.0;  // t = time_scale · h², h = mean edge length of the non-degenerate faces
+  // t = time_scale · h², h = mean edge length of the non-degenerate faces. 1 is the paper's
+  // choice; on smooth, regular meshes 2–4 is more accurate (see the study in
+  // tests/core/geodesic/heat_distance_test.cpp) at the price of smoothing sharp features.
+  double time_scale = 1.0;
   bool normalize = true;    // divide distances by the bounding-box diagonal of the referenced vertices
   CotanOptions cotan;       // degenerate-face threshold and cotangent bound of the operators
 };
