@@ -375,24 +375,29 @@ TEST(HeatDistance, MultiColumnSolveEqualsSingleSolves) {
   EXPECT_EQ(s->distances({}).cols(), 0);
 }
 
+// The 41K-vertex sphere uses the supernodal factor, whose solves go through BLAS; the small
+// meshes above use the simplicial one. Both paths are exercised from several threads at once.
 TEST(HeatDistance, ConcurrentQueriesAgreeWithSerialOnes) {
-  const Mesh m = makeIcosphere(1.0, 4);
-  auto s = HeatDistanceSolver::create(m.positions, m.faces);
+  const Mesh small = makeIcosphere(1.0, 4);
+  auto s = HeatDistanceSolver::create(small.positions, small.faces);
   ASSERT_TRUE(s.hasValue());
-  const HeatDistanceSolver& solver = *s;
-  std::vector<std::vector<SurfacePoint>> work(4);
-  std::vector<Eigen::MatrixXd> serial(4), parallel(4);
-  for (int t = 0; t < 4; ++t) {
-    for (int i = 0; i < 5; ++i) work[t].push_back(SurfacePoint::atVertex(t * 600 + i * 17));
-    serial[t] = solver.distances(work[t]);
+  const std::vector<const HeatDistanceSolver*> solvers = {&*s, &SphereFixture::get().solver};
+  for (const HeatDistanceSolver* solver : solvers) {
+    std::vector<std::vector<SurfacePoint>> work(4);
+    std::vector<Eigen::MatrixXd> serial(4), parallel(4);
+    for (int t = 0; t < 4; ++t) {
+      for (int i = 0; i < 5; ++i) work[t].push_back(SurfacePoint::atVertex(t * 600 + i * 17));
+      work[t].push_back(SurfacePoint::inFace(t * 100 + 3, Eigen::Vector3d(0.5, 0.25, 0.25)));
+      serial[t] = solver->distances(work[t]);
+    }
+    std::vector<std::thread> threads;
+    for (int t = 0; t < 4; ++t)
+      threads.emplace_back([&, t] {
+        for (int rep = 0; rep < 3; ++rep) parallel[t] = solver->distances(work[t]);
+      });
+    for (auto& th : threads) th.join();
+    for (int t = 0; t < 4; ++t) EXPECT_LT((serial[t] - parallel[t]).cwiseAbs().maxCoeff(), 1e-12);
   }
-  std::vector<std::thread> threads;
-  for (int t = 0; t < 4; ++t)
-    threads.emplace_back([&, t] {
-      for (int rep = 0; rep < 3; ++rep) parallel[t] = solver.distances(work[t]);
-    });
-  for (auto& th : threads) th.join();
-  for (int t = 0; t < 4; ++t) EXPECT_LT((serial[t] - parallel[t]).cwiseAbs().maxCoeff(), 1e-12);
 }
 
 TEST(HeatDistance, ReportsBadInput) {
