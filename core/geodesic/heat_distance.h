@@ -4,7 +4,7 @@
 //   1. heat flow     (M + t L) u = δ_source                 (one backward-Euler step of u̇ = Δu)
 //   2. unit field    X = −∇u / |∇u|                          (per face)
 //   3. Poisson       L φ = −div X                            (φ is the distance up to a constant)
-//   4. shift         per column so that the source is at distance 0
+//   4. shift         per column, anchored to exact distances next to the source (see Sources)
 //
 // L is the PSD cotangent Laplacian and M the lumped mass (core/geodesic/cotan_laplacian.h). Both
 // systems are factored once per mesh by CHOLMOD (LLᵀ: supernodal from 20K vertices, simplicial
@@ -17,14 +17,18 @@
 // which presumes distances on the scale of the model: by default they are divided by the
 // bounding-box diagonal.
 //
-// Sources. A vertex source puts unit heat on that vertex and is shifted to distance exactly 0.
-// A source inside a face puts heat on the face's corners with the barycentric weights; the column
-// is then shifted so that at the corners it agrees, in the barycentric mean, with the exact
-// in-face distances |v_k − p| (the heat method is least accurate within a few edges of a source,
-// and this anchors the far field to the point itself rather than to its face's corners). The
-// distances at the three corners are therefore close to |v_k − p| and the barycentric
-// interpolation of the column at p is about Σ b_k |v_k − p| (≤ one edge), which is the value the
-// exact distance's linear interpolant has there. Negative values are clamped to 0.
+// Sources. A vertex source puts unit heat on that vertex; a source inside a face puts heat on
+// the face's corners with its barycentric weights. The heat method rounds the distance cone off
+// within about an edge of the source, so instead of shifting φ to 0 at the source, each column
+// is shifted to agree — in the mean weighted by r — with exact distances r at anchor vertices
+// about one edge away: the one-ring of a source vertex (r = edge length) or the corners of a
+// source face (r = |v_k − p|; no path is shorter than the straight segment, which lies on the
+// surface). The anchors then take those exact values, a source vertex gets exactly 0, and
+// negative values are clamped to 0. For a face source the barycentric interpolation of the
+// column at p is therefore Σ b_k |v_k − p| (under one edge length) — what the linear
+// interpolant of the exact distance gives there — rather than 0. Measured on an 82K-face sphere
+// this lowers the far-field error from 0.49–0.68% to 0.20–0.46% (vertex sources), and a face
+// source near a corner tends to that vertex's column (within 0.03 h).
 //
 // Connectivity. Components are those of the welded face graph, degenerate faces included
 // (components()). Vertices in a component that does not contain the source are at +infinity.
@@ -40,10 +44,14 @@
 //
 // Thread-safety: a built HeatDistanceSolver is immutable; distance(), distances() and every other
 // const method may be called concurrently from several threads (each call uses its own CHOLMOD
-// workspace; the factors are only read). Copies share the factorization.
+// workspace; the factors are only read). Copies share the factorization. CHOLMOD is called
+// directly rather than through Eigen's CholmodSupport, whose solve() goes through one mutable
+// cholmod_common per decomposition (not safe to share between threads), which cannot reuse one
+// symbolic analysis for two factors, and which allocates a new result on every solve.
 
 #include <Eigen/Core>
 #include <memory>
+#include <utility>
 #include <vector>
 
 #include "core/common/status.h"
@@ -82,7 +90,8 @@ class HeatDistanceSolver {
   /// Precondition: validate(source) is OK (otherwise throws InvariantError).
   Eigen::VectorXd distance(const SurfacePoint& source) const;
   /// #V by n: column i is distance(sources[i]). All columns are solved together (one
-  /// multi-right-hand-side solve per system), which is several times faster than n calls.
+  /// multi-right-hand-side solve per system): at 24K faces 19 columns take ~16 ms, against
+  /// ~1.6 ms for one.
   /// Precondition: every source passes validate().
   Eigen::MatrixXd distances(const std::vector<SurfacePoint>& sources) const;
 
