@@ -5,8 +5,13 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <new>
+#include <utility>
+
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "core/io/draco_reader.h"
 #include "core/io/gltf_reader.h"
@@ -48,6 +53,50 @@ Expected<Mesh> parseAndValidate(std::string_view bytes, MeshFormat format, const
     return parseError(name + ": " + e.what());
   }
 }
+
+// A file's bytes, memory-mapped when possible: the page cache is used in place, which for a 50 MB
+// OBJ saves a copy and a zero-fill that cost more than parsing it. Other files are read.
+class MappedFile {
+ public:
+  static Expected<MappedFile> open(const std::string& path) {
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) return ioError(path + ": cannot open file (" + std::strerror(errno) + ")");
+    MappedFile file;
+    struct stat st;
+    Status status;
+    if (::fstat(fd, &st) != 0) {
+      status = ioError(path + ": cannot stat file (" + std::strerror(errno) + ")");
+    } else if (S_ISDIR(st.st_mode)) {
+      status = ioError(path + ": is a directory, not a mesh file");
+    } else if (S_ISREG(st.st_mode) && st.st_size > 0 &&
+               (file.map_ = ::mmap(nullptr, static_cast<size_t>(st.st_size), PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd,
+                                   0)) != MAP_FAILED) {
+      file.size_ = static_cast<size_t>(st.st_size);
+    } else {
+      file.map_ = nullptr;
+      char buffer[1 << 16];
+      ssize_t n;
+      while ((n = ::read(fd, buffer, sizeof buffer)) > 0) file.copy_.append(buffer, static_cast<size_t>(n));
+      if (n < 0) status = ioError(path + ": read error (" + std::strerror(errno) + ")");
+    }
+    ::close(fd);
+    if (!status) return status;
+    return file;
+  }
+  MappedFile(MappedFile&& other) noexcept
+      : map_(std::exchange(other.map_, nullptr)), size_(other.size_), copy_(std::move(other.copy_)) {}
+  MappedFile& operator=(MappedFile&&) = delete;
+  ~MappedFile() {
+    if (map_ != nullptr) ::munmap(map_, size_);
+  }
+  std::string_view bytes() const { return map_ ? std::string_view(static_cast<const char*>(map_), size_) : copy_; }
+
+ private:
+  MappedFile() = default;
+  void* map_ = nullptr;
+  size_t size_ = 0;
+  std::string copy_;
+};
 
 }  // namespace
 
@@ -91,22 +140,10 @@ MeshFormat meshFormatFromMagic(std::string_view bytes) {
 }
 
 Expected<Mesh> readMesh(const std::string& path, const MeshReadOptions& options) {
-  std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) return ioError(path + ": is a directory, not a mesh file");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return ioError(path + ": cannot open file (" + std::strerror(errno) + ")");
-  std::string bytes;
-  in.seekg(0, std::ios::end);
-  const std::streamoff size = in.tellg();
-  if (size > 0) {
-    bytes.resize(static_cast<size_t>(size));
-    in.seekg(0, std::ios::beg);
-    in.read(bytes.data(), size);
-  }
-  if (!in) return ioError(path + ": read error");
+  FLEXI_ASSIGN_OR_RETURN(const MappedFile file, MappedFile::open(path));
   const std::filesystem::path parent = std::filesystem::path(path).parent_path();
   const std::string base_dir = parent.empty() ? std::string(".") : parent.string();
-  return parseAndValidate(bytes, meshFormatFromName(path), path, options, base_dir);
+  return parseAndValidate(file.bytes(), meshFormatFromName(path), path, options, base_dir);
 }
 
 Expected<Mesh> readMeshFromMemory(std::string_view bytes, std::string_view format_hint, const MeshReadOptions& options) {

@@ -45,6 +45,7 @@ MeshFormat meshFormatFromMagic(std::string_view bytes);
 /// Reads the mesh at `path`. The format comes from the extension, or from the magic bytes when the
 /// extension is not one of .obj .ply .off .gltf .glb .drc. Files next to it (OBJ .mtl, glTF
 /// buffers) are resolved relative to its directory. kIoError when the file cannot be read.
+/// Regular files are memory-mapped while they are parsed: do not truncate one meanwhile.
 Expected<Mesh> readMesh(const std::string& path, const MeshReadOptions& options = {});
 
 /// Parses a mesh from bytes in memory (an upload). `format_hint` is a file name ("upload.obj"), an

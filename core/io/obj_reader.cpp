@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <numeric>
 #include <fstream>
 #include <sstream>
 #include <vector>
@@ -60,6 +61,8 @@ class ObjParser {
   Status parseIndex(const char*& q, const char* token_end, std::string_view token, size_t count, const char* kind,
                     const char* plural, int32_t* out) const;
   Status addPolygon();
+  void addCorner(const Corner& c);
+  void reserve(std::string_view text);
 
   std::string name_;
   MeshReadOptions options_;
@@ -67,8 +70,11 @@ class ObjParser {
   int64_t line_ = 0;  // first physical line of the statement being parsed
 
   std::vector<double> positions_, uvs_, normals_;  // flat, 3 / 2 / 3 per entry
-  std::vector<Corner> corners_;                    // 3 per triangle
-  std::vector<int32_t> source_face_;               // 1 per triangle
+  // Per triangle corner: vertex, UV and normal index (kNone when absent). The UV and normal
+  // tables start with the first corner that has one; earlier corners are backfilled.
+  std::vector<int32_t> face_v_, face_vt_, face_vn_;
+  // Per triangle: its OBJ face. Starts at the first polygon; earlier triangles are their own faces.
+  std::vector<int32_t> source_face_;
   int32_t num_polygons_ = 0;
   bool all_triangles_ = true;
   bool uv_present_ = false, uv_missing_ = false, normal_present_ = false, normal_missing_ = false;
@@ -81,7 +87,30 @@ class ObjParser {
   std::vector<std::array<int32_t, 3>> polygon_triangles_;
 };
 
+// One quick pass counting statements by their first word, so the tables never reallocate (with
+// 1M faces, reallocation copies and fresh page faults cost more than the parsing).
+void ObjParser::reserve(std::string_view text) {
+  size_t v = 0, vt = 0, vn = 0, f = 0;
+  for (const char *p = text.data(), *end = p + text.size(); p < end;) {
+    p = skipBlanks(p, end);
+    if (end - p > 2 && (p[1] == ' ' || p[1] == '\t')) {
+      v += *p == 'v';
+      f += *p == 'f';
+    } else if (end - p > 3 && p[0] == 'v' && (p[2] == ' ' || p[2] == '\t')) {
+      vt += p[1] == 't';
+      vn += p[1] == 'n';
+    }
+    const void* eol = std::memchr(p, '\n', static_cast<size_t>(end - p));
+    p = eol ? static_cast<const char*>(eol) + 1 : end;
+  }
+  positions_.reserve(3 * std::min<size_t>(v, static_cast<size_t>(max_vertices_)));
+  uvs_.reserve(2 * std::min<size_t>(vt, static_cast<size_t>(max_vertices_)));
+  normals_.reserve(3 * std::min<size_t>(vn, static_cast<size_t>(max_vertices_)));
+  face_v_.reserve(3 * std::min<size_t>(f, static_cast<size_t>(max_faces_)));
+}
+
 Status ObjParser::parse(std::string_view text) {
+  reserve(text);
   const char* p = text.data();
   const char* const end = p + text.size();
   int64_t line = 0;
@@ -117,7 +146,7 @@ Status ObjParser::parse(std::string_view text) {
     }
     p = next;
   }
-  if (corners_.empty())
+  if (face_v_.empty())
     return parseError(name_ + ": no faces (the file has " + std::to_string(positions_.size() / 3) + " vertices)");
   return Status::ok();
 }
@@ -235,18 +264,33 @@ Status ObjParser::parseFace(const char* p, const char* end) {
   return addPolygon();
 }
 
+void ObjParser::addCorner(const Corner& c) {
+  if (c.vt != kNone && !uv_present_) {
+    face_vt_.reserve(face_v_.capacity());
+    face_vt_.assign(face_v_.size(), kNone);
+    uv_present_ = true;
+  }
+  if (c.vn != kNone && !normal_present_) {
+    face_vn_.reserve(face_v_.capacity());
+    face_vn_.assign(face_v_.size(), kNone);
+    normal_present_ = true;
+  }
+  uv_missing_ |= c.vt == kNone;
+  normal_missing_ |= c.vn == kNone;
+  face_v_.push_back(c.v);
+  if (uv_present_) face_vt_.push_back(c.vt);
+  if (normal_present_) face_vn_.push_back(c.vn);
+}
+
 Status ObjParser::addPolygon() {
   const size_t n = polygon_.size();
   if (n < 3) return error("face needs at least 3 vertices, found " + std::to_string(n));
-  for (const Corner& c : polygon_) {
-    (c.vt == kNone ? uv_missing_ : uv_present_) = true;
-    (c.vn == kNone ? normal_missing_ : normal_present_) = true;
-  }
-  if (static_cast<int64_t>(corners_.size() / 3 + n - 2) > max_faces_)
+  const size_t num_triangles = face_v_.size() / 3;
+  if (static_cast<int64_t>(num_triangles + n - 2) > max_faces_)
     return limitError("more than " + std::to_string(max_faces_) + " triangles (MeshReadOptions::max_faces)");
   if (n == 3) {
-    corners_.insert(corners_.end(), polygon_.begin(), polygon_.end());
-    source_face_.push_back(num_polygons_);
+    for (const Corner& c : polygon_) addCorner(c);
+    if (!all_triangles_) source_face_.push_back(num_polygons_);
   } else {
     polygon_points_.clear();
     for (const Corner& c : polygon_) {
@@ -256,11 +300,15 @@ Status ObjParser::addPolygon() {
     polygon_triangles_.clear();
     const Status s = triangulatePolygon(polygon_points_, &polygon_triangles_);
     if (!s) return error("face: " + s.message());
+    if (all_triangles_) {  // so far every face was one triangle
+      source_face_.resize(num_triangles);
+      std::iota(source_face_.begin(), source_face_.end(), 0);
+      all_triangles_ = false;
+    }
     for (const auto& t : polygon_triangles_) {
-      for (int32_t k : t) corners_.push_back(polygon_[static_cast<size_t>(k)]);
+      for (int32_t k : t) addCorner(polygon_[static_cast<size_t>(k)]);
       source_face_.push_back(num_polygons_);
     }
-    all_triangles_ = false;
   }
   ++num_polygons_;
   return Status::ok();
@@ -269,28 +317,20 @@ Status ObjParser::addPolygon() {
 Mesh ObjParser::buildMesh() const {
   Mesh mesh;
   const Eigen::Index num_vertices = static_cast<Eigen::Index>(positions_.size() / 3);
-  const Eigen::Index num_faces = static_cast<Eigen::Index>(corners_.size() / 3);
+  const Eigen::Index num_faces = static_cast<Eigen::Index>(face_v_.size() / 3);
   mesh.positions = Eigen::Map<const Positions>(positions_.data(), num_vertices, 3);
-  mesh.faces.resize(num_faces, 3);
-  for (Eigen::Index f = 0; f < num_faces; ++f)
-    for (int k = 0; k < 3; ++k) mesh.faces(f, k) = corners_[static_cast<size_t>(3 * f + k)].v;
+  mesh.faces = Eigen::Map<const Triangles>(face_v_.data(), num_faces, 3);
   if (uv_present_) {
-    const Eigen::Index num_uvs = static_cast<Eigen::Index>(uvs_.size() / 2);
+    const int32_t num_uvs = static_cast<int32_t>(uvs_.size() / 2);
     mesh.uvs.resize(num_uvs + (uv_missing_ ? 1 : 0), 2);
     mesh.uvs.topRows(num_uvs) = Eigen::Map<const TexCoords>(uvs_.data(), num_uvs, 2);
     if (uv_missing_) mesh.uvs.row(num_uvs).setZero();
-    mesh.face_uvs.resize(num_faces, 3);
-    for (Eigen::Index f = 0; f < num_faces; ++f)
-      for (int k = 0; k < 3; ++k) {
-        const int32_t vt = corners_[static_cast<size_t>(3 * f + k)].vt;
-        mesh.face_uvs(f, k) = vt == kNone ? static_cast<int32_t>(num_uvs) : vt;
-      }
+    mesh.face_uvs = Eigen::Map<const Triangles>(face_vt_.data(), num_faces, 3);
+    if (uv_missing_) mesh.face_uvs = (mesh.face_uvs.array() == kNone).select(num_uvs, mesh.face_uvs);
   }
   if (normal_present_ && !normal_missing_) {
     mesh.normals = Eigen::Map<const Normals>(normals_.data(), static_cast<Eigen::Index>(normals_.size() / 3), 3);
-    mesh.face_normals.resize(num_faces, 3);
-    for (Eigen::Index f = 0; f < num_faces; ++f)
-      for (int k = 0; k < 3; ++k) mesh.face_normals(f, k) = corners_[static_cast<size_t>(3 * f + k)].vn;
+    mesh.face_normals = Eigen::Map<const Triangles>(face_vn_.data(), num_faces, 3);
   }
   if (!all_triangles_) mesh.source_face = Eigen::Map<const Eigen::VectorXi>(source_face_.data(), num_faces);
   return mesh;

@@ -189,9 +189,10 @@ class PlyParser {
   int64_t body_line_ = 1;  // line number at the start of an ascii body
 
   int64_t num_vertices_ = 0;
-  std::vector<double> positions_, normals_, uvs_;
-  std::vector<int32_t> corners_;     // indices of all faces, concatenated
-  std::vector<size_t> face_start_;  // #faces + 1 offsets into corners_
+  Mesh mesh_;                            // positions, normals and UVs are read in place
+  std::vector<int32_t> corners_;         // vertex indices of all faces, concatenated
+  std::vector<int32_t> polygon_sizes_;  // corners per face, only filled once a face is no triangle
+  bool all_triangles_ = true;
 };
 
 Status PlyParser::parseHeader() {
@@ -352,30 +353,36 @@ Status PlyParser::checkHeader() const {
 
 template <typename Source>
 Status PlyParser::readFaceList(Source& source, const Property& property, int64_t face) {
-  const Element& faces = header_.elements[static_cast<size_t>(header_.face_element)];
-  const std::string where = "face " + std::to_string(face) + " of " + std::to_string(faces.count);
+  auto where = [&] {
+    return "face " + std::to_string(face) + " of " +
+           std::to_string(header_.elements[static_cast<size_t>(header_.face_element)].count);
+  };
   double value;
   ReadResult r = source.read(property.count_type, &value);
-  if (r == ReadResult::kEnd) return source.fail("unexpected end of data in " + where);
-  if (r == ReadResult::kBad) return source.fail("expected an integer, found " + quoted(source.lastToken()) + ", in " + where);
+  if (r == ReadResult::kEnd) return source.fail("unexpected end of data in " + where());
+  if (r == ReadResult::kBad) return source.fail("expected an integer, found " + quoted(source.lastToken()) + ", in " + where());
   if (value < 3) return source.fail("face " + std::to_string(face) + " has " + std::to_string(static_cast<int64_t>(value)) +
                                     " vertices; a face needs at least 3");
   if (value > options_.max_polygon_corners)
     return resourceExhausted(name_ + ": face " + std::to_string(face) + " has " +
                              std::to_string(static_cast<int64_t>(value)) + " vertices, more than the limit of " +
                              std::to_string(options_.max_polygon_corners) + " (MeshReadOptions::max_polygon_corners)");
-  const int64_t n = static_cast<int64_t>(value);
-  for (int64_t k = 0; k < n; ++k) {
+  const int32_t n = static_cast<int32_t>(value);
+  for (int32_t k = 0; k < n; ++k) {
     r = source.read(property.type, &value);
-    if (r == ReadResult::kEnd) return source.fail("unexpected end of data in " + where);
+    if (r == ReadResult::kEnd) return source.fail("unexpected end of data in " + where());
     if (r == ReadResult::kBad)
-      return source.fail("expected an integer, found " + quoted(source.lastToken()) + ", in " + where);
+      return source.fail("expected an integer, found " + quoted(source.lastToken()) + ", in " + where());
     if (value < 0 || value >= static_cast<double>(num_vertices_))
       return source.fail("face " + std::to_string(face) + ": vertex index " + std::to_string(static_cast<int64_t>(value)) +
                          " out of range (the file has " + std::to_string(num_vertices_) + " vertices)");
     corners_.push_back(static_cast<int32_t>(value));
   }
-  face_start_.push_back(corners_.size());
+  if (n != 3 && all_triangles_) {
+    polygon_sizes_.assign(static_cast<size_t>(face), 3);
+    all_triangles_ = false;
+  }
+  if (!all_triangles_) polygon_sizes_.push_back(n);
   return Status::ok();
 }
 
@@ -405,10 +412,9 @@ Status PlyParser::readBody(Source& source) {
           return source.fail("expected a number for property '" + property.name + "', found " +
                              quoted(source.lastToken()) + ", in " + element.name + " " + std::to_string(i));
         if (!is_vertex || property.role == kSkip) continue;
-        const size_t row = static_cast<size_t>(i);
-        if (property.role <= kZ) positions_[3 * row + property.role] = value;
-        else if (property.role <= kNz) normals_[3 * row + (property.role - kNx)] = value;
-        else uvs_[2 * row + (property.role - kU)] = property.role == kV ? 1.0 - value : value;
+        if (property.role <= kZ) mesh_.positions(i, property.role) = value;
+        else if (property.role <= kNz) mesh_.normals(i, property.role - kNx) = value;
+        else mesh_.uvs(i, property.role - kU) = property.role == kV ? 1.0 - value : value;
       }
     }
   }
@@ -416,53 +422,42 @@ Status PlyParser::readBody(Source& source) {
 }
 
 Expected<Mesh> PlyParser::buildMesh() {
-  Mesh mesh;
-  const Eigen::Index num_vertices = static_cast<Eigen::Index>(num_vertices_);
-  mesh.positions = Eigen::Map<const Positions>(positions_.data(), num_vertices, 3);
-  for (Eigen::Index v = 0; v < num_vertices; ++v)
+  Mesh& mesh = mesh_;
+  for (Eigen::Index v = 0; v < mesh.positions.rows(); ++v)
     if (!mesh.positions.row(v).allFinite())
       return parseError(name_ + ": vertex " + std::to_string(v) + " has a non-finite coordinate");
 
-  const int64_t max_faces = std::min(options_.max_faces, kInt32Max);
-  std::vector<int32_t> triangles, source_face;
-  triangles.reserve(corners_.size());
-  std::vector<Eigen::Vector3d> points;
-  std::vector<std::array<int32_t, 3>> local;
-  bool all_triangles = true;
-  for (size_t f = 0; f + 1 < face_start_.size(); ++f) {
-    const int32_t* c = corners_.data() + face_start_[f];
-    const size_t n = face_start_[f + 1] - face_start_[f];
-    if (static_cast<int64_t>(triangles.size() / 3 + n - 2) > max_faces)
-      return resourceExhausted(name_ + ": more than " + std::to_string(max_faces) +
-                               " triangles (MeshReadOptions::max_faces)");
-    if (n == 3) {
-      triangles.insert(triangles.end(), c, c + 3);
-      source_face.push_back(static_cast<int32_t>(f));
-      continue;
+  if (all_triangles_) {
+    mesh.faces = Eigen::Map<const Triangles>(corners_.data(), static_cast<Eigen::Index>(corners_.size() / 3), 3);
+  } else {
+    const int64_t max_faces = std::min(options_.max_faces, kInt32Max);
+    std::vector<int32_t> triangles, source_face;
+    triangles.reserve(corners_.size());
+    std::vector<Eigen::Vector3d> points;
+    std::vector<std::array<int32_t, 3>> local;
+    const int32_t* c = corners_.data();
+    for (size_t f = 0; f < polygon_sizes_.size(); c += polygon_sizes_[f++]) {
+      const int32_t n = polygon_sizes_[f];
+      if (static_cast<int64_t>(triangles.size() / 3) + n - 2 > max_faces)
+        return resourceExhausted(name_ + ": more than " + std::to_string(max_faces) +
+                                 " triangles (MeshReadOptions::max_faces)");
+      points.clear();
+      for (int32_t k = 0; k < n; ++k) points.push_back(mesh.positions.row(c[k]).transpose());
+      local.clear();
+      const Status s = triangulatePolygon(points, &local);
+      if (!s) return parseError(name_ + ": face " + std::to_string(f) + ": " + s.message());
+      for (const auto& t : local) {
+        for (int32_t k : t) triangles.push_back(c[k]);
+        source_face.push_back(static_cast<int32_t>(f));
+      }
     }
-    points.clear();
-    for (size_t k = 0; k < n; ++k) points.push_back(mesh.positions.row(c[k]).transpose());
-    local.clear();
-    const Status s = triangulatePolygon(points, &local);
-    if (!s) return parseError(name_ + ": face " + std::to_string(f) + ": " + s.message());
-    for (const auto& t : local) {
-      for (int32_t k : t) triangles.push_back(c[k]);
-      source_face.push_back(static_cast<int32_t>(f));
-    }
-    all_triangles = false;
+    const Eigen::Index num_triangles = static_cast<Eigen::Index>(triangles.size() / 3);
+    mesh.faces = Eigen::Map<const Triangles>(triangles.data(), num_triangles, 3);
+    mesh.source_face = Eigen::Map<const Eigen::VectorXi>(source_face.data(), num_triangles);
   }
-  const Eigen::Index num_triangles = static_cast<Eigen::Index>(triangles.size() / 3);
-  mesh.faces = Eigen::Map<const Triangles>(triangles.data(), num_triangles, 3);
-  if (!all_triangles) mesh.source_face = Eigen::Map<const Eigen::VectorXi>(source_face.data(), num_triangles);
-  if (header_.has_normals) {
-    mesh.normals = Eigen::Map<const Normals>(normals_.data(), num_vertices, 3);
-    mesh.face_normals = mesh.faces;
-  }
-  if (header_.has_uvs) {
-    mesh.uvs = Eigen::Map<const TexCoords>(uvs_.data(), num_vertices, 2);
-    mesh.face_uvs = mesh.faces;
-  }
-  return mesh;
+  if (header_.has_normals) mesh.face_normals = mesh.faces;
+  if (header_.has_uvs) mesh.face_uvs = mesh.faces;
+  return std::move(mesh);
 }
 
 Expected<Mesh> PlyParser::parse() {
@@ -471,12 +466,10 @@ Expected<Mesh> PlyParser::parse() {
   FLEXI_RETURN_IF_ERROR(checkHeader());
   num_vertices_ = header_.elements[static_cast<size_t>(header_.vertex_element)].count;
   const int64_t num_faces = header_.elements[static_cast<size_t>(header_.face_element)].count;
-  const size_t v = static_cast<size_t>(num_vertices_);
-  positions_.assign(3 * v, 0.0);
-  if (header_.has_normals) normals_.assign(3 * v, 0.0);
-  if (header_.has_uvs) uvs_.assign(2 * v, 0.0);
-  face_start_.reserve(static_cast<size_t>(num_faces) + 1);
-  face_start_.push_back(0);
+  // Every vertex sets x, y, z (and all normal / UV components when present) or the body is cut.
+  mesh_.positions.resize(num_vertices_, 3);
+  if (header_.has_normals) mesh_.normals.resize(num_vertices_, 3);
+  if (header_.has_uvs) mesh_.uvs.resize(num_vertices_, 2);
   corners_.reserve(3 * static_cast<size_t>(num_faces));
   if (header_.format == Format::kAscii) {
     AsciiSource source(bytes_, header_.body_offset, body_line_, name_);
