@@ -11,6 +11,8 @@ namespace flexi {
 
 namespace {
 
+static_assert(sizeof(CotanOperators::FaceData) == 72, "FaceData layout is documented as 72 bytes");
+
 Status validateInput(const Positions& V, const Triangles& F) {
   if (V.rows() == 0) return invalidArgument("mesh has no vertices");
   if (F.rows() == 0) return invalidArgument("mesh has no faces");

@@ -8,8 +8,8 @@
 //   * M is the lumped (barycentric) mass: M_ii = Σ_{faces ∋ i} area / 3. Units: length².
 //   * gradient(u) is constant per face, in units of u per length; divergence(X) is the integrated
 //     divergence over the barycentric dual cell (units: X · length), with the sign of the
-//     continuous operator, so that  divergence(gradient(u)) = −L u  (exactly, for faces whose
-//     cotangents were not clamped).
+//     continuous operator, so that  divergence(gradient(u)) = −L u  (up to rounding, where no
+//     face's cotangents were clamped).
 //
 // Degenerate faces — repeated vertex indices, or area below degenerate_area_ratio · h̄² where h̄ is
 // the mean edge length over all faces — contribute nothing to L, M, the gradient or the
