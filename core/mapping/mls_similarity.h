@@ -13,7 +13,7 @@
 namespace flexi {
 
 struct SimilarityOptions {
-  double tolerance = 1e-6;   // stop when |Δs| (relative scale change) and |Δθ| (radians) both fall below
+  double tolerance = 1e-5;   // stop when |Δs| (relative scale change) and |Δθ| (radians) both fall below
   int max_iterations = 50;   // per vertex; a vertex that hits it keeps its last estimate (counted in stats)
   double max_step = 0.5;     // radians: the largest rotation one linearized step may take (trust region)
 };

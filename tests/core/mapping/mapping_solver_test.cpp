@@ -225,3 +225,36 @@ TEST(MappingSolver, DisconnectedComponentsAndUnreferencedVerticesStayFinite) {
 
 }  // namespace
 }  // namespace flexi
+
+namespace flexi {
+namespace {
+
+TEST(MappingSolver, DefaultSimilarityToleranceIsFarBelowAPixel) {
+  // The iteration stops at a relative change of 1e-5 (about 5.6 iterations per vertex, as the
+  // paper's 5-6). With the same iteration cap, T is within 0.004 px of a 1e-13 solve. A handful of
+  // vertices whose weighted constraints leave a rotation nearly undetermined (a flat valley of
+  // Eq. 6) only settle after hundreds of iterations, at another point of that valley: measured,
+  // 6 of 4755 vertices move by more than 0.01 px, and the mean reprojection error is unchanged.
+  const PhotoScene scene = makePhotoScene();
+  auto loose = computeMapping(scene.model, scene.constraints, MappingMode::kSimilarity);
+  ASSERT_TRUE(loose.hasValue());
+  EXPECT_LT(loose->stats.iterations_mean, 8.0);
+  MappingOptions tight_options;
+  tight_options.similarity.tolerance = 1e-13;
+  auto tight = computeMapping(scene.model, scene.constraints, MappingMode::kSimilarity, tight_options);
+  ASSERT_TRUE(tight.hasValue());
+  EXPECT_LT((loose->image - tight->image).cwiseAbs().maxCoeff(), 0.01);
+  EXPECT_GT(tight->stats.iterations_mean, loose->stats.iterations_mean);
+
+  tight_options.similarity.max_iterations = 2000;
+  auto converged = computeMapping(scene.model, scene.constraints, MappingMode::kSimilarity, tight_options);
+  ASSERT_TRUE(converged.hasValue());
+  EXPECT_EQ(converged->stats.not_converged, 0);
+  int moved = 0;
+  for (Eigen::Index v = 0; v < loose->image.rows(); ++v) moved += (loose->image.row(v) - converged->image.row(v)).norm() > 0.01;
+  EXPECT_LE(moved, scene.model.numVertices() / 200);
+  EXPECT_NEAR(reprojectionError(scene, loose->image).mean, reprojectionError(scene, converged->image).mean, 0.01);
+}
+
+}  // namespace
+}  // namespace flexi
