@@ -61,7 +61,8 @@ Expected<Mesh> readDracoFromMemory(std::string_view bytes, std::string_view name
   if (num_faces > std::min(options.max_faces, kInt32Max))
     return resourceExhausted(n + ": " + std::to_string(num_faces) + " faces, more than the limit of " +
                              std::to_string(std::min(options.max_faces, kInt32Max)) + " (MeshReadOptions::max_faces)");
-  if (num_faces == 0) return parseError(n + ": the Draco mesh has no faces (" + std::to_string(num_points) + " points)");
+  if (num_faces == 0)
+    return parseError(n + ": the Draco mesh has no faces (" + std::to_string(num_points) + " points)");
 
   const draco::PointAttribute* position = findAttribute(dm, draco::GeometryAttribute::POSITION, ids.position);
   if (position == nullptr)

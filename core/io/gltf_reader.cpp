@@ -31,7 +31,9 @@ uint32_t loadLe32(const char* p) {
 }
 
 std::string percentDecode(std::string_view uri) {
-  auto hex = [](char c) { return std::isdigit(static_cast<unsigned char>(c)) ? c - '0' : (std::tolower(c) - 'a' + 10); };
+  auto hex = [](char c) {
+    return std::isdigit(static_cast<unsigned char>(c)) ? c - '0' : (std::tolower(c) - 'a' + 10);
+  };
   std::string out;
   for (size_t i = 0; i < uri.size(); ++i) {
     if (uri[i] == '%' && i + 2 < uri.size() && std::isxdigit(static_cast<unsigned char>(uri[i + 1])) &&
@@ -54,12 +56,18 @@ bool base64Decode(std::string_view in, std::string* out) {
   int count = 0;
   for (char c : in) {
     int v;
-    if (c >= 'A' && c <= 'Z') v = c - 'A';
-    else if (c >= 'a' && c <= 'z') v = c - 'a' + 26;
-    else if (c >= '0' && c <= '9') v = c - '0' + 52;
-    else if (c == '+') v = 62;
-    else if (c == '/') v = 63;
-    else return false;
+    if (c >= 'A' && c <= 'Z')
+      v = c - 'A';
+    else if (c >= 'a' && c <= 'z')
+      v = c - 'a' + 26;
+    else if (c >= '0' && c <= '9')
+      v = c - '0' + 52;
+    else if (c == '+')
+      v = 62;
+    else if (c == '/')
+      v = 63;
+    else
+      return false;
     bits = (bits << 6) | static_cast<uint32_t>(v);
     if (++count == 4) {
       out->push_back(static_cast<char>(bits >> 16));
@@ -81,13 +89,17 @@ bool base64Decode(std::string_view in, std::string* out) {
 size_t componentSize(int64_t type) {
   switch (type) {
     case kByte:
-    case kUnsignedByte: return 1;
+    case kUnsignedByte:
+      return 1;
     case kShort:
-    case kUnsignedShort: return 2;
+    case kUnsignedShort:
+      return 2;
     case kInt:
     case kUnsignedInt:
-    case kFloat: return 4;
-    default: return 0;
+    case kFloat:
+      return 4;
+    default:
+      return 0;
   }
 }
 
@@ -98,19 +110,27 @@ double loadComponent(const char* p, int64_t type, bool normalized) {
     return v;
   };
   switch (type) {
-    case kByte: return normalized ? std::max(as(int8_t{}) / 127.0, -1.0) : as(int8_t{});
-    case kUnsignedByte: return normalized ? as(uint8_t{}) / 255.0 : as(uint8_t{});
-    case kShort: return normalized ? std::max(as(int16_t{}) / 32767.0, -1.0) : as(int16_t{});
-    case kUnsignedShort: return normalized ? as(uint16_t{}) / 65535.0 : as(uint16_t{});
-    case kInt: return as(int32_t{});
-    case kUnsignedInt: return normalized ? as(uint32_t{}) / 4294967295.0 : as(uint32_t{});
-    case kFloat: return as(float{});
-    default: return 0.0;
+    case kByte:
+      return normalized ? std::max(as(int8_t{}) / 127.0, -1.0) : as(int8_t{});
+    case kUnsignedByte:
+      return normalized ? as(uint8_t{}) / 255.0 : as(uint8_t{});
+    case kShort:
+      return normalized ? std::max(as(int16_t{}) / 32767.0, -1.0) : as(int16_t{});
+    case kUnsignedShort:
+      return normalized ? as(uint16_t{}) / 65535.0 : as(uint16_t{});
+    case kInt:
+      return as(int32_t{});
+    case kUnsignedInt:
+      return normalized ? as(uint32_t{}) / 4294967295.0 : as(uint32_t{});
+    case kFloat:
+      return as(float{});
+    default:
+      return 0.0;
   }
 }
 
 int componentsOfType(const std::string& type) {
-  static const std::pair<const char*, int> kTypes[] = {{"SCALAR", 1}, {"VEC2", 2},  {"VEC3", 3}, {"VEC4", 4},
+  static const std::pair<const char*, int> kTypes[] = {{"SCALAR", 1}, {"VEC2", 2}, {"VEC3", 3}, {"VEC4", 4},
                                                        {"MAT2", 4},   {"MAT3", 9}, {"MAT4", 16}};
   for (const auto& [name, n] : kTypes)
     if (type == name) return n;
@@ -207,8 +227,7 @@ Status GltfParser::splitGlb(std::string_view bytes, std::string_view* json) {
   return Status::ok();
 }
 
-Status GltfParser::integer(const Json& o, const char* key, const std::string& path, bool required,
-                           int64_t* out) const {
+Status GltfParser::integer(const Json& o, const char* key, const std::string& path, bool required, int64_t* out) const {
   const auto it = o.find(key);
   if (it == o.end()) return required ? fail(path + "." + key + " is missing") : Status::ok();
   if (!it->is_number_integer() || (it->is_number_unsigned() && it->get<uint64_t>() > INT64_MAX) ||
@@ -223,7 +242,8 @@ Status GltfParser::numbers(const Json& o, const char* key, const std::string& pa
   out->clear();
   const auto it = o.find(key);
   if (it == o.end()) return Status::ok();
-  if (!it->is_array() || it->size() != n) return fail(path + "." + key + " must be an array of " + std::to_string(n) + " numbers");
+  if (!it->is_array() || it->size() != n)
+    return fail(path + "." + key + " must be an array of " + std::to_string(n) + " numbers");
   for (const Json& v : *it) {
     if (!v.is_number()) return fail(path + "." + key + " must be an array of " + std::to_string(n) + " numbers");
     out->push_back(v.get<double>());
@@ -326,16 +346,16 @@ Status GltfParser::readAccessor(int64_t index, int components, uint64_t max_coun
   const int type_components = type != a->end() && type->is_string() ? componentsOfType(type->get<std::string>()) : 0;
   if (type_components == 0) return fail(path + ".type is missing or not SCALAR, VEC2, ..., MAT4");
   if (type_components != components)
-    return fail(referrer + ": " + path + " has " + std::to_string(type_components) + " components per element, expected " +
-                std::to_string(components));
+    return fail(referrer + ": " + path + " has " + std::to_string(type_components) +
+                " components per element, expected " + std::to_string(components));
   const size_t component_size = componentSize(component_type);
   if (component_size == 0) return fail(path + ".componentType " + std::to_string(component_type) + " is invalid");
   const auto normalized_it = a->find("normalized");
   const bool normalized = normalized_it != a->end() && normalized_it->is_boolean() && normalized_it->get<bool>();
   if (a->contains("sparse")) return unimplemented(name_ + ": " + path + " is sparse, which is not supported");
   if (static_cast<uint64_t>(count) > max_count)
-    return resourceExhausted(name_ + ": " + path + " has " + std::to_string(count) + " elements, more than the limit of " +
-                             std::to_string(max_count) + " (MeshReadOptions)");
+    return resourceExhausted(name_ + ": " + path + " has " + std::to_string(count) +
+                             " elements, more than the limit of " + std::to_string(max_count) + " (MeshReadOptions)");
   const size_t n = static_cast<size_t>(count);
   out->assign(n * static_cast<size_t>(components), 0.0);
   if (view < 0) return Status::ok();  // no bufferView: all zeros (glTF 2.0 §3.6.2.3)
@@ -345,7 +365,8 @@ Status GltfParser::readAccessor(int64_t index, int components, uint64_t max_coun
   const size_t element_size = component_size * static_cast<size_t>(components);
   const size_t step = stride != 0 ? static_cast<size_t>(stride) : element_size;
   if (step < element_size)
-    return fail(at("bufferViews", view) + ".byteStride " + std::to_string(step) + " is smaller than the elements of " + path);
+    return fail(at("bufferViews", view) + ".byteStride " + std::to_string(step) + " is smaller than the elements of " +
+                path);
   if (n > 0 && (static_cast<uint64_t>(offset) > bytes.size() || bytes.size() - offset < element_size ||
                 (n - 1) > (bytes.size() - offset - element_size) / step))
     return fail(path + " (" + std::to_string(n) + " elements from byte " + std::to_string(offset) +
@@ -425,7 +446,8 @@ Status GltfParser::readPrimitive(const Json& primitive, int64_t mode, const std:
     const int64_t t = type != nullptr && type->is_number_integer() ? type->get<int64_t>() : 0;
     if (t != kUnsignedByte && t != kUnsignedShort && t != kUnsignedInt)
       return fail(path + ".indices: " + at("accessors", indices) + " must have unsigned byte, short or int components");
-    FLEXI_RETURN_IF_ERROR(readAccessor(indices, 1, 3 * static_cast<uint64_t>(max_faces_) + 2, path + ".indices", &index));
+    FLEXI_RETURN_IF_ERROR(
+        readAccessor(indices, 1, 3 * static_cast<uint64_t>(max_faces_) + 2, path + ".indices", &index));
   } else {
     index.resize(n);
     for (size_t i = 0; i < n; ++i) index[i] = static_cast<double>(i);
@@ -488,9 +510,11 @@ Status GltfParser::addPrimitive(const Json& primitive, const std::string& path, 
 
   const size_t n = p.positions.size() / 3;
   if (static_cast<int64_t>(positions_.size() / 3 + n) > max_vertices_)
-    return resourceExhausted(name_ + ": more than " + std::to_string(max_vertices_) + " vertices (MeshReadOptions::max_vertices)");
+    return resourceExhausted(name_ + ": more than " + std::to_string(max_vertices_) +
+                             " vertices (MeshReadOptions::max_vertices)");
   if (static_cast<int64_t>(faces_.size() / 3 + p.triangles.size() / 3) > max_faces_)
-    return resourceExhausted(name_ + ": more than " + std::to_string(max_faces_) + " triangles (MeshReadOptions::max_faces)");
+    return resourceExhausted(name_ + ": more than " + std::to_string(max_faces_) +
+                             " triangles (MeshReadOptions::max_faces)");
 
   const Eigen::Matrix3d linear = world.topLeftCorner<3, 3>();
   const Eigen::Vector3d translation = world.topRightCorner<3, 1>();
@@ -498,7 +522,8 @@ Status GltfParser::addPrimitive(const Json& primitive, const std::string& path, 
   const bool mirrored = linear.determinant() < 0;
   const int32_t first = static_cast<int32_t>(positions_.size() / 3);
   for (size_t i = 0; i < n; ++i) {
-    const Eigen::Vector3d x = linear * Eigen::Vector3d(p.positions[3 * i], p.positions[3 * i + 1], p.positions[3 * i + 2]) + translation;
+    const Eigen::Vector3d x =
+        linear * Eigen::Vector3d(p.positions[3 * i], p.positions[3 * i + 1], p.positions[3 * i + 2]) + translation;
     positions_.insert(positions_.end(), {x.x(), x.y(), x.z()});
   }
   if (!p.normals.empty() && all_normals_) {
@@ -550,7 +575,8 @@ Status GltfParser::addNode(int64_t index, const Eigen::Matrix4d& parent, std::ve
       const Eigen::Quaterniond q(rotation[3], rotation[0], rotation[1], rotation[2]);
       local.topLeftCorner<3, 3>() = q.normalized().toRotationMatrix() * local.topLeftCorner<3, 3>();
     }
-    if (!translation.empty()) local.topRightCorner<3, 1>() = Eigen::Vector3d(translation[0], translation[1], translation[2]);
+    if (!translation.empty())
+      local.topRightCorner<3, 1>() = Eigen::Vector3d(translation[0], translation[1], translation[2]);
   }
   const Eigen::Matrix4d world = parent * local;
 
@@ -563,7 +589,8 @@ Status GltfParser::addNode(int64_t index, const Eigen::Matrix4d& parent, std::ve
     if (primitives == mesh->end() || !primitives->is_array())
       return fail(at("meshes", mesh_index) + ".primitives is missing");
     for (size_t p = 0; p < primitives->size(); ++p)
-      FLEXI_RETURN_IF_ERROR(addPrimitive((*primitives)[p], at("meshes", mesh_index) + ".primitives[" + std::to_string(p) + "]", world));
+      FLEXI_RETURN_IF_ERROR(
+          addPrimitive((*primitives)[p], at("meshes", mesh_index) + ".primitives[" + std::to_string(p) + "]", world));
   }
   if (const auto children = node->find("children"); children != node->end()) {
     if (!children->is_array()) return fail(path + ".children is not an array");
@@ -632,7 +659,8 @@ Expected<Mesh> GltfParser::parse(std::string_view bytes) {
     }
   }
   if (faces_.empty())
-    return fail("no triangles (the scene has " + std::to_string(positions_.size() / 3) + " vertices in triangle primitives)");
+    return fail("no triangles (the scene has " + std::to_string(positions_.size() / 3) +
+                " vertices in triangle primitives)");
 
   Mesh mesh;
   const Eigen::Index num_vertices = static_cast<Eigen::Index>(positions_.size() / 3);

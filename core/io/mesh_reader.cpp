@@ -1,5 +1,10 @@
 #include "core/io/mesh_reader.h"
 
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
@@ -7,11 +12,6 @@
 #include <filesystem>
 #include <new>
 #include <utility>
-
-#include <fcntl.h>
-#include <sys/mman.h>
-#include <sys/stat.h>
-#include <unistd.h>
 
 #include "core/io/draco_reader.h"
 #include "core/io/gltf_reader.h"
@@ -23,16 +23,22 @@ namespace flexi {
 
 namespace {
 
-Expected<Mesh> parse(MeshFormat format, std::string_view bytes, const std::string& name,
-                     const MeshReadOptions& options, const std::string& base_dir) {
+Expected<Mesh> parse(MeshFormat format, std::string_view bytes, const std::string& name, const MeshReadOptions& options,
+                     const std::string& base_dir) {
   switch (format) {
-    case MeshFormat::kObj: return readObjFromMemory(bytes, name, options, base_dir);
-    case MeshFormat::kPly: return readPlyFromMemory(bytes, name, options);
-    case MeshFormat::kOff: return readOffFromMemory(bytes, name, options);
+    case MeshFormat::kObj:
+      return readObjFromMemory(bytes, name, options, base_dir);
+    case MeshFormat::kPly:
+      return readPlyFromMemory(bytes, name, options);
+    case MeshFormat::kOff:
+      return readOffFromMemory(bytes, name, options);
     case MeshFormat::kGltf:
-    case MeshFormat::kGlb: return readGltfFromMemory(bytes, name, options, base_dir);
-    case MeshFormat::kDraco: return readDracoFromMemory(bytes, name, options);
-    case MeshFormat::kUnknown: break;
+    case MeshFormat::kGlb:
+      return readGltfFromMemory(bytes, name, options, base_dir);
+    case MeshFormat::kDraco:
+      return readDracoFromMemory(bytes, name, options);
+    case MeshFormat::kUnknown:
+      break;
   }
   return invalidArgument(name + ": unknown mesh format (expected .obj .ply .off .gltf .glb or .drc)");
 }
@@ -102,13 +108,20 @@ class MappedFile {
 
 const char* toString(MeshFormat format) {
   switch (format) {
-    case MeshFormat::kObj: return "obj";
-    case MeshFormat::kPly: return "ply";
-    case MeshFormat::kOff: return "off";
-    case MeshFormat::kGltf: return "gltf";
-    case MeshFormat::kGlb: return "glb";
-    case MeshFormat::kDraco: return "drc";
-    case MeshFormat::kUnknown: break;
+    case MeshFormat::kObj:
+      return "obj";
+    case MeshFormat::kPly:
+      return "ply";
+    case MeshFormat::kOff:
+      return "off";
+    case MeshFormat::kGltf:
+      return "gltf";
+    case MeshFormat::kGlb:
+      return "glb";
+    case MeshFormat::kDraco:
+      return "drc";
+    case MeshFormat::kUnknown:
+      break;
   }
   return "unknown";
 }
@@ -119,8 +132,8 @@ MeshFormat meshFormatFromName(std::string_view name) {
   if (const size_t dot = name.rfind('.'); dot != std::string_view::npos) name.remove_prefix(dot + 1);
   std::string ext(name);
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-  for (MeshFormat f : {MeshFormat::kObj, MeshFormat::kPly, MeshFormat::kOff, MeshFormat::kGltf, MeshFormat::kGlb,
-                       MeshFormat::kDraco})
+  for (MeshFormat f :
+       {MeshFormat::kObj, MeshFormat::kPly, MeshFormat::kOff, MeshFormat::kGltf, MeshFormat::kGlb, MeshFormat::kDraco})
     if (ext == toString(f)) return f;
   return MeshFormat::kUnknown;
 }
@@ -146,7 +159,8 @@ Expected<Mesh> readMesh(const std::string& path, const MeshReadOptions& options)
   return parseAndValidate(file.bytes(), meshFormatFromName(path), path, options, base_dir);
 }
 
-Expected<Mesh> readMeshFromMemory(std::string_view bytes, std::string_view format_hint, const MeshReadOptions& options) {
+Expected<Mesh> readMeshFromMemory(std::string_view bytes, std::string_view format_hint,
+                                  const MeshReadOptions& options) {
   const size_t slash = format_hint.find_last_of("/\\");
   const std::string_view file = slash == std::string_view::npos ? format_hint : format_hint.substr(slash + 1);
   const size_t dot = file.rfind('.');

@@ -5,9 +5,8 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
-#include <numeric>
 #include <fstream>
-#include <sstream>
+#include <numeric>
 #include <vector>
 
 #include "core/io/polygon_triangulation.h"
@@ -201,8 +200,8 @@ Status ObjParser::parseLine(const char* p, const char* end) {
   return Status::ok();
 }
 
-Status ObjParser::parseNumbers(const char* p, const char* end, const NumberStatement& kind, int required,
-                               int optional, double* out) {
+Status ObjParser::parseNumbers(const char* p, const char* end, const NumberStatement& kind, int required, int optional,
+                               double* out) {
   for (int i = 0; i < required + optional; ++i) {
     p = skipBlanks(p, end);
     if (p == end) {
@@ -213,8 +212,7 @@ Status ObjParser::parseNumbers(const char* p, const char* end, const NumberState
     const char* token_end = skipToken(p, end);
     const std::string_view token(p, static_cast<size_t>(token_end - p));
     if (!parseDouble(token, &out[i])) return error(std::string(kind.item) + " " + quoted(token) + " is not a number");
-    if (!std::isfinite(out[i]))
-      return error(std::string(kind.item) + " " + quoted(token) + " is not a finite number");
+    if (!std::isfinite(out[i])) return error(std::string(kind.item) + " " + quoted(token) + " is not a finite number");
     p = token_end;
   }
   return Status::ok();
@@ -247,8 +245,8 @@ Status ObjParser::parseFace(const char* p, const char* end) {
     if (q != token_end && *q == '/') {
       ++q;
       if (q != token_end && *q != '/')
-        FLEXI_RETURN_IF_ERROR(parseIndex(q, token_end, token, uvs_.size() / 2, "texture coordinate index",
-                                         "texture coordinates", &c.vt));
+        FLEXI_RETURN_IF_ERROR(
+            parseIndex(q, token_end, token, uvs_.size() / 2, "texture coordinate index", "texture coordinates", &c.vt));
       if (q != token_end && *q == '/') {
         ++q;
         FLEXI_RETURN_IF_ERROR(parseIndex(q, token_end, token, normals_.size() / 3, "normal index", "normals", &c.vn));
@@ -339,13 +337,14 @@ Mesh ObjParser::buildMesh() const {
 // Splits "map_Kd [-options args] file name.png" into the file name.
 std::string mapFileName(const char* p, const char* end) {
   static const std::pair<std::string_view, int> kOptions[] = {
-      {"-blendu", 1}, {"-blendv", 1}, {"-bm", 1}, {"-boost", 1}, {"-cc", 1},  {"-clamp", 1}, {"-imfchan", 1},
+      {"-blendu", 1}, {"-blendv", 1}, {"-bm", 1}, {"-boost", 1}, {"-cc", 1},     {"-clamp", 1}, {"-imfchan", 1},
       {"-mm", 2},     {"-o", 3},      {"-s", 3},  {"-t", 3},     {"-texres", 1}, {"-type", 1}};
   p = skipBlanks(p, end);
   while (p != end && *p == '-') {
     const char* te = skipToken(p, end);
     const std::string_view option(p, static_cast<size_t>(te - p));
-    const auto* it = std::find_if(std::begin(kOptions), std::end(kOptions), [&](const auto& o) { return o.first == option; });
+    const auto* it =
+        std::find_if(std::begin(kOptions), std::end(kOptions), [&](const auto& o) { return o.first == option; });
     if (it == std::end(kOptions)) break;
     p = skipBlanks(te, end);
     // -o/-s/-t take one to three numbers; the others a fixed count of words.

@@ -14,7 +14,8 @@ Status writeObj(const Mesh& mesh, const std::string& path) {
     std::fprintf(f.get(), "v %.17g %.17g %.17g\n", mesh.positions(v, 0), mesh.positions(v, 1), mesh.positions(v, 2));
   const bool uv = mesh.hasUVs(), nrm = mesh.hasNormals();
   if (uv)
-    for (Eigen::Index i = 0; i < mesh.uvs.rows(); ++i) std::fprintf(f.get(), "vt %.17g %.17g\n", mesh.uvs(i, 0), 1.0 - mesh.uvs(i, 1));
+    for (Eigen::Index i = 0; i < mesh.uvs.rows(); ++i)
+      std::fprintf(f.get(), "vt %.17g %.17g\n", mesh.uvs(i, 0), 1.0 - mesh.uvs(i, 1));
   if (nrm)
     for (Eigen::Index i = 0; i < mesh.normals.rows(); ++i)
       std::fprintf(f.get(), "vn %.17g %.17g %.17g\n", mesh.normals(i, 0), mesh.normals(i, 1), mesh.normals(i, 2));

@@ -92,7 +92,8 @@ Status OffParser::parseHeader(const char** p, const char* end) {
   const bool four_d = eat("4");
   const bool n_dim = key.size() > 3 && eat("n");
   if (key != "OFF") return error("missing OFF header (found " + quoted(std::string_view(*p, key_end - *p)) + ")");
-  if (four_d || n_dim) return unimplemented(name_ + ":" + std::to_string(cursor_.line()) + ": 4D / nD OFF is not supported");
+  if (four_d || n_dim)
+    return unimplemented(name_ + ":" + std::to_string(cursor_.line()) + ": 4D / nD OFF is not supported");
   *p = skipBlanks(key_end, end);
   if (*p != end && std::string_view(*p, static_cast<size_t>(skipToken(*p, end) - *p)) == "BINARY")
     return unimplemented(name_ + ":" + std::to_string(cursor_.line()) + ": binary OFF is not supported");
@@ -144,7 +145,8 @@ Status OffParser::parseFace(const char* p, const char* end) {
   const char* te = skipToken(p, end);
   int64_t n = 0;
   if (!parseInt64(std::string_view(p, static_cast<size_t>(te - p)), &n))
-    return error("face vertex count " + quoted(std::string_view(p, static_cast<size_t>(te - p))) + " is not an integer");
+    return error("face vertex count " + quoted(std::string_view(p, static_cast<size_t>(te - p))) +
+                 " is not an integer");
   if (n < 3) return error("face needs at least 3 vertices, found " + std::to_string(n));
   if (n > options_.max_polygon_corners)
     return resourceExhausted(name_ + ":" + std::to_string(cursor_.line()) + ": face has " + std::to_string(n) +

@@ -73,7 +73,10 @@ enum class ReadResult { kOk, kEnd, kBad };
 class BinarySource {
  public:
   BinarySource(std::string_view bytes, size_t offset, bool big_endian, const std::string& name)
-      : begin_(bytes.data()), p_(bytes.data() + offset), end_(bytes.data() + bytes.size()), name_(name),
+      : begin_(bytes.data()),
+        p_(bytes.data() + offset),
+        end_(bytes.data() + bytes.size()),
+        name_(name),
         swap_(big_endian != (std::endian::native == std::endian::big)) {}
 
   ReadResult read(PlyType type, double* out) {
@@ -84,14 +87,22 @@ class BinarySource {
     if (swap_) std::reverse(b, b + n);
     p_ += n;
     switch (type) {
-      case PlyType::kInt8: return store<int8_t>(b, out);
-      case PlyType::kUint8: return store<uint8_t>(b, out);
-      case PlyType::kInt16: return store<int16_t>(b, out);
-      case PlyType::kUint16: return store<uint16_t>(b, out);
-      case PlyType::kInt32: return store<int32_t>(b, out);
-      case PlyType::kUint32: return store<uint32_t>(b, out);
-      case PlyType::kFloat32: return store<float>(b, out);
-      case PlyType::kFloat64: return store<double>(b, out);
+      case PlyType::kInt8:
+        return store<int8_t>(b, out);
+      case PlyType::kUint8:
+        return store<uint8_t>(b, out);
+      case PlyType::kInt16:
+        return store<int16_t>(b, out);
+      case PlyType::kUint16:
+        return store<uint16_t>(b, out);
+      case PlyType::kInt32:
+        return store<int32_t>(b, out);
+      case PlyType::kUint32:
+        return store<uint32_t>(b, out);
+      case PlyType::kFloat32:
+        return store<float>(b, out);
+      case PlyType::kFloat64:
+        return store<double>(b, out);
     }
     return ReadResult::kBad;
   }
@@ -125,7 +136,10 @@ class BinarySource {
 class AsciiSource {
  public:
   AsciiSource(std::string_view bytes, size_t offset, int64_t first_line, const std::string& name)
-      : p_(bytes.data() + offset), end_(bytes.data() + bytes.size()), line_(first_line), token_line_(first_line),
+      : p_(bytes.data() + offset),
+        end_(bytes.data() + bytes.size()),
+        line_(first_line),
+        token_line_(first_line),
         name_(name) {}
 
   ReadResult read(PlyType type, double* out) {
@@ -189,8 +203,8 @@ class PlyParser {
   int64_t body_line_ = 1;  // line number at the start of an ascii body
 
   int64_t num_vertices_ = 0;
-  Mesh mesh_;                            // positions, normals and UVs are read in place
-  std::vector<int32_t> corners_;         // vertex indices of all faces, concatenated
+  Mesh mesh_;                           // positions, normals and UVs are read in place
+  std::vector<int32_t> corners_;        // vertex indices of all faces, concatenated
   std::vector<int32_t> polygon_sizes_;  // corners per face, only filled once a face is no triangle
   bool all_triangles_ = true;
 };
@@ -221,10 +235,14 @@ Status PlyParser::parseHeader() {
     if (words[0] == "end_header") break;
     if (words[0] == "format") {
       if (words.size() != 3) return headerError(line, "expected 'format <type> 1.0'");
-      if (words[1] == "ascii") header_.format = Format::kAscii;
-      else if (words[1] == "binary_little_endian") header_.format = Format::kBinaryLittleEndian;
-      else if (words[1] == "binary_big_endian") header_.format = Format::kBinaryBigEndian;
-      else return headerError(line, "unknown format " + quoted(words[1]));
+      if (words[1] == "ascii")
+        header_.format = Format::kAscii;
+      else if (words[1] == "binary_little_endian")
+        header_.format = Format::kBinaryLittleEndian;
+      else if (words[1] == "binary_big_endian")
+        header_.format = Format::kBinaryBigEndian;
+      else
+        return headerError(line, "unknown format " + quoted(words[1]));
       if (words[2] != "1.0") return headerError(line, "unsupported format version " + quoted(words[2]));
       have_format = true;
     } else if (words[0] == "element") {
@@ -248,7 +266,8 @@ Status PlyParser::parseHeader() {
       if (is_list) {
         const auto count_type = typeFromName(words[2]);
         if (!count_type) return headerError(line, "unknown property type " + quoted(words[2]));
-        if (!isInteger(*count_type)) return headerError(line, "list count type " + quoted(words[2]) + " is not an integer type");
+        if (!isInteger(*count_type))
+          return headerError(line, "list count type " + quoted(words[2]) + " is not an integer type");
         property.count_type = *count_type;
       }
       property.name = words[is_list ? 4 : 2];
@@ -273,7 +292,8 @@ Status PlyParser::parseHeader() {
       header_.vertex_element = e;
       Property* xyz[3] = {find("x"), find("y"), find("z")};
       for (int k = 0; k < 3; ++k) {
-        if (xyz[k] == nullptr) return parseError(name_ + ": element 'vertex' has no scalar property '" + "xyz"[k] + "'");
+        if (xyz[k] == nullptr)
+          return parseError(name_ + ": element 'vertex' has no scalar property '" + "xyz"[k] + "'");
         xyz[k]->role = static_cast<Role>(kX + k);
       }
       Property* n[3] = {find("nx"), find("ny"), find("nz")};
@@ -338,8 +358,10 @@ Status PlyParser::checkHeader() const {
     uint64_t min_size = 0;
     for (const Property& p : element.properties) {
       const uint64_t items = p.role == kFaceIndices ? 3 : 0;
-      if (ascii) min_size += 2 * (1 + items);
-      else min_size += p.is_list ? sizeOf(p.count_type) + items * sizeOf(p.type) : sizeOf(p.type);
+      if (ascii)
+        min_size += 2 * (1 + items);
+      else
+        min_size += p.is_list ? sizeOf(p.count_type) + items * sizeOf(p.type) : sizeOf(p.type);
     }
     if (min_size == 0) continue;
     if (static_cast<uint64_t>(element.count) > available / min_size)
@@ -360,9 +382,11 @@ Status PlyParser::readFaceList(Source& source, const Property& property, int64_t
   double value;
   ReadResult r = source.read(property.count_type, &value);
   if (r == ReadResult::kEnd) return source.fail("unexpected end of data in " + where());
-  if (r == ReadResult::kBad) return source.fail("expected an integer, found " + quoted(source.lastToken()) + ", in " + where());
-  if (value < 3) return source.fail("face " + std::to_string(face) + " has " + std::to_string(static_cast<int64_t>(value)) +
-                                    " vertices; a face needs at least 3");
+  if (r == ReadResult::kBad)
+    return source.fail("expected an integer, found " + quoted(source.lastToken()) + ", in " + where());
+  if (value < 3)
+    return source.fail("face " + std::to_string(face) + " has " + std::to_string(static_cast<int64_t>(value)) +
+                       " vertices; a face needs at least 3");
   if (value > options_.max_polygon_corners)
     return resourceExhausted(name_ + ": face " + std::to_string(face) + " has " +
                              std::to_string(static_cast<int64_t>(value)) + " vertices, more than the limit of " +
@@ -374,8 +398,9 @@ Status PlyParser::readFaceList(Source& source, const Property& property, int64_t
     if (r == ReadResult::kBad)
       return source.fail("expected an integer, found " + quoted(source.lastToken()) + ", in " + where());
     if (value < 0 || value >= static_cast<double>(num_vertices_))
-      return source.fail("face " + std::to_string(face) + ": vertex index " + std::to_string(static_cast<int64_t>(value)) +
-                         " out of range (the file has " + std::to_string(num_vertices_) + " vertices)");
+      return source.fail("face " + std::to_string(face) + ": vertex index " +
+                         std::to_string(static_cast<int64_t>(value)) + " out of range (the file has " +
+                         std::to_string(num_vertices_) + " vertices)");
     corners_.push_back(static_cast<int32_t>(value));
   }
   if (n != 3 && all_triangles_) {
@@ -412,9 +437,12 @@ Status PlyParser::readBody(Source& source) {
           return source.fail("expected a number for property '" + property.name + "', found " +
                              quoted(source.lastToken()) + ", in " + element.name + " " + std::to_string(i));
         if (!is_vertex || property.role == kSkip) continue;
-        if (property.role <= kZ) mesh_.positions(i, property.role) = value;
-        else if (property.role <= kNz) mesh_.normals(i, property.role - kNx) = value;
-        else mesh_.uvs(i, property.role - kU) = property.role == kV ? 1.0 - value : value;
+        if (property.role <= kZ)
+          mesh_.positions(i, property.role) = value;
+        else if (property.role <= kNz)
+          mesh_.normals(i, property.role - kNx) = value;
+        else
+          mesh_.uvs(i, property.role - kU) = property.role == kV ? 1.0 - value : value;
       }
     }
   }

@@ -1,8 +1,7 @@
 #include "core/io/draco_reader.h"
 
-#include <gtest/gtest.h>
-
 #include <draco/point_cloud/point_cloud.h>
+#include <gtest/gtest.h>
 
 #include "core/io/mesh_reader.h"
 #include "tests/core/io/io_test_util.h"

@@ -75,8 +75,9 @@ TEST(GltfReader, ExternalBufferAndImageFromAFile) {
   const Expected<Mesh> upload = readMeshFromMemory(json, "upload.gltf");
   ASSERT_FALSE(upload.hasValue());
   EXPECT_EQ(upload.status().code(), StatusCode::kParseError);
-  expectMessage(upload.status(),
-                "upload.gltf: buffers[0].uri refers to the external file 'cube%20data.bin', which in-memory input cannot read");
+  expectMessage(
+      upload.status(),
+      "upload.gltf: buffers[0].uri refers to the external file 'cube%20data.bin', which in-memory input cannot read");
 
   std::filesystem::remove(dir / "cube data.bin");
   const Expected<Mesh> missing = readMesh((dir / "cube.gltf").string());
@@ -176,15 +177,18 @@ TEST(GltfReader, MissingPositionAndOutOfRangeReferencesAreErrors) {
 
   doc = cubeDoc();
   doc.json["accessors"][0]["byteOffset"] = 4;
-  expectMessage(readGlb(doc).status(), "model.glb: accessors[0] (8 elements from byte 4) extends past the end of bufferViews[0]");
+  expectMessage(readGlb(doc).status(),
+                "model.glb: accessors[0] (8 elements from byte 4) extends past the end of bufferViews[0]");
 
   doc = cubeDoc();
   doc.json["bufferViews"][1]["byteLength"] = 1000;
-  expectMessage(readGlb(doc).status(), "model.glb: bufferViews[1] (bytes 96 + 1000) extends past the end of buffers[0] (240 bytes)");
+  expectMessage(readGlb(doc).status(),
+                "model.glb: bufferViews[1] (bytes 96 + 1000) extends past the end of buffers[0] (240 bytes)");
 
   doc = cubeDoc();
   primitive0(doc)["indices"] = 17;
-  expectMessage(readGlb(doc).status(), "model.glb: meshes[0].primitives[0].indices refers to accessors[17], but the file has 2");
+  expectMessage(readGlb(doc).status(),
+                "model.glb: meshes[0].primitives[0].indices refers to accessors[17], but the file has 2");
 
   doc = cubeDoc();
   doc.json["accessors"][0]["type"] = "VEC2";
@@ -236,7 +240,7 @@ TEST(GltfReader, DracoCompressedPrimitiveIsDecoded) {
   const Mesh cube = test::withVertexAttributes(test::makeCube());
   Mesh stored = cube;
   stored.uvs.col(1) = (1.0 - cube.uvs.col(1).array()).matrix();  // toDrc flips v; glTF keeps it as is
-  const std::string drc = test::toDrc(stored);  // unique ids: position 0, texcoord 1, normal 2
+  const std::string drc = test::toDrc(stored);                   // unique ids: position 0, texcoord 1, normal 2
   GltfDoc doc;
   doc.json = {{"asset", {{"version", "2.0"}}},
               {"extensionsUsed", {"KHR_draco_mesh_compression"}},
@@ -251,10 +255,9 @@ TEST(GltfReader, DracoCompressedPrimitiveIsDecoded) {
   const int normal = doc.addAccessor(-1, 5126, "VEC3", 8);
   const int indices = doc.addAccessor(-1, 5125, "SCALAR", 36);
   nlohmann::json draco = {{"bufferView", view}, {"attributes", {{"POSITION", 0}, {"TEXCOORD_0", 1}, {"NORMAL", 2}}}};
-  nlohmann::json primitive = {
-      {"attributes", {{"POSITION", position}, {"TEXCOORD_0", texcoord}, {"NORMAL", normal}}},
-      {"indices", indices},
-      {"extensions", {{"KHR_draco_mesh_compression", draco}}}};
+  nlohmann::json primitive = {{"attributes", {{"POSITION", position}, {"TEXCOORD_0", texcoord}, {"NORMAL", normal}}},
+                              {"indices", indices},
+                              {"extensions", {{"KHR_draco_mesh_compression", draco}}}};
   doc.json["meshes"] = {{{"primitives", {primitive}}}};
 
   const Expected<Mesh> m = readGlb(doc);
@@ -270,7 +273,8 @@ TEST(GltfReader, DracoCompressedPrimitiveIsDecoded) {
   expectMessage(readGlb(doc).status(), "model.glb: meshes[0].primitives[0]: Draco decoding failed");
   doc.json["bufferViews"][0]["byteLength"] = drc.size();
   doc.json["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"]["attributes"]["NORMAL"] = 9;
-  expectMessage(readGlb(doc).status(), "model.glb: meshes[0].primitives[0]: the Draco mesh has no NORMAL attribute with id 9");
+  expectMessage(readGlb(doc).status(),
+                "model.glb: meshes[0].primitives[0]: the Draco mesh has no NORMAL attribute with id 9");
 }
 
 TEST(GltfReader, EmptyGarbageTruncatedAndNonFiniteInputAreRejected) {
@@ -282,7 +286,8 @@ TEST(GltfReader, EmptyGarbageTruncatedAndNonFiniteInputAreRejected) {
   expectMessage(readMeshFromMemory(std::string_view(glb).substr(0, glb.size() - 10), "cut.glb").status(),
                 "cut.glb: GLB header declares " + std::to_string(glb.size()) + " bytes, but the file has " +
                     std::to_string(glb.size() - 10));
-  expectMessage(readMeshFromMemory("{\"asset\": {\"version\": \"2.0\"}", "broken.gltf").status(), "broken.gltf: invalid JSON: ");
+  expectMessage(readMeshFromMemory("{\"asset\": {\"version\": \"2.0\"}", "broken.gltf").status(),
+                "broken.gltf: invalid JSON: ");
   expectMessage(readMeshFromMemory("{\"asset\": {\"version\": \"1.0\"}}", "old.gltf").status(),
                 "old.gltf: glTF version 1.0 is not supported");
   expectMessage(readMeshFromMemory("{\"asset\": {\"version\": \"2.0\"}}", "nothing.gltf").status(),
@@ -293,14 +298,14 @@ TEST(GltfReader, EmptyGarbageTruncatedAndNonFiniteInputAreRejected) {
 
   Mesh cube = test::makeCube();
   cube.positions(3, 0) = std::numeric_limits<double>::infinity();
-  expectMessage(readMeshFromMemory(test::toGlb(cube), "inf.glb").status(), "inf.glb: vertex 3 has a non-finite coordinate");
+  expectMessage(readMeshFromMemory(test::toGlb(cube), "inf.glb").status(),
+                "inf.glb: vertex 3 has a non-finite coordinate");
 }
 
 TEST(GltfReader, SparseAccessorsAndMeshoptAreNotSupported) {
   GltfDoc doc = cubeDoc();
-  doc.json["accessors"][0]["sparse"] = {{"count", 1},
-                                        {"indices", {{"bufferView", 1}, {"componentType", 5125}}},
-                                        {"values", {{"bufferView", 0}}}};
+  doc.json["accessors"][0]["sparse"] = {
+      {"count", 1}, {"indices", {{"bufferView", 1}, {"componentType", 5125}}}, {"values", {{"bufferView", 0}}}};
   Expected<Mesh> m = readGlb(doc);
   EXPECT_EQ(m.status().code(), StatusCode::kUnimplemented);
   expectMessage(m.status(), "model.glb: accessors[0] is sparse, which is not supported");

@@ -2,18 +2,18 @@
 // Helpers for the core/io tests: temp files, fixtures, and writers that turn a Mesh into the bytes
 // of each supported format (binary fixtures are generated here rather than checked in).
 
+#include <draco/compression/encode.h>
+#include <draco/mesh/mesh.h>
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <cstring>
-#include <draco/compression/encode.h>
-#include <draco/mesh/mesh.h>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
-#include <unistd.h>
 
 #include "core/mesh/mesh.h"
 
@@ -183,7 +183,8 @@ struct GltfDoc {
 /// NORMAL and TEXCOORD_0 when present, then the indices.
 inline GltfDoc toGltfDoc(const Mesh& m) {
   GltfDoc doc;
-  doc.json = {{"asset", {{"version", "2.0"}}}, {"scene", 0}, {"scenes", {{{"nodes", {0}}}}}, {"nodes", {{{"mesh", 0}}}}};
+  doc.json = {
+      {"asset", {{"version", "2.0"}}}, {"scene", 0}, {"scenes", {{{"nodes", {0}}}}}, {"nodes", {{{"mesh", 0}}}}};
   auto floats = [](const auto& matrix) {
     std::vector<float> out;
     for (Eigen::Index r = 0; r < matrix.rows(); ++r)
@@ -209,7 +210,8 @@ inline GltfDoc toGltfDoc(const Mesh& m) {
   std::vector<uint32_t> indices;
   for (int32_t f = 0; f < m.numFaces(); ++f)
     for (int k = 0; k < 3; ++k) indices.push_back(static_cast<uint32_t>(m.faces(f, k)));
-  const int index_accessor = doc.addAccessor(doc.addView(indices.data(), 4 * indices.size()), 5125, "SCALAR", indices.size());
+  const int index_accessor =
+      doc.addAccessor(doc.addView(indices.data(), 4 * indices.size()), 5125, "SCALAR", indices.size());
   doc.json["meshes"] = {{{"primitives", {{{"attributes", attributes}, {"indices", index_accessor}, {"mode", 4}}}}}};
   return doc;
 }

@@ -45,7 +45,8 @@ void expectMeshOrError(const std::string& bytes, const std::string& name, const 
     EXPECT_TRUE(s) << what << ": accepted an invalid mesh: " << s.message();
     ++*accepted;
   } else {
-    EXPECT_EQ(m.status().message().rfind(name, 0), 0u) << what << ": error does not name the input: " << m.status().message();
+    EXPECT_EQ(m.status().message().rfind(name, 0), 0u)
+        << what << ": error does not name the input: " << m.status().message();
   }
 }
 

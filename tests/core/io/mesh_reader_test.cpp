@@ -93,11 +93,10 @@ TEST(MeshReader, EveryFormatRoundTripsTheSameCubeWithDuplicateUnreferencedAndDeg
 TEST(MeshReader, UnknownExtensionFallsBackToMagicBytes) {
   const Mesh cube = test::makeCube();
   const std::filesystem::path dir = test::tempDir("magic");
-  const std::pair<const char*, std::string> files[] = {
-      {"cube.mesh", test::toPly(cube, PlyEncoding::kBinaryBigEndian)},
-      {"cube.data", test::toOff(cube)},
-      {"cube.bin", test::toGlb(cube)},
-      {"cube", test::toDrc(cube)}};
+  const std::pair<const char*, std::string> files[] = {{"cube.mesh", test::toPly(cube, PlyEncoding::kBinaryBigEndian)},
+                                                       {"cube.data", test::toOff(cube)},
+                                                       {"cube.bin", test::toGlb(cube)},
+                                                       {"cube", test::toDrc(cube)}};
   for (const auto& [file, bytes] : files) {
     test::writeFile(dir / file, bytes);
     const Expected<Mesh> m = readMesh((dir / file).string());
@@ -151,8 +150,10 @@ TEST(MeshReader, EveryFormatRejectsNonFiniteCoordinates) {
       // Text formats say where the number is; the others name the vertex.
       const bool text = std::string(w.file) == "mesh.obj" || std::string(w.file) == "mesh.off" ||
                         std::string(w.file) == "mesh_ascii.ply";
-      if (!text) expectMessage(m.status(), "vertex 6 has a non-finite coordinate");
-      else if (std::string(w.file) != "mesh_ascii.ply") expectMessage(m.status(), "is not a finite number");
+      if (!text)
+        expectMessage(m.status(), "vertex 6 has a non-finite coordinate");
+      else if (std::string(w.file) != "mesh_ascii.ply")
+        expectMessage(m.status(), "is not a finite number");
     }
   }
 }

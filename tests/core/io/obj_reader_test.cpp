@@ -30,10 +30,14 @@ TEST(ObjReader, FaceIndexOutOfRangeNamesFileAndLine) {
 }
 
 TEST(ObjReader, NonFiniteCoordinatesAreRejected) {
-  expectMessage(fixtureError("nan_coordinate.obj"), "nan_coordinate.obj:2: vertex coordinate 'nan' is not a finite number");
-  expectMessage(fixtureError("inf_coordinate.obj"), "inf_coordinate.obj:3: vertex coordinate '1e999' is not a finite number");
-  expectMessage(readObjFromMemory("vt 0 inf\n", "t.obj").status(), "t.obj:1: texture coordinate 'inf' is not a finite number");
-  expectMessage(readObjFromMemory("v 0 0 0\nvn -nan 0 1\n", "t.obj").status(), "t.obj:2: normal component '-nan' is not a finite number");
+  expectMessage(fixtureError("nan_coordinate.obj"),
+                "nan_coordinate.obj:2: vertex coordinate 'nan' is not a finite number");
+  expectMessage(fixtureError("inf_coordinate.obj"),
+                "inf_coordinate.obj:3: vertex coordinate '1e999' is not a finite number");
+  expectMessage(readObjFromMemory("vt 0 inf\n", "t.obj").status(),
+                "t.obj:1: texture coordinate 'inf' is not a finite number");
+  expectMessage(readObjFromMemory("v 0 0 0\nvn -nan 0 1\n", "t.obj").status(),
+                "t.obj:2: normal component '-nan' is not a finite number");
 }
 
 TEST(ObjReader, MalformedNumbersAndStatementsAreRejected) {
@@ -48,8 +52,10 @@ TEST(ObjReader, MalformedNumbersAndStatementsAreRejected) {
 }
 
 TEST(ObjReader, IndexZeroAndShortFacesAreRejected) {
-  expectMessage(fixtureError("face_index_zero.obj"), "face_index_zero.obj:4: face index 0 is invalid (OBJ indices start at 1)");
-  expectMessage(fixtureError("face_with_two_vertices.obj"), "face_with_two_vertices.obj:5: face needs at least 3 vertices, found 2");
+  expectMessage(fixtureError("face_index_zero.obj"),
+                "face_index_zero.obj:4: face index 0 is invalid (OBJ indices start at 1)");
+  expectMessage(fixtureError("face_with_two_vertices.obj"),
+                "face_with_two_vertices.obj:5: face needs at least 3 vertices, found 2");
   expectMessage(readObjFromMemory("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -4\n", "t.obj").status(),
                 "t.obj:4: face index -4 out of range (file has 3 vertices so far)");
 }

@@ -52,7 +52,8 @@ TEST(OffReader, EmptyZeroFacesAndNaNAreRejected) {
   expectMessage(readOffFromMemory("", "empty.off").status(), "empty.off: empty file");
   expectMessage(readOffFromMemory("# only a comment\n\n", "c.off").status(), "c.off: empty file");
   expectMessage(fixtureError("zero_faces.off"), "zero_faces.off:2: the file declares 0 faces");
-  expectMessage(fixtureError("nan_coordinate.off"), "nan_coordinate.off:6: vertex coordinate 'NaN' is not a finite number");
+  expectMessage(fixtureError("nan_coordinate.off"),
+                "nan_coordinate.off:6: vertex coordinate 'NaN' is not a finite number");
 }
 
 TEST(OffReader, MalformedFilesNameTheLine) {
@@ -61,7 +62,8 @@ TEST(OffReader, MalformedFilesNameTheLine) {
                 "face_with_two_vertices.off:6: face needs at least 3 vertices, found 2");
   expectMessage(readOffFromMemory("PLY\n", "t.off").status(), "t.off:1: missing OFF header (found 'PLY')");
   expectMessage(readOffFromMemory("OFF\n3\n", "t.off").status(), "t.off:2: expected \"#vertices #faces [#edges]\"");
-  expectMessage(readOffFromMemory("OFF\n3 1 0\n0 0 0\n1 0\n", "t.off").status(), "t.off:4: vertex needs 3 coordinates, found 2");
+  expectMessage(readOffFromMemory("OFF\n3 1 0\n0 0 0\n1 0\n", "t.off").status(),
+                "t.off:4: vertex needs 3 coordinates, found 2");
   expectMessage(readOffFromMemory("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n4 0 1 2\n", "t.off").status(),
                 "t.off:6: face declares 4 vertices but lists 3");
   expectMessage(readOffFromMemory("OFF\n4 1\n0 0 0\n1 0 0\n2 0 0\n3 0 0\n4 0 1 2 3\n", "t.off").status(),

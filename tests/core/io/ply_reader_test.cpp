@@ -66,7 +66,7 @@ TEST(PlyReader, BigEndianBinaryWithAttributes) {
 
 TEST(PlyReader, EveryScalarTypeNameIsAccepted) {
   // One vertex property of each type (coordinates in three of them), in both naming schemes.
-  const char* types[] = {"char", "uchar", "short", "ushort", "int", "uint", "float", "double",
+  const char* types[] = {"char", "uchar", "short", "ushort", "int",   "uint",   "float",   "double",
                          "int8", "uint8", "int16", "uint16", "int32", "uint32", "float32", "float64"};
   std::string header = "ply\nformat binary_little_endian 1.0\nelement vertex 3\n";
   for (int i = 0; i < 16; ++i) header += std::string("property ") + types[i] + " p" + std::to_string(i) + "\n";
@@ -127,7 +127,8 @@ TEST(PlyReader, AbsurdCountsAreRejectedBeforeAllocating) {
 
   MeshReadOptions options;
   options.max_faces = 10;
-  const Expected<Mesh> limited = readPlyFromMemory(test::toPly(test::makeCube(), PlyEncoding::kAscii), "cube.ply", options);
+  const Expected<Mesh> limited =
+      readPlyFromMemory(test::toPly(test::makeCube(), PlyEncoding::kAscii), "cube.ply", options);
   ASSERT_FALSE(limited.hasValue());
   expectMessage(limited.status(), "cube.ply: the header declares 12 faces, more than the limit of 10");
 }
@@ -154,8 +155,9 @@ TEST(PlyReader, TruncatedBinaryReportsTheByteOffset) {
 
   // Cut inside a face list: the header check passes because the trailing element is counted
   // with zero list items.
-  std::string two = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-                    "property float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n";
+  std::string two =
+      "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+      "property float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n";
   const size_t body = two.size();
   Bytes b;
   for (int i = 0; i < 9; ++i) b.put<float>(static_cast<float>(i));
@@ -168,9 +170,10 @@ TEST(PlyReader, TruncatedBinaryReportsTheByteOffset) {
 }
 
 TEST(PlyReader, HugeListCountsEndInAnErrorNotAnAllocation) {
-  std::string ply = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-                    "property float z\nelement face 1\nproperty list uint int vertex_indices\n"
-                    "element extra 1\nproperty list uint double values\nend_header\n";
+  std::string ply =
+      "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+      "property float z\nelement face 1\nproperty list uint int vertex_indices\n"
+      "element extra 1\nproperty list uint double values\nend_header\n";
   Bytes b;
   for (int i = 0; i < 9; ++i) b.put<float>(static_cast<float>(i));
   b.put<uint32_t>(3).put<int32_t>(0).put<int32_t>(1).put<int32_t>(2);
@@ -195,8 +198,9 @@ TEST(PlyReader, TruncatedAsciiReportsTheLine) {
 TEST(PlyReader, BadFacesNameTheFaceIndex) {
   expectMessage(fixtureError("face_with_two_vertices.ply"), "face 1 has 2 vertices; a face needs at least 3");
   for (int count : {0, 1, 2}) {
-    std::string ply = "ply\nformat binary_big_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-                      "property float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n";
+    std::string ply =
+        "ply\nformat binary_big_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+        "property float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n";
     Bytes b{true};
     for (int i = 0; i < 9; ++i) b.put<float>(static_cast<float>(i));
     b.put<uint8_t>(3).put<int32_t>(0).put<int32_t>(1).put<int32_t>(2);
@@ -205,8 +209,8 @@ TEST(PlyReader, BadFacesNameTheFaceIndex) {
     b.s += std::string(12, '\0');
     const Expected<Mesh> m = readPlyFromMemory(ply + b.s, "short_face.ply");
     ASSERT_FALSE(m.hasValue());
-    expectMessage(m.status(), "short_face.ply: face 1 has " + std::to_string(count) +
-                                  " vertices; a face needs at least 3");
+    expectMessage(m.status(),
+                  "short_face.ply: face 1 has " + std::to_string(count) + " vertices; a face needs at least 3");
   }
   expectMessage(fixtureError("face_index_out_of_range.ply"),
                 "face_index_out_of_range.ply:14: face 1: vertex index 3 out of range (the file has 3 vertices)");
@@ -221,23 +225,25 @@ TEST(PlyReader, EmptyZeroFacesPointCloudAndNaNAreRejected) {
   b.put<float>(0).put<float>(0).put<float>(0).put<float>(1).put<float>(0).put<float>(0);
   b.put<float>(0).put<float>(std::numeric_limits<float>::infinity()).put<float>(0);
   b.put<uint8_t>(3).put<int32_t>(0).put<int32_t>(1).put<int32_t>(2);
-  const std::string header = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
-                             "property float y\nproperty float z\nelement face 1\n"
-                             "property list uchar int vertex_indices\nend_header\n";
+  const std::string header =
+      "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
+      "property float y\nproperty float z\nelement face 1\n"
+      "property list uchar int vertex_indices\nend_header\n";
   expectMessage(readPlyFromMemory(header + b.s, "inf.ply").status(), "inf.ply: vertex 2 has a non-finite coordinate");
 }
 
 TEST(PlyReader, HeaderErrorsNameTheLine) {
-  expectMessage(fixtureError("unknown_property_type.ply"), "unknown_property_type.ply:4: unknown property type 'float17'");
+  expectMessage(fixtureError("unknown_property_type.ply"),
+                "unknown_property_type.ply:4: unknown property type 'float17'");
   expectMessage(readPlyFromMemory("ply\nformat ascii 1.0\nelement vertex 3\n", "t.ply").status(),
                 "t.ply:4: the header has no end_header line");
   expectMessage(readPlyFromMemory("plyx\n", "t.ply").status(), "t.ply:1: not a PLY file");
   expectMessage(readPlyFromMemory("ply\nformat ascii 2.0\nend_header\n", "t.ply").status(),
                 "t.ply:2: unsupported format version '2.0'");
-  expectMessage(readPlyFromMemory("ply\nformat ascii 1.0\nelement vertex 1\nproperty list float int x\nend_header\n",
-                                  "t.ply")
-                    .status(),
-                "t.ply:4: list count type 'float' is not an integer type");
+  expectMessage(
+      readPlyFromMemory("ply\nformat ascii 1.0\nelement vertex 1\nproperty list float int x\nend_header\n", "t.ply")
+          .status(),
+      "t.ply:4: list count type 'float' is not an integer type");
   expectMessage(readPlyFromMemory("ply\nformat ascii 1.0\nelement vertex 1\nproperty float y\nproperty float z\n"
                                   "element face 1\nproperty list uchar int vertex_indices\nend_header\n",
                                   "t.ply")
