@@ -451,9 +451,10 @@ Status PlyParser::readBody(Source& source) {
 
 Expected<Mesh> PlyParser::buildMesh() {
   Mesh& mesh = mesh_;
-  for (Eigen::Index v = 0; v < mesh.positions.rows(); ++v)
-    if (!mesh.positions.row(v).allFinite())
-      return parseError(name_ + ": vertex " + std::to_string(v) + " has a non-finite coordinate");
+  if (!mesh.positions.allFinite())
+    for (Eigen::Index v = 0; v < mesh.positions.rows(); ++v)
+      if (!mesh.positions.row(v).allFinite())
+        return parseError(name_ + ": vertex " + std::to_string(v) + " has a non-finite coordinate");
 
   if (all_triangles_) {
     mesh.faces = Eigen::Map<const Triangles>(corners_.data(), static_cast<Eigen::Index>(corners_.size() / 3), 3);
