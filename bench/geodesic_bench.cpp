@@ -13,14 +13,13 @@
 
 #include <benchmark/benchmark.h>
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <ctime>
 #include <vector>
-
-#include <unistd.h>
 
 #include "core/geodesic/constraint_distances.h"
 #include "core/geodesic/heat_distance.h"

@@ -149,15 +149,15 @@ struct HeatDistanceSolver::Impl {
   Positions positions;
   Triangles faces;
   CotanOperators ops;
-  Components components;           // welded face graph, degenerate faces included
-  std::vector<int32_t> heat_label;  // component of the non-degenerate face graph; -1: not live
+  Components components;                  // welded face graph, degenerate faces included
+  std::vector<int32_t> heat_label;        // component of the non-degenerate face graph; -1: not live
   std::vector<uint8_t> needs_relaxation;  // per component: holds a vertex the heat cannot reach
-  VertexAdjacency adjacency;       // all faces, for the Dijkstra relaxation; empty without degenerate faces
-  std::vector<uint8_t> zero_rhs;   // Poisson rows whose right-hand side is forced to 0 (pinned, not live)
+  VertexAdjacency adjacency;              // all faces, for the Dijkstra relaxation; empty without degenerate faces
+  std::vector<uint8_t> zero_rhs;          // Poisson rows whose right-hand side is forced to 0 (pinned, not live)
   double mean_edge = 0.0;
   double time = 0.0;
   double diagonal = 0.0;
-  double out_scale = 1.0;  // 1/diagonal when normalizing
+  double out_scale = 1.0;   // 1/diagonal when normalizing
   double heat_scale = 1.0;  // initial heat per unit barycentric weight
 
   mutable CholmodCommon common;  // used only while building and destroying (single-threaded)
@@ -320,7 +320,8 @@ Expected<HeatDistanceSolver> HeatDistanceSolver::create(const Positions& V, cons
   cholmod_sparse A_heat = viewLower(L, heat_values.data());
   cholmod_sparse A_poisson = viewLower(L, poisson_values.data());
   impl->heat_factor = cholmod_analyze(&A_heat, &cc);
-  if (!impl->heat_factor) return failedPrecondition("CHOLMOD analysis failed (status " + std::to_string(cc.status) + ")");
+  if (!impl->heat_factor)
+    return failedPrecondition("CHOLMOD analysis failed (status " + std::to_string(cc.status) + ")");
   impl->poisson_factor = cholmod_copy_factor(impl->heat_factor, &cc);
   if (!impl->poisson_factor) return resourceExhausted("CHOLMOD could not copy the symbolic factor");
   if (impl->heat_factor->is_super) {
@@ -574,9 +575,7 @@ Status HeatDistanceSolver::validate(const SurfacePoint& p) const {
   return Status::ok();
 }
 
-Eigen::VectorXd HeatDistanceSolver::distance(const SurfacePoint& source) const {
-  return distances({source}).col(0);
-}
+Eigen::VectorXd HeatDistanceSolver::distance(const SurfacePoint& source) const { return distances({source}).col(0); }
 
 Eigen::MatrixXd HeatDistanceSolver::distances(const std::vector<SurfacePoint>& sources) const {
   for (size_t i = 0; i < sources.size(); ++i) {

@@ -67,8 +67,8 @@ struct HeatDistanceOptions {
   // choice; on smooth, regular meshes 2–4 is more accurate (see the study in
   // tests/core/geodesic/heat_distance_test.cpp) at the price of smoothing sharp features.
   double time_scale = 1.0;
-  bool normalize = true;    // divide distances by the bounding-box diagonal of the referenced vertices
-  CotanOptions cotan;       // degenerate-face threshold and cotangent bound of the operators
+  bool normalize = true;  // divide distances by the bounding-box diagonal of the referenced vertices
+  CotanOptions cotan;     // degenerate-face threshold and cotangent bound of the operators
 };
 
 class HeatDistanceSolver {

@@ -22,9 +22,9 @@ class ConstraintDistancesTest : public ::testing::Test {
  protected:
   Mesh mesh = makeIcosphere(1.0, 4);
   HeatDistanceSolver solver = *HeatDistanceSolver::create(mesh.positions, mesh.faces);
-  std::vector<SurfacePoint> sources = {SurfacePoint::atVertex(0), SurfacePoint::inFace(10, Eigen::Vector3d(0.2, 0.3, 0.5)),
-                                       SurfacePoint::atVertex(1500), SurfacePoint::atVertex(2222),
-                                       SurfacePoint::inFace(4000, Eigen::Vector3d(1.0 / 3, 1.0 / 3, 1.0 / 3))};
+  std::vector<SurfacePoint> sources = {
+      SurfacePoint::atVertex(0), SurfacePoint::inFace(10, Eigen::Vector3d(0.2, 0.3, 0.5)), SurfacePoint::atVertex(1500),
+      SurfacePoint::atVertex(2222), SurfacePoint::inFace(4000, Eigen::Vector3d(1.0 / 3, 1.0 / 3, 1.0 / 3))};
 };
 
 TEST_F(ConstraintDistancesTest, SetSourcesSolvesAllColumns) {

@@ -70,7 +70,8 @@ TEST(CotanLaplacian, LinearFunctionsAreHarmonicOnFlatMeshes) {
   for (const Mesh& m : {makeGrid(2.0, 1.0, 9, 7), jitteredGrid(11, 0.35, 11)}) {
     auto op = CotanOperators::create(m.positions, m.faces);
     ASSERT_TRUE(op.hasValue());
-    const Eigen::VectorXd f = 3.0 * m.positions.col(0) - 2.0 * m.positions.col(1) + Eigen::VectorXd::Constant(m.numVertices(), 0.5);
+    const Eigen::VectorXd f =
+        3.0 * m.positions.col(0) - 2.0 * m.positions.col(1) + Eigen::VectorXd::Constant(m.numVertices(), 0.5);
     const Eigen::VectorXd Lf = op->laplacian() * f;
     const double x0 = m.positions.col(0).minCoeff(), x1 = m.positions.col(0).maxCoeff();
     const double y0 = m.positions.col(1).minCoeff(), y1 = m.positions.col(1).maxCoeff();

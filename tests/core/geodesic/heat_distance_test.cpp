@@ -91,8 +91,8 @@ TEST(HeatDistance, SphereVertexSourcesWithinTwoPercent) {
     const ErrorStats e = relativeError(D.col(i), s.diagonal(), 3 * h, [&](Eigen::Index v) {
       return greatCircle(p, fx.mesh.positions.row(v).transpose(), SphereFixture::kRadius);
     });
-    std::printf("sphere vertex source %d: mean relative error %.3f%%, max %.3f%% over %d vertices (t = %.3g)\n",
-                src[i], 100 * e.mean, 100 * e.max, e.count, s.timeStep());
+    std::printf("sphere vertex source %d: mean relative error %.3f%%, max %.3f%% over %d vertices (t = %.3g)\n", src[i],
+                100 * e.mean, 100 * e.max, e.count, s.timeStep());
     EXPECT_LT(e.mean, 0.02);
     // Measured max 1.9%: a localized failure (a wrong sign in one face, a bad shift) shows here.
     EXPECT_LT(e.max, 0.05);
@@ -174,8 +174,8 @@ TEST(HeatDistance, UncappedCylinderWithinTwoPercent) {
       if (dth > std::numbers::pi) dth = 2 * std::numbers::pi - dth;
       return std::hypot(R * dth, q.z() - p.z());
     });
-    std::printf("cylinder vertex source %d: mean relative error %.3f%%, max %.3f%% (t = %.3g)\n", src[i],
-                100 * e.mean, 100 * e.max, solver->timeStep());
+    std::printf("cylinder vertex source %d: mean relative error %.3f%%, max %.3f%% (t = %.3g)\n", src[i], 100 * e.mean,
+                100 * e.max, solver->timeStep());
     EXPECT_LT(e.mean, 0.02);
   }
 }
