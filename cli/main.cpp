@@ -115,9 +115,12 @@ int main(int argc, char** argv) {
   MapArgs map;
   CLI::App* map_cmd = app.add_subcommand("map", "Recover the per-vertex mapping of a mesh into a photo");
   map_cmd->add_option("--mesh", map.mesh, "Mesh file (.obj .ply .off .gltf .glb .drc)")->required();
-  map_cmd->add_option("--constraints", map.constraints, "Constraint set (JSON, protocol/schemas/constraints.schema.json)")
+  map_cmd
+      ->add_option("--constraints", map.constraints, "Constraint set (JSON, protocol/schemas/constraints.schema.json)")
       ->required();
-  map_cmd->add_option("--mode", map.mode, "affine | similarity | global-affine | global-perspective (default: the file's, else similarity)");
+  map_cmd->add_option(
+      "--mode", map.mode,
+      "affine | similarity | global-affine | global-perspective (default: the file's, else similarity)");
   map_cmd->add_option("--alpha", map.alpha, "Weight offset alpha of w = 1/(alpha + D^beta)")->capture_default_str();
   map_cmd->add_option("--beta", map.beta, "Weight exponent beta")->capture_default_str();
   map_cmd->add_option("--out", map.out, "Output mapping JSON (protocol/schemas/mapping.schema.json)")->required();

@@ -48,14 +48,16 @@ Expected<SurfacePoint> meshPointFromJson(const json& m, const std::string& where
   if (has_vertex) {
     FLEXI_RETURN_IF_ERROR(checkKnownFields(m, where, {"vertex"}));
     int32_t v;
-    if (!readIndex(m["vertex"], &v)) return fieldError(where + ".vertex", "expected a non-negative integer, got " + m["vertex"].dump());
+    if (!readIndex(m["vertex"], &v))
+      return fieldError(where + ".vertex", "expected a non-negative integer, got " + m["vertex"].dump());
     return SurfacePoint::atVertex(v);
   }
   FLEXI_RETURN_IF_ERROR(checkKnownFields(m, where, {"face", "bary"}));
   if (!m.contains("face")) return fieldError(where + ".face", "required field missing");
   if (!m.contains("bary")) return fieldError(where + ".bary", "required field missing");
   int32_t f;
-  if (!readIndex(m["face"], &f)) return fieldError(where + ".face", "expected a non-negative integer, got " + m["face"].dump());
+  if (!readIndex(m["face"], &f))
+    return fieldError(where + ".face", "expected a non-negative integer, got " + m["face"].dump());
   const json& b = m["bary"];
   if (!b.is_array() || b.size() != 3 || !b[0].is_number() || !b[1].is_number() || !b[2].is_number())
     return fieldError(where + ".bary", "expected an array of 3 numbers, got " + b.dump());
@@ -106,14 +108,15 @@ Expected<ConstraintSet> constraintSetFromJson(const json& doc) {
   if (doc.contains("mode")) {
     MappingMode mode;
     if (!doc["mode"].is_string() || !parseMappingMode(doc["mode"].get<std::string>(), &mode))
-      return fieldError("mode", "expected one of affine, similarity, global-affine, global-perspective, got " +
-                                    doc["mode"].dump());
+      return fieldError(
+          "mode", "expected one of affine, similarity, global-affine, global-perspective, got " + doc["mode"].dump());
     set.mode = mode;
   }
   if (!doc.contains("constraints")) return fieldError("constraints", "required field missing");
   const json& arr = doc["constraints"];
   if (!arr.is_array()) return fieldError("constraints", "expected an array");
-  if (arr.size() > 10000) return fieldError("constraints", "at most 10000 constraints, got " + std::to_string(arr.size()));
+  if (arr.size() > 10000)
+    return fieldError("constraints", "at most 10000 constraints, got " + std::to_string(arr.size()));
   std::set<std::string> seen;
   for (size_t i = 0; i < arr.size(); ++i) {
     const std::string where = "constraints[" + std::to_string(i) + "]";

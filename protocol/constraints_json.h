@@ -16,7 +16,7 @@ namespace flexi::protocol {
 struct ConstraintSet {
   std::optional<MappingMode> mode;  // absent: the caller's default (the CLI uses similarity)
   std::vector<Constraint> constraints;
-  std::vector<std::string> ids;     // one per constraint; "" where the document gave none
+  std::vector<std::string> ids;  // one per constraint; "" where the document gave none
 };
 
 /// Parses and checks a document: JSON syntax, every field's type and range, unknown fields,
@@ -29,7 +29,8 @@ Expected<ConstraintSet> constraintSetFromJson(const nlohmann::json& doc);
 Expected<ConstraintSet> readConstraintSet(const std::string& path);
 
 /// One constraint object (`{"mesh": ..., "image": ...}`); `where` prefixes error messages.
-Expected<Constraint> constraintFromJson(const nlohmann::json& value, const std::string& where, std::string* id = nullptr);
+Expected<Constraint> constraintFromJson(const nlohmann::json& value, const std::string& where,
+                                        std::string* id = nullptr);
 
 /// Checks that every mesh point exists in a mesh of this size.
 Status validateAgainstMesh(const ConstraintSet& set, int32_t num_vertices, int32_t num_faces);

@@ -9,8 +9,8 @@
 namespace flexi::protocol {
 
 struct MappingJsonOptions {
-  bool cameras = false;             // include the per-vertex local cameras
-  double distance_seconds = -1.0;   // time spent on geodesic distances; omitted when negative
+  bool cameras = false;            // include the per-vertex local cameras
+  double distance_seconds = -1.0;  // time spent on geodesic distances; omitted when negative
 };
 
 /// F(v) = +inf (no constraint reaches v) is written as null.

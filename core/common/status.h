@@ -59,9 +59,10 @@ class InvariantError : public std::logic_error {
 template <typename T>
 class [[nodiscard]] Expected {
  public:
-  Expected(T value) : data_(std::move(value)) {}  // NOLINT(google-explicit-constructor)
+  Expected(T value) : data_(std::move(value)) {}        // NOLINT(google-explicit-constructor)
   Expected(Status status) : data_(std::move(status)) {  // NOLINT(google-explicit-constructor)
-    if (std::get<Status>(data_).isOk()) assertionFailed("!status.isOk()", __FILE__, __LINE__, "Expected built from OK status");
+    if (std::get<Status>(data_).isOk())
+      assertionFailed("!status.isOk()", __FILE__, __LINE__, "Expected built from OK status");
   }
 
   bool hasValue() const { return data_.index() == 0; }
@@ -98,8 +99,8 @@ class [[nodiscard]] Expected {
 }  // namespace flexi
 
 /// Throws flexi::InvariantError with file and line when `cond` is false. For bugs only.
-#define FLEXI_ASSERT(cond, msg)                                           \
-  do {                                                                    \
+#define FLEXI_ASSERT(cond, msg)                                            \
+  do {                                                                     \
     if (!(cond)) ::flexi::assertionFailed(#cond, __FILE__, __LINE__, msg); \
   } while (0)
 
@@ -107,14 +108,15 @@ class [[nodiscard]] Expected {
 #define FLEXI_CONCAT(a, b) FLEXI_CONCAT_INNER(a, b)
 
 /// Returns the Status of `expr` from the enclosing function when it is not OK.
-#define FLEXI_RETURN_IF_ERROR(expr)                      \
-  do {                                                   \
-    ::flexi::Status flexi_status_ = (expr);              \
-    if (!flexi_status_.isOk()) return flexi_status_;     \
+#define FLEXI_RETURN_IF_ERROR(expr)                  \
+  do {                                               \
+    ::flexi::Status flexi_status_ = (expr);          \
+    if (!flexi_status_.isOk()) return flexi_status_; \
   } while (0)
 
 /// `FLEXI_ASSIGN_OR_RETURN(auto x, makeX());` — unwraps an Expected or returns its Status.
-#define FLEXI_ASSIGN_OR_RETURN(lhs, expr) FLEXI_ASSIGN_OR_RETURN_IMPL(FLEXI_CONCAT(flexi_expected_, __LINE__), lhs, expr)
+#define FLEXI_ASSIGN_OR_RETURN(lhs, expr) \
+  FLEXI_ASSIGN_OR_RETURN_IMPL(FLEXI_CONCAT(flexi_expected_, __LINE__), lhs, expr)
 #define FLEXI_ASSIGN_OR_RETURN_IMPL(tmp, lhs, expr) \
   auto tmp = (expr);                                \
   if (!tmp.hasValue()) return tmp.status();         \

@@ -43,8 +43,9 @@ Expected<ProjectionMatrix> estimateProjectionDlt(const ConstraintPoints& points,
   // A unique solution needs a one-dimensional null space: the second smallest singular value
   // must stand clear of zero. Coplanar points leave a 4-dimensional family.
   if (A.rows() >= 12 && sv[10] < 1e-9 * sv[0])
-    return failedPrecondition("global-perspective: the constraint mesh points are coplanar or collinear, so no unique "
-                              "3x4 camera exists; use at least 6 points not on one plane");
+    return failedPrecondition(
+        "global-perspective: the constraint mesh points are coplanar or collinear, so no unique "
+        "3x4 camera exists; use at least 6 points not on one plane");
   const Eigen::VectorXd h = svd.matrixV().col(11);
   ProjectionMatrix Pn;
   Pn << h.segment<4>(0).transpose(), h.segment<4>(4).transpose(), h.segment<4>(8).transpose();

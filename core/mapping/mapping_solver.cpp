@@ -26,7 +26,8 @@ Expected<MappingSolver> MappingSolver::create(const Mesh& mesh, const MappingOpt
   s.options_ = options;
   s.faces_ = mesh.faces;
   auto welded = std::make_shared<WeldedMesh>(weldByPosition(mesh));
-  FLEXI_ASSIGN_OR_RETURN(HeatDistanceSolver heat, HeatDistanceSolver::create(welded->positions, welded->faces, options.geodesic));
+  FLEXI_ASSIGN_OR_RETURN(HeatDistanceSolver heat,
+                         HeatDistanceSolver::create(welded->positions, welded->faces, options.geodesic));
   s.adjacency_ = std::make_shared<VertexAdjacency>(vertexAdjacency(welded->numVertices(), welded->faces));
   s.heat_ = std::make_shared<HeatDistanceSolver>(std::move(heat));
   s.welded_ = std::move(welded);
@@ -85,7 +86,8 @@ Status MappingSolver::moveImagePoint(int i, const Eigen::Vector2d& image) {
   if (i < 0 || i >= numConstraints())
     return invalidArgument("constraint " + std::to_string(i) + " does not exist (there are " +
                            std::to_string(numConstraints()) + ")");
-  if (!image.allFinite()) return invalidArgument("constraints[" + std::to_string(i) + "].image: expected finite numbers");
+  if (!image.allFinite())
+    return invalidArgument("constraints[" + std::to_string(i) + "].image: expected finite numbers");
   constraints_[i].image = image;
   q_.row(i) = image.transpose();
   return Status::ok();
@@ -161,7 +163,8 @@ Status MappingSolver::checkSolvable(MappingMode mode) const {
   // Coincident or collinear mesh points leave the camera undetermined in two directions.
   const Eigen::RowVector3d c = points_.colwise().mean();
   const Eigen::Matrix3d S = (points_.rowwise() - c).transpose() * (points_.rowwise() - c);
-  const Eigen::Vector3d lambda = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(S, Eigen::EigenvaluesOnly).eigenvalues();
+  const Eigen::Vector3d lambda =
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(S, Eigen::EigenvaluesOnly).eigenvalues();
   if (!(lambda[1] > 1e-12 * lambda[2]))
     return failedPrecondition("the constraints' mesh points are " +
                               std::string(lambda[2] > 0 ? "collinear" : "all at one point") +
@@ -220,7 +223,8 @@ Expected<const Mapping*> MappingSolver::solve(MappingMode mode) {
         }
         for (Eigen::Index i = 0; i < q_.rows(); ++i)
           if (q_.row(i) != affine_q_.row(i)) {
-            affine_.applyImageDelta(static_cast<int>(i), (q_.row(i) - affine_q_.row(i)).transpose(), &affine_T_, &affine_cams_);
+            affine_.applyImageDelta(static_cast<int>(i), (q_.row(i) - affine_q_.row(i)).transpose(), &affine_T_,
+                                    &affine_cams_);
             affine_q_.row(i) = q_.row(i);
           }
       }

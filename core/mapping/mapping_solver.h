@@ -33,9 +33,9 @@
 namespace flexi {
 
 struct MappingOptions {
-  MlsWeightOptions weights;        // alpha, beta of w = 1/(alpha + D^beta)
-  HeatDistanceOptions geodesic;    // heat-method time step, normalization by the bbox diagonal
-  SimilarityOptions similarity;    // iteration tolerance and limits
+  MlsWeightOptions weights;      // alpha, beta of w = 1/(alpha + D^beta)
+  HeatDistanceOptions geodesic;  // heat-method time step, normalization by the bbox diagonal
+  SimilarityOptions similarity;  // iteration tolerance and limits
 };
 
 class MappingSolver {
@@ -79,35 +79,35 @@ class MappingSolver {
   Status checkSolvable(MappingMode mode) const;
 
   MappingOptions options_;
-  Triangles faces_;                              // input face table (for mapPoint)
+  Triangles faces_;  // input face table (for mapPoint)
   std::shared_ptr<const WeldedMesh> welded_;
   std::shared_ptr<const VertexAdjacency> adjacency_;
   std::shared_ptr<const HeatDistanceSolver> heat_;
   std::unique_ptr<ConstraintDistances> distances_;
 
-  std::vector<Constraint> constraints_;          // input indexing
-  ConstraintPoints points_;                      // n by 3 mesh positions p_i
-  ImagePoints q_;                                // n by 2 image positions q_i
+  std::vector<Constraint> constraints_;  // input indexing
+  ConstraintPoints points_;              // n by 3 mesh positions p_i
+  ImagePoints q_;                        // n by 2 image positions q_i
 
   bool weights_valid_ = false;
-  WeightMatrix weights_;                            // #W by n
-  Eigen::VectorXd distance_sum_;                 // #W
-  int unreachable_ = 0;                          // welded vertices no constraint reaches
+  WeightMatrix weights_;          // #W by n
+  Eigen::VectorXd distance_sum_;  // #W
+  int unreachable_ = 0;           // welded vertices no constraint reaches
 
   // Affine state: computed directly from the moments after a mesh-side change; the coefficient
   // cache is built at the first image-side change that follows (the start of a drag), after
   // which every image-side change is a column update.
-  bool affine_valid_ = false;                    // affine_T_/affine_cams_ reflect the current weights
-  bool affine_cached_ = false;                   // affine_ holds the coefficients for the current weights
+  bool affine_valid_ = false;   // affine_T_/affine_cams_ reflect the current weights
+  bool affine_cached_ = false;  // affine_ holds the coefficients for the current weights
   MlsAffineSolver affine_;
-  MomentTable moments_;                          // scratch of the direct solve
-  ImagePoints affine_q_;                         // the q the affine state reflects
-  ImagePoints affine_T_;                         // #W by 2
-  std::vector<LocalCamera> affine_cams_;         // #W
+  MomentTable moments_;                   // scratch of the direct solve
+  ImagePoints affine_q_;                  // the q the affine state reflects
+  ImagePoints affine_T_;                  // #W by 2
+  std::vector<LocalCamera> affine_cams_;  // #W
 
   MlsSimilaritySolver similarity_;
-  ImagePoints T_;                                // #W by 2 scratch for the non-cached modes
-  std::vector<LocalCamera> cams_;                // #W scratch
+  ImagePoints T_;                  // #W by 2 scratch for the non-cached modes
+  std::vector<LocalCamera> cams_;  // #W scratch
 
   Mapping mapping_;
 };

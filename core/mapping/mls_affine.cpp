@@ -2,8 +2,8 @@
 
 namespace flexi {
 
-void solveMlsAffine(const Positions& V, const ConstraintPoints& points, const WeightMatrix& weights, const ImagePoints& q,
-                    MomentTable* scratch, ImagePoints* T, std::vector<LocalCamera>* cameras) {
+void solveMlsAffine(const Positions& V, const ConstraintPoints& points, const WeightMatrix& weights,
+                    const ImagePoints& q, MomentTable* scratch, ImagePoints* T, std::vector<LocalCamera>* cameras) {
   const Eigen::Index nv = V.rows();
   momentTable(weights, points, &q, scratch);
   const MomentTable& t = *scratch;
@@ -61,7 +61,8 @@ void MlsAffineSolver::rebuild(const Positions& V, const ConstraintPoints& points
     double* a = a_.col(i).data();
     for (Eigen::Index v = 0; v < nv; ++v) a[v] = w[v] * (bt[v] + u0[v] * px + u1[v] * py + u2[v] * pz);
     for (int k = 0; k < 3; ++k) {
-      const double *r0 = Rk[k].col(0).data(), *r1 = Rk[k].col(1).data(), *r2 = Rk[k].col(2).data(), *gm = gamma[k].data();
+      const double *r0 = Rk[k].col(0).data(), *r1 = Rk[k].col(1).data(), *r2 = Rk[k].col(2).data(),
+                   *gm = gamma[k].data();
       double* g = g_[k].col(i).data();
       for (Eigen::Index v = 0; v < nv; ++v) g[v] = w[v] * (r0[v] * px + r1[v] * py + r2[v] * pz - gm[v]);
     }
@@ -73,7 +74,7 @@ void MlsAffineSolver::map(const ImagePoints& q, ImagePoints* T, std::vector<Loca
   // Column sweeps (vectorized): T(:, r) = Σ_i a(:, i) q_ir and M(r, k)(:) = Σ_i g_k(:, i) q_ir.
   const Eigen::Index n = a_.cols();
   Eigen::MatrixXd* Mk = Mk_;  // Mk[k] column r is M(r, k)
-  q_.resize(nv, 2);  // T in column-major form
+  q_.resize(nv, 2);           // T in column-major form
   q_.setZero();
   for (int k = 0; k < 3; ++k) Mk[k].setZero(nv, 2);
   for (Eigen::Index i = 0; i < n; ++i) {

@@ -19,8 +19,8 @@ namespace flexi {
 /// The affine cameras computed directly from the weighted moments, M(v) = Q(v) P(v)^{-1}: O(#V)
 /// beyond one #V-by-n matrix product, so cheaper than building the coefficient cache when no drag
 /// follows. `scratch` is reused between calls.
-void solveMlsAffine(const Positions& V, const ConstraintPoints& points, const WeightMatrix& weights, const ImagePoints& q,
-                    MomentTable* scratch, ImagePoints* T, std::vector<LocalCamera>* cameras);
+void solveMlsAffine(const Positions& V, const ConstraintPoints& points, const WeightMatrix& weights,
+                    const ImagePoints& q, MomentTable* scratch, ImagePoints* T, std::vector<LocalCamera>* cameras);
 
 class MlsAffineSolver {
  public:
@@ -38,7 +38,7 @@ class MlsAffineSolver {
 
   int numVertices() const { return static_cast<int>(a_.rows()); }
   int numConstraints() const { return static_cast<int>(a_.cols()); }
-  const Eigen::MatrixXd& positionCoefficients() const { return a_; }    // #V by n: a_i(v)
+  const Eigen::MatrixXd& positionCoefficients() const { return a_; }        // #V by n: a_i(v)
   const Eigen::MatrixXd& cameraCoefficients(int k) const { return g_[k]; }  // #V by n: g_i(v)[k]
 
  private:

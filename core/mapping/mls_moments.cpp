@@ -141,8 +141,9 @@ Eigen::Matrix3d regularizedInverse(const Eigen::Matrix3d& P) {
   return eig.eigenvectors() * f.asDiagonal() * eig.eigenvectors().transpose();
 }
 
-void weightedAffineCamera(const ConstraintPoints& points, const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>& image,
-                          const double* weights, Eigen::Matrix<double, 2, 3>* M, Eigen::Vector2d* c) {
+void weightedAffineCamera(const ConstraintPoints& points,
+                          const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>& image, const double* weights,
+                          Eigen::Matrix<double, 2, 3>* M, Eigen::Vector2d* c) {
   const WeightedMoments m = weightedMoments(points, weights);
   Eigen::Vector2d q_star = Eigen::Vector2d::Zero();
   Eigen::Matrix<double, 2, 3> Q = Eigen::Matrix<double, 2, 3>::Zero();

@@ -46,7 +46,7 @@ struct MomentTable {
   Eigen::Matrix<double, Eigen::Dynamic, 3> p_star;   // #V by 3: p*(v) − origin
   Eigen::Matrix<double, Eigen::Dynamic, 6> scatter;  // #V by 6: P(v) as xx, yy, zz, xy, xz, yz
   Eigen::Matrix<double, Eigen::Dynamic, 2> q_star;   // #V by 2: q*(v) (only with image points)
-  Eigen::Matrix<double, Eigen::Dynamic, 6> cross;    // #V by 6: Q(v) = Σ w q̂ p̂^T row-major (only with image points)
+  Eigen::Matrix<double, Eigen::Dynamic, 6> cross;  // #V by 6: Q(v) = Σ w q̂ p̂^T row-major (only with image points)
 
   Eigen::Matrix3d scatterAt(Eigen::Index v) const {
     Eigen::Matrix3d P;
@@ -65,7 +65,8 @@ struct MomentTable {
 
 /// Moments for weights (#V by n) and points (n by 3); with `image` (n by 2, may be null) also q*
 /// and Q.
-MomentTable momentTable(const WeightMatrix& weights, const ConstraintPoints& points, const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>* image);
+MomentTable momentTable(const WeightMatrix& weights, const ConstraintPoints& points,
+                        const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>* image);
 /// The same into *out, reusing its storage.
 void momentTable(const WeightMatrix& weights, const ConstraintPoints& points,
                  const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>* image, MomentTable* out);
@@ -78,7 +79,8 @@ void momentTable(const WeightMatrix& weights, const ConstraintPoints& points,
 Eigen::Matrix3d regularizedInverse(const Eigen::Matrix3d& scatter);
 
 /// The weighted affine camera for one set of weights (paper §4.1): M = Q P^{-1}, c = q* - M p*.
-void weightedAffineCamera(const ConstraintPoints& points, const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>& image,
-                          const double* weights, Eigen::Matrix<double, 2, 3>* M, Eigen::Vector2d* c);
+void weightedAffineCamera(const ConstraintPoints& points,
+                          const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>& image, const double* weights,
+                          Eigen::Matrix<double, 2, 3>* M, Eigen::Vector2d* c);
 
 }  // namespace flexi

@@ -94,8 +94,8 @@ int refineSimilarity(const Eigen::Matrix3d& P, const Eigen::Matrix<double, 2, 3>
     const Eigen::Matrix<double, 2, 3> C = cam->s * (Q * cam->R.transpose());
     Eigen::Matrix4d N;
     N << S(0, 0) + S(1, 1), -S(1, 2), S(0, 2), 0.0,  //
-        -S(1, 2), S(2, 2), 0.0, -S(0, 2),             //
-        S(0, 2), 0.0, S(2, 2), -S(1, 2),              //
+        -S(1, 2), S(2, 2), 0.0, -S(0, 2),            //
+        S(0, 2), 0.0, S(2, 2), -S(1, 2),             //
         0.0, -S(0, 2), -S(1, 2), S(0, 0) + S(1, 1);
     Eigen::Vector4d b(C(0, 0) + C(1, 1), -C(1, 2), C(0, 2), C(1, 0) - C(0, 1));
     const double scale = N.trace();
@@ -211,7 +211,8 @@ void solveMlsSimilarity(const Positions& V, const ConstraintPoints& points, cons
                         const SimilarityOptions& options, ImagePoints* T, std::vector<LocalCamera>* cameras,
                         MappingStats* stats) {
   MlsSimilaritySolver solver;
-  solver.solve(V, points, weights, q, adjacency, connectedComponents(adjacency), distance_sum, options, T, cameras, stats);
+  solver.solve(V, points, weights, q, adjacency, connectedComponents(adjacency), distance_sum, options, T, cameras,
+               stats);
 }
 
 }  // namespace flexi

@@ -13,9 +13,9 @@
 namespace flexi {
 
 struct SimilarityOptions {
-  double tolerance = 1e-5;   // stop when |Δs| (relative scale change) and |Δθ| (radians) both fall below
-  int max_iterations = 50;   // per vertex; a vertex that hits it keeps its last estimate (counted in stats)
-  double max_step = 0.5;     // radians: the largest rotation one linearized step may take (trust region)
+  double tolerance = 1e-5;  // stop when |Δs| (relative scale change) and |Δθ| (radians) both fall below
+  int max_iterations = 50;  // per vertex; a vertex that hits it keeps its last estimate (counted in stats)
+  double max_step = 0.5;    // radians: the largest rotation one linearized step may take (trust region)
 };
 
 /// s, R of one vertex: M = s K R, K = [I_2 0].

@@ -9,10 +9,10 @@
 
 namespace flexi {
 
-using Positions = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;    // #V by 3
+using Positions = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;   // #V by 3
 using Triangles = Eigen::Matrix<int32_t, Eigen::Dynamic, 3, Eigen::RowMajor>;  // #F by 3
-using TexCoords = Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>;    // #UV by 2
-using Normals = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;      // #N by 3
+using TexCoords = Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>;   // #UV by 2
+using Normals = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;     // #N by 3
 
 /// A triangle mesh as read from a file.
 ///
@@ -29,9 +29,9 @@ struct Mesh {
   Positions positions;  // #V by 3, in the file's own units and coordinates
   Triangles faces;      // #F by 3, indices into positions, counter-clockwise when seen from outside
 
-  TexCoords uvs;        // #UV by 2, may be empty
-  Triangles face_uvs;   // #F by 3 into uvs, or 0 rows when the mesh has no UVs
-  Normals normals;      // #N by 3, may be empty
+  TexCoords uvs;           // #UV by 2, may be empty
+  Triangles face_uvs;      // #F by 3 into uvs, or 0 rows when the mesh has no UVs
+  Normals normals;         // #N by 3, may be empty
   Triangles face_normals;  // #F by 3 into normals, or 0 rows
 
   /// Triangle index -> index of the polygon it came from in the file (after triangulation of

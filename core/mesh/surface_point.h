@@ -7,8 +7,8 @@
 namespace flexi {
 
 struct SurfacePoint {
-  int32_t vertex = -1;  // >= 0: the point is this vertex (face and bary are ignored)
-  int32_t face = -1;    // used when vertex < 0
+  int32_t vertex = -1;                                    // >= 0: the point is this vertex (face and bary are ignored)
+  int32_t face = -1;                                      // used when vertex < 0
   Eigen::Vector3d bary = Eigen::Vector3d(1.0, 0.0, 0.0);  // weights of the face's corners, sum 1
 
   static SurfacePoint atVertex(int32_t v) { return SurfacePoint{v, -1, Eigen::Vector3d(1, 0, 0)}; }

@@ -10,9 +10,9 @@
 namespace flexi {
 
 struct WeldedMesh {
-  Positions positions;             // #W by 3 unique positions, in order of first appearance
-  Triangles faces;                 // #F by 3 into positions (same face order as the input)
-  std::vector<int32_t> to_welded;  // #V: input vertex -> welded vertex
+  Positions positions;               // #W by 3 unique positions, in order of first appearance
+  Triangles faces;                   // #F by 3 into positions (same face order as the input)
+  std::vector<int32_t> to_welded;    // #V: input vertex -> welded vertex
   std::vector<int32_t> from_welded;  // #W: welded vertex -> its first input vertex
 
   int32_t numVertices() const { return static_cast<int32_t>(positions.rows()); }

@@ -65,7 +65,7 @@ PhotoScene makePhotoScene(const PhotoSceneOptions& o) {
       const double a = cam_azimuth + (cols == 1 ? 0.0 : (-55.0 + 110.0 * c / (cols - 1)) * std::numbers::pi / 180.0);
       int i = static_cast<int>(std::lround(a / (2 * std::numbers::pi) * o.segments));
       i = ((i % o.segments) + o.segments) % o.segments;
-      const int j = static_cast<int>(std::lround((0.15 + 0.7 * r / (rows - 1)) * o.stacks)) ;
+      const int j = static_cast<int>(std::lround((0.15 + 0.7 * r / (rows - 1)) * o.stacks));
       const int32_t v = j * (o.segments + 1) + i;
       s.constraints.push_back(Constraint{SurfacePoint::atVertex(v), s.truth.row(v).transpose()});
     }

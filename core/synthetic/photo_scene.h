@@ -15,29 +15,29 @@
 namespace flexi {
 
 struct PhotoSceneOptions {
-  int segments = 96;               // around the axis
-  int stacks = 48;                 // along the axis
-  double model_radius = 1.0;       // model cylinder radius (mesh units)
-  double model_height = 3.0;       // model cylinder height
+  int segments = 96;                   // around the axis
+  int stacks = 48;                     // along the axis
+  double model_radius = 1.0;           // model cylinder radius (mesh units)
+  double model_height = 3.0;           // model cylinder height
   double object_radius_bottom = 1.35;  // photographed object: radius at its base
   double object_radius_top = 0.85;     // photographed object: radius at its top (taper)
-  double object_height = 2.4;      // photographed object: height
-  double object_bend = 0.25;       // photographed object: sideways bend of the axis at the top
-  double camera_distance = 5.0;    // from the object's axis, in object units (strong perspective)
-  double camera_elevation = 0.6;   // camera height above the object's mid-height
-  double focal_px = 1100.0;        // focal length in pixels
-  int image_width = 1280;          // pixels
-  int image_height = 960;          // pixels
-  int num_constraints = 12;        // spread over the visible side
+  double object_height = 2.4;          // photographed object: height
+  double object_bend = 0.25;           // photographed object: sideways bend of the axis at the top
+  double camera_distance = 5.0;        // from the object's axis, in object units (strong perspective)
+  double camera_elevation = 0.6;       // camera height above the object's mid-height
+  double focal_px = 1100.0;            // focal length in pixels
+  int image_width = 1280;              // pixels
+  int image_height = 960;              // pixels
+  int num_constraints = 12;            // spread over the visible side
 };
 
 struct PhotoScene {
-  Mesh model;                      // the mesh to texture
-  Mesh object;                     // the photographed object (same vertex order as model)
-  ProjectionMatrix camera;         // the photo's camera, object coordinates -> pixels
+  Mesh model;               // the mesh to texture
+  Mesh object;              // the photographed object (same vertex order as model)
+  ProjectionMatrix camera;  // the photo's camera, object coordinates -> pixels
   int image_width = 0, image_height = 0;
-  ImagePoints truth;               // #V by 2: the true T(v), projection of object vertex v
-  std::vector<char> visible;       // #V: object vertex v faces the camera (front side)
+  ImagePoints truth;                    // #V by 2: the true T(v), projection of object vertex v
+  std::vector<char> visible;            // #V: object vertex v faces the camera (front side)
   std::vector<Constraint> constraints;  // vertex constraints, q_i = truth(p_i)
 };
 

@@ -56,8 +56,8 @@ int countLines(const std::string& s) {
 TEST_F(CliTest, DemoThenMapWritesOneEntryPerInputVertexInFileOrder) {
   ASSERT_EQ(run("demo --out " + dir_.string()).exit_code, 0);
   for (const char* mode : {"affine", "similarity", "global-affine", "global-perspective"}) {
-    const CliRun r = run("map --mesh " + path("model.obj") + " --constraints " + path("constraints.json") + " --mode " + mode +
-                      " --cameras --out " + path("mapping.json"));
+    const CliRun r = run("map --mesh " + path("model.obj") + " --constraints " + path("constraints.json") + " --mode " +
+                         mode + " --cameras --out " + path("mapping.json"));
     ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
     std::ifstream in(path("mapping.json"));
     const auto doc = nlohmann::json::parse(in);
@@ -74,9 +74,14 @@ TEST_F(CliTest, DemoThenMapWritesOneEntryPerInputVertexInFileOrder) {
 
 TEST_F(CliTest, ModeOverridesTheFileAndAlphaBetaAreApplied) {
   ASSERT_EQ(run("demo --out " + dir_.string()).exit_code, 0);
-  ASSERT_EQ(run("map --mesh " + path("model.obj") + " --constraints " + path("constraints.json") + " --out " + path("a.json")).exit_code, 0);
+  ASSERT_EQ(
+      run("map --mesh " + path("model.obj") + " --constraints " + path("constraints.json") + " --out " + path("a.json"))
+          .exit_code,
+      0);
   ASSERT_EQ(run("map --mesh " + path("model.obj") + " --constraints " + path("constraints.json") +
-                " --alpha 1e-5 --beta 3 --out " + path("b.json")).exit_code, 0);
+                " --alpha 1e-5 --beta 3 --out " + path("b.json"))
+                .exit_code,
+            0);
   const auto a = nlohmann::json::parse(std::ifstream(path("a.json")));
   const auto b = nlohmann::json::parse(std::ifstream(path("b.json")));
   EXPECT_EQ(a["mode"], "similarity");  // the demo file's mode
@@ -87,7 +92,9 @@ TEST_F(CliTest, ModeOverridesTheFileAndAlphaBetaAreApplied) {
 TEST_F(CliTest, BadInputGivesOneLineOnStderrAndNonZeroExit) {
   ASSERT_EQ(run("demo --out " + dir_.string()).exit_code, 0);
   write("bad.json", R"({"constraints": [{"mesh": {"vertex": 999999}, "image": [1, 2]}]})");
-  write("two.json", R"({"mode": "affine", "constraints": [{"mesh": {"vertex": 1}, "image": [1, 2]}, {"mesh": {"vertex": 2}, "image": [3, 4]}]})");
+  write(
+      "two.json",
+      R"({"mode": "affine", "constraints": [{"mesh": {"vertex": 1}, "image": [1, 2]}, {"mesh": {"vertex": 2}, "image": [3, 4]}]})");
   write("broken.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 7\n");
   write("garbage.json", "{not json");
   const std::string mesh = path("model.obj"), cons = path("constraints.json"), out = path("o.json");
@@ -96,11 +103,13 @@ TEST_F(CliTest, BadInputGivesOneLineOnStderrAndNonZeroExit) {
       {"map --mesh " + path("broken.obj") + " --constraints " + cons + " --out " + out, "broken.obj:4"},
       {"map --mesh " + mesh + " --constraints " + path("bad.json") + " --out " + out,
        "constraints[0].mesh.vertex: vertex 999999 does not exist"},
-      {"map --mesh " + mesh + " --constraints " + path("two.json") + " --out " + out, "needs at least 3 constraints, got 2"},
+      {"map --mesh " + mesh + " --constraints " + path("two.json") + " --out " + out,
+       "needs at least 3 constraints, got 2"},
       {"map --mesh " + mesh + " --constraints " + path("garbage.json") + " --out " + out, "not valid JSON"},
       {"map --mesh " + mesh + " --constraints " + cons + " --mode projective --out " + out, "--mode"},
       {"map --mesh " + mesh + " --constraints " + cons + " --alpha -1 --out " + out, "alpha must be a positive number"},
-      {"map --mesh " + mesh + " --constraints " + cons + " --out " + path("no/such/dir/o.json"), "cannot open for writing"},
+      {"map --mesh " + mesh + " --constraints " + cons + " --out " + path("no/such/dir/o.json"),
+       "cannot open for writing"},
   }};
   for (const auto& [args, expected] : cases) {
     const CliRun r = run(args);

@@ -67,7 +67,8 @@ TEST(ConstraintsJson, ValidatesIndicesAgainstTheMesh) {
   ASSERT_TRUE(set.hasValue());
   EXPECT_TRUE(validateAgainstMesh(*set, 4, 8).isOk());
   const Status v = validateAgainstMesh(*set, 3, 8);
-  EXPECT_NE(v.message().find("constraints[0].mesh.vertex: vertex 3 does not exist (the mesh has 3 vertices)"), std::string::npos)
+  EXPECT_NE(v.message().find("constraints[0].mesh.vertex: vertex 3 does not exist (the mesh has 3 vertices)"),
+            std::string::npos)
       << v.message();
   const Status f = validateAgainstMesh(*set, 4, 7);
   EXPECT_NE(f.message().find("constraints[1].mesh.face: face 7 does not exist"), std::string::npos) << f.message();
@@ -78,7 +79,8 @@ TEST(ConstraintsJson, RejectsNonObjectsAndWrongTypes) {
   EXPECT_FALSE(parseConstraintSet("").hasValue());
   auto s = parseConstraintSet(R"({"constraints": [{"mesh": {"vertex": "3"}, "image": [0, 0]}]})");
   ASSERT_FALSE(s.hasValue());
-  EXPECT_NE(s.status().message().find("constraints[0].mesh.vertex: expected a non-negative integer, got \"3\""), std::string::npos);
+  EXPECT_NE(s.status().message().find("constraints[0].mesh.vertex: expected a non-negative integer, got \"3\""),
+            std::string::npos);
   auto b = parseConstraintSet(R"({"constraints": [{"mesh": {"face": 1, "bary": [1.5, -0.5, 0]}, "image": [0, 0]}]})");
   ASSERT_FALSE(b.hasValue());
   EXPECT_NE(b.status().message().find("constraints[0].mesh.bary[0]: must lie in [0, 1]"), std::string::npos);

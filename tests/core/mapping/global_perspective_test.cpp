@@ -51,7 +51,8 @@ TEST(GlobalPerspective, DltRecoversAnExactPinholeCamera) {
   for (int k = 0; k < 3; ++k) {
     const double h = 1e-6;
     const Eigen::Vector2d d =
-        (projectPoint(*est, p + h * Eigen::Vector3d::Unit(k)) - projectPoint(*est, p - h * Eigen::Vector3d::Unit(k))) / (2 * h);
+        (projectPoint(*est, p + h * Eigen::Vector3d::Unit(k)) - projectPoint(*est, p - h * Eigen::Vector3d::Unit(k))) /
+        (2 * h);
     EXPECT_LT((d - cam.M.col(k)).norm(), 1e-5);
   }
 }

@@ -40,8 +40,8 @@ TEST(MappingSolver, EveryModeReproducesAnExactScaledOrthographicCamera) {
   auto solver = MappingSolver::create(m);
   ASSERT_TRUE(solver.hasValue()) << solver.status().toString();
   ASSERT_TRUE(solver->setConstraints(cs).isOk());
-  for (MappingMode mode : {MappingMode::kAffine, MappingMode::kSimilarity, MappingMode::kGlobalAffine,
-                           MappingMode::kGlobalPerspective}) {
+  for (MappingMode mode :
+       {MappingMode::kAffine, MappingMode::kSimilarity, MappingMode::kGlobalAffine, MappingMode::kGlobalPerspective}) {
     auto mapping = solver->solve(mode);
     ASSERT_TRUE(mapping.hasValue()) << toString(mode) << ": " << mapping.status().toString();
     double worst = 0;
@@ -126,7 +126,8 @@ TEST(MappingSolver, CachedDragUpdateEqualsFullRecompute) {
   ASSERT_TRUE(solver->solve(MappingMode::kAffine).hasValue());
   // Several drag steps of two constraints, each followed by the cheap update.
   for (int step = 0; step < 5; ++step) {
-    ASSERT_TRUE(solver->moveImagePoint(3, scene.constraints[3].image + Eigen::Vector2d(7.5 * step, -3.0 * step)).isOk());
+    ASSERT_TRUE(
+        solver->moveImagePoint(3, scene.constraints[3].image + Eigen::Vector2d(7.5 * step, -3.0 * step)).isOk());
     ASSERT_TRUE(solver->moveImagePoint(8, scene.constraints[8].image + Eigen::Vector2d(-2.0 * step, 11.0)).isOk());
     ASSERT_TRUE(solver->solve(MappingMode::kAffine).hasValue());
   }
@@ -163,18 +164,23 @@ TEST(MappingSolver, RejectsTooFewCollinearAndOutOfRangeConstraints) {
   const Mesh m = makeGrid(2, 1, 10, 5);
   auto solver = MappingSolver::create(m);
   ASSERT_TRUE(solver.hasValue());
-  ASSERT_TRUE(solver->setConstraints({{SurfacePoint::atVertex(0), {0, 0}}, {SurfacePoint::atVertex(5), {10, 0}}}).isOk());
+  ASSERT_TRUE(
+      solver->setConstraints({{SurfacePoint::atVertex(0), {0, 0}}, {SurfacePoint::atVertex(5), {10, 0}}}).isOk());
   auto few = solver->solve(MappingMode::kAffine);
   ASSERT_FALSE(few.hasValue());
   EXPECT_NE(few.status().message().find("affine mapping needs at least 3 constraints, got 2"), std::string::npos);
   // Three points on the line y = 0.
-  ASSERT_TRUE(solver->setConstraints({{SurfacePoint::atVertex(0), {0, 0}}, {SurfacePoint::atVertex(5), {10, 0}},
-                                      {SurfacePoint::atVertex(10), {20, 1}}}).isOk());
+  ASSERT_TRUE(solver
+                  ->setConstraints({{SurfacePoint::atVertex(0), {0, 0}},
+                                    {SurfacePoint::atVertex(5), {10, 0}},
+                                    {SurfacePoint::atVertex(10), {20, 1}}})
+                  .isOk());
   auto line = solver->solve(MappingMode::kSimilarity);
   ASSERT_FALSE(line.hasValue());
   EXPECT_NE(line.status().message().find("collinear"), std::string::npos);
   const Status bad = solver->setConstraints({{SurfacePoint::atVertex(9999), {0, 0}}});
-  EXPECT_NE(bad.message().find("constraints[0].mesh.vertex: vertex 9999 does not exist"), std::string::npos) << bad.message();
+  EXPECT_NE(bad.message().find("constraints[0].mesh.vertex: vertex 9999 does not exist"), std::string::npos)
+      << bad.message();
   const Status nan = solver->setConstraints({{SurfacePoint::atVertex(1), {std::nan(""), 0}}});
   EXPECT_NE(nan.message().find("constraints[0].image: expected finite numbers"), std::string::npos);
   const Status face = solver->moveMeshPoint(7, SurfacePoint::atVertex(1));
@@ -213,9 +219,12 @@ TEST(MappingSolver, DisconnectedComponentsAndUnreferencedVerticesStayFinite) {
   two.faces.resize(2 * fa, 3);
   two.faces.topRows(fa) = a.faces;
   two.faces.bottomRows(fa) = a.faces.array() + na;
-  auto camera = [&](const Eigen::Vector3d& p) -> Eigen::Vector2d { return 80.0 * p.head<2>() + Eigen::Vector2d(400, 300); };
+  auto camera = [&](const Eigen::Vector3d& p) -> Eigen::Vector2d {
+    return 80.0 * p.head<2>() + Eigen::Vector2d(400, 300);
+  };
   // All constraints on the first component.
-  auto mapping = computeMapping(two, constraintsFrom(two, testing::spreadVertices(a.positions, 8), camera), MappingMode::kSimilarity);
+  auto mapping = computeMapping(two, constraintsFrom(two, testing::spreadVertices(a.positions, 8), camera),
+                                MappingMode::kSimilarity);
   ASSERT_TRUE(mapping.hasValue()) << mapping.status().toString();
   EXPECT_TRUE(mapping->image.allFinite());
   EXPECT_EQ(mapping->stats.unreachable_vertices, na + 1);
@@ -251,7 +260,8 @@ TEST(MappingSolver, DefaultSimilarityToleranceIsFarBelowAPixel) {
   ASSERT_TRUE(converged.hasValue());
   EXPECT_EQ(converged->stats.not_converged, 0);
   int moved = 0;
-  for (Eigen::Index v = 0; v < loose->image.rows(); ++v) moved += (loose->image.row(v) - converged->image.row(v)).norm() > 0.01;
+  for (Eigen::Index v = 0; v < loose->image.rows(); ++v)
+    moved += (loose->image.row(v) - converged->image.row(v)).norm() > 0.01;
   EXPECT_LE(moved, scene.model.numVertices() / 200);
   EXPECT_NEAR(reprojectionError(scene, loose->image).mean, reprojectionError(scene, converged->image).mean, 0.01);
 }

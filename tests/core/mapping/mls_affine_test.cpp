@@ -83,7 +83,8 @@ TEST(MlsAffine, MatchesThePapersNormalEquationsPerVertex) {
   // The cached coefficients must give exactly M = (Σ w q̂ p̂^T)(Σ w p̂ p̂^T)^{-1}, c = q* - M p*.
   const Scene s = makeScene(9);
   ImagePoints q(s.P.rows(), 2);
-  for (Eigen::Index i = 0; i < q.rows(); ++i) q.row(i) << 100.0 * std::sin(i * 1.3) + 300, 80.0 * std::cos(i * 0.7) + 200;
+  for (Eigen::Index i = 0; i < q.rows(); ++i)
+    q.row(i) << 100.0 * std::sin(i * 1.3) + 300, 80.0 * std::cos(i * 0.7) + 200;
   MlsAffineSolver solver(s.V, s.P, s.W);
   ImagePoints T;
   std::vector<LocalCamera> cams;

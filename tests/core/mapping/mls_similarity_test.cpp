@@ -153,7 +153,8 @@ TEST(MlsSimilarity, ConvergedVertexIsAStationaryPointOfItsEnergy) {
     const double* w = wrow.data();
     auto energy = [&](const Eigen::Matrix<double, 2, 3>& M, const Eigen::Vector2d& c) {
       double e = 0;
-      for (Eigen::Index i = 0; i < q.rows(); ++i) e += w[i] * (M * s.P.row(i).transpose() + c - q.row(i).transpose()).squaredNorm();
+      for (Eigen::Index i = 0; i < q.rows(); ++i)
+        e += w[i] * (M * s.P.row(i).transpose() + c - q.row(i).transpose()).squaredNorm();
       return e;
     };
     const double s0 = cams[v].M.row(0).norm();
@@ -175,7 +176,8 @@ TEST(MlsSimilarity, ConvergedVertexIsAStationaryPointOfItsEnergy) {
         // Best translation for this M.
         Eigen::Vector2d c = Eigen::Vector2d::Zero();
         double W = 0;
-        for (Eigen::Index i = 0; i < q.rows(); ++i) c += w[i] * (q.row(i).transpose() - M * s.P.row(i).transpose()), W += w[i];
+        for (Eigen::Index i = 0; i < q.rows(); ++i)
+          c += w[i] * (q.row(i).transpose() - M * s.P.row(i).transpose()), W += w[i];
         EXPECT_GE(energy(M, c / W), e0 * (1 - 1e-12)) << "vertex " << v << " axis " << axis;
       }
   }

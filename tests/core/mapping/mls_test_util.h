@@ -18,7 +18,8 @@ inline Eigen::Matrix3d rotation(double angle, Eigen::Vector3d axis) {
 /// n constraint points: well-spread vertices of the mesh (every (V/n)-th vertex).
 inline std::vector<int32_t> spreadVertices(const Positions& V, int n) {
   std::vector<int32_t> ids;
-  for (int i = 0; i < n; ++i) ids.push_back(static_cast<int32_t>((static_cast<long long>(i) * V.rows()) / n + (V.rows() / (2 * n))));
+  for (int i = 0; i < n; ++i)
+    ids.push_back(static_cast<int32_t>((static_cast<long long>(i) * V.rows()) / n + (V.rows() / (2 * n))));
   return ids;
 }
 

@@ -39,9 +39,10 @@ TEST(PhotoScene, LocalCamerasBeatGlobalOnesOnAnObjectOfOtherProportions) {
   ASSERT_TRUE(solver->setConstraints(s.constraints).isOk());
   double err[4];
   int k = 0;
-  std::printf("mode                mean px   max px   (visible vertices of a %dx%d photo)\n", s.image_width, s.image_height);
-  for (MappingMode mode : {MappingMode::kAffine, MappingMode::kSimilarity, MappingMode::kGlobalAffine,
-                           MappingMode::kGlobalPerspective}) {
+  std::printf("mode                mean px   max px   (visible vertices of a %dx%d photo)\n", s.image_width,
+              s.image_height);
+  for (MappingMode mode :
+       {MappingMode::kAffine, MappingMode::kSimilarity, MappingMode::kGlobalAffine, MappingMode::kGlobalPerspective}) {
     auto m = solver->solve(mode);
     ASSERT_TRUE(m.hasValue()) << m.status().toString();
     const ReprojectionError e = reprojectionError(s, (*m)->image);
