@@ -89,23 +89,28 @@ class ObjParser {
 // One quick pass counting statements by their first word, so the tables never reallocate (with
 // 1M faces, reallocation copies and fresh page faults cost more than the parsing).
 void ObjParser::reserve(std::string_view text) {
-  size_t v = 0, vt = 0, vn = 0, f = 0;
+  size_t v = 0, vt = 0, vn = 0, triangles = 0;
   for (const char *p = text.data(), *end = p + text.size(); p < end;) {
     p = skipBlanks(p, end);
-    if (end - p > 2 && (p[1] == ' ' || p[1] == '\t')) {
+    const char* eol = static_cast<const char*>(std::memchr(p, '\n', static_cast<size_t>(end - p)));
+    if (eol == nullptr) eol = end;
+    if (eol - p > 2 && isBlank(p[1])) {
       v += *p == 'v';
-      f += *p == 'f';
-    } else if (end - p > 3 && p[0] == 'v' && (p[2] == ' ' || p[2] == '\t')) {
+      if (*p == 'f') {  // a polygon of n corners becomes n - 2 triangles
+        size_t corners = 0;
+        for (const char* q = p + 1; q + 1 < eol; ++q) corners += isBlank(q[0]) && !isBlank(q[1]);
+        triangles += corners > 2 ? corners - 2 : 0;
+      }
+    } else if (eol - p > 3 && p[0] == 'v' && isBlank(p[2])) {
       vt += p[1] == 't';
       vn += p[1] == 'n';
     }
-    const void* eol = std::memchr(p, '\n', static_cast<size_t>(end - p));
-    p = eol ? static_cast<const char*>(eol) + 1 : end;
+    p = eol == end ? end : eol + 1;
   }
   positions_.reserve(3 * std::min<size_t>(v, static_cast<size_t>(max_vertices_)));
   uvs_.reserve(2 * std::min<size_t>(vt, static_cast<size_t>(max_vertices_)));
   normals_.reserve(3 * std::min<size_t>(vn, static_cast<size_t>(max_vertices_)));
-  face_v_.reserve(3 * std::min<size_t>(f, static_cast<size_t>(max_faces_)));
+  face_v_.reserve(3 * std::min<size_t>(triangles, static_cast<size_t>(max_faces_)));
 }
 
 Status ObjParser::parse(std::string_view text) {

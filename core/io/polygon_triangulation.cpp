@@ -22,7 +22,7 @@ bool segmentsCross(const Vec2& a, const Vec2& b, const Vec2& c, const Vec2& d) {
   return ((o1 > 0 && o2 < 0) || (o1 < 0 && o2 > 0)) && ((o3 > 0 && o4 < 0) || (o3 < 0 && o4 > 0));
 }
 
-bool isSelfIntersecting(const std::vector<Vec2>& p) {
+bool isSelfIntersecting(std::span<const Vec2> p) {
   const size_t n = p.size();
   for (size_t i = 0; i < n; ++i)
     for (size_t j = i + 2; j < n; ++j) {
@@ -33,7 +33,7 @@ bool isSelfIntersecting(const std::vector<Vec2>& p) {
 }
 
 // All turns are left turns (or straight ahead) and the boundary winds around once.
-bool isConvex(const std::vector<Vec2>& p) {
+bool isConvex(std::span<const Vec2> p) {
   const size_t n = p.size();
   double turning = 0.0;
   for (size_t i = 0; i < n; ++i) {
@@ -50,7 +50,7 @@ bool isConvex(const std::vector<Vec2>& p) {
 
 // Ear clipping of a counter-clockwise polygon; appends corner triples. O(n^2): every ear test
 // scans the remaining corners, and only the two neighbours of a clipped ear are re-tested.
-bool earClip(const std::vector<Vec2>& p, std::vector<std::array<int32_t, 3>>* out) {
+bool earClip(std::span<const Vec2> p, std::vector<std::array<int32_t, 3>>* out) {
   const int32_t n = static_cast<int32_t>(p.size());
   std::vector<int32_t> prev(n), next(n);
   for (int32_t i = 0; i < n; ++i) {
@@ -105,7 +105,7 @@ Status triangulatePolygon(std::span<const Eigen::Vector3d> corners, std::vector<
     triangles->push_back({0, 1, 2});
     return Status::ok();
   }
-  const std::string what = "polygon with " + std::to_string(n) + " corners ";
+  auto what = [n] { return "polygon with " + std::to_string(n) + " corners "; };
   // Newell normal, computed relative to the first corner for precision far from the origin.
   Eigen::Vector3d normal = Eigen::Vector3d::Zero();
   double extent = 0.0;
@@ -117,13 +117,15 @@ Status triangulatePolygon(std::span<const Eigen::Vector3d> corners, std::vector<
   }
   const double length = normal.norm();
   if (!(length > 1e-12 * extent * extent))
-    return invalidArgument(what + "is degenerate: its corners are collinear or coincide");
+    return invalidArgument(what() + "is degenerate: its corners are collinear or coincide");
   normal /= length;
 
   // Basis (u, v) of the plane with u x v = normal, so the projected polygon is counter-clockwise.
   const Eigen::Vector3d u = normal.unitOrthogonal();
   const Eigen::Vector3d v = normal.cross(u);
-  std::vector<Vec2> p(n);
+  std::array<Vec2, 8> small;  // no allocation for the common small polygons
+  std::vector<Vec2> large(n > small.size() ? n : 0);
+  const std::span<Vec2> p = n > small.size() ? std::span<Vec2>(large) : std::span<Vec2>(small.data(), n);
   for (size_t i = 0; i < n; ++i) {
     const Eigen::Vector3d d = corners[i] - corners[0];
     p[i] = Vec2(d.dot(u), d.dot(v));
@@ -133,10 +135,10 @@ Status triangulatePolygon(std::span<const Eigen::Vector3d> corners, std::vector<
     for (int32_t k = 1; k + 1 < static_cast<int32_t>(n); ++k) triangles->push_back({0, k, k + 1});
     return Status::ok();
   }
-  if (isSelfIntersecting(p)) return invalidArgument(what + "is self-intersecting (seen along its normal)");
+  if (isSelfIntersecting(p)) return invalidArgument(what() + "is self-intersecting (seen along its normal)");
   std::vector<std::array<int32_t, 3>> clipped;
   clipped.reserve(n - 2);
-  if (!earClip(p, &clipped)) return invalidArgument(what + "could not be triangulated (no ear left to clip)");
+  if (!earClip(p, &clipped)) return invalidArgument(what() + "could not be triangulated (no ear left to clip)");
   triangles->insert(triangles->end(), clipped.begin(), clipped.end());
   return Status::ok();
 }
