@@ -73,7 +73,8 @@ TEST(MeshReaderFuzz, TruncatedAndCorruptedFilesNeverCrash) {
       for (int k = 0; k < flips; ++k) {
         const size_t at = rng() % bytes.size();
         bytes[at] = rng() % 2 ? static_cast<char>(rng() % 256) : interesting[rng() % sizeof interesting];
-        what += " " + std::to_string(at);
+        what += ' ';
+        what += std::to_string(at);
       }
       expectMeshOrError(bytes, seed.name, what, &accepted);
     }

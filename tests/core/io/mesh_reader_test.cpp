@@ -235,8 +235,9 @@ TEST(MeshReader, SharedDataMeshesHaveTheDocumentedCounts) {
     EXPECT_EQ(m->hasUVs(), c.uvs);
     EXPECT_EQ(m->hasNormals(), c.normals);
     EXPECT_EQ(std::filesystem::path(m->texture_path).filename().string(), c.texture);
-    if (*c.texture)
+    if (*c.texture) {
       EXPECT_EQ(m->texture_path, (std::filesystem::path(path).parent_path() / c.texture).lexically_normal().string());
+    }
   }
 }
 

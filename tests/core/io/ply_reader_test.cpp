@@ -201,7 +201,8 @@ TEST(PlyReader, BadFacesNameTheFaceIndex) {
     std::string ply =
         "ply\nformat binary_big_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
         "property float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n";
-    Bytes b{true};
+    Bytes b;
+    b.big_endian = true;
     for (int i = 0; i < 9; ++i) b.put<float>(static_cast<float>(i));
     b.put<uint8_t>(3).put<int32_t>(0).put<int32_t>(1).put<int32_t>(2);
     b.put<uint8_t>(static_cast<uint8_t>(count));
