@@ -6,4 +6,4 @@ target_compile_features(flexi_core PUBLIC cxx_std_20)
 target_include_directories(flexi_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(flexi_core
   PUBLIC Eigen3::Eigen
-  PRIVATE flexi_warnings draco::draco TinyGLTF::TinyGLTF Cholmod::Cholmod BLAS::BLAS Threads::Threads)
+  PRIVATE flexi_warnings nlohmann_json::nlohmann_json draco::draco Cholmod::Cholmod BLAS::BLAS Threads::Threads)

@@ -7,8 +7,7 @@ packages=(
   libeigen3-dev            # dense and sparse linear algebra
   libsuitesparse-dev       # CHOLMOD: supernodal Cholesky for the heat method
   libopenblas-dev libmetis-dev  # fast BLAS and fill-reducing ordering for CHOLMOD
-  nlohmann-json3-dev       # JSON
-  libtinygltf-dev libstb-dev   # glTF 2.0 / GLB reading
+  nlohmann-json3-dev       # JSON (also the glTF 2.0 / GLB reader's parser)
   libdraco-dev draco       # Draco meshes (.drc) and the reference draco tools
   libcli11-dev             # command line
   libgtest-dev libgmock-dev libbenchmark-dev  # tests and benchmarks
