@@ -14,14 +14,19 @@ namespace {
 double secondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
+
+Status validateWeightOptions(const MlsWeightOptions& w) {
+  if (!(w.alpha > 0) || !std::isfinite(w.alpha))
+    return invalidArgument("alpha must be a positive number, got " + std::to_string(w.alpha));
+  if (!(w.beta > 0) || !std::isfinite(w.beta))
+    return invalidArgument("beta must be a positive number, got " + std::to_string(w.beta));
+  return Status::ok();
+}
 }  // namespace
 
 Expected<MappingSolver> MappingSolver::create(const Mesh& mesh, const MappingOptions& options) {
   FLEXI_RETURN_IF_ERROR(validateMesh(mesh));
-  if (!(options.weights.alpha > 0) || !std::isfinite(options.weights.alpha))
-    return invalidArgument("alpha must be a positive number, got " + std::to_string(options.weights.alpha));
-  if (!(options.weights.beta > 0) || !std::isfinite(options.weights.beta))
-    return invalidArgument("beta must be a positive number, got " + std::to_string(options.weights.beta));
+  FLEXI_RETURN_IF_ERROR(validateWeightOptions(options.weights));
   MappingSolver s;
   s.options_ = options;
   s.faces_ = mesh.faces;
@@ -35,6 +40,13 @@ Expected<MappingSolver> MappingSolver::create(const Mesh& mesh, const MappingOpt
   s.points_.resize(0, 3);
   s.q_.resize(0, 2);
   return s;
+}
+
+Status MappingSolver::checkIndex(int i) const {
+  if (i < 0 || i >= numConstraints())
+    return invalidArgument("constraint " + std::to_string(i) + " does not exist (there are " +
+                           std::to_string(numConstraints()) + ")");
+  return Status::ok();
 }
 
 Status MappingSolver::validatePoint(const SurfacePoint& p, const std::string& where) const {
@@ -83,9 +95,7 @@ Status MappingSolver::setConstraints(const std::vector<Constraint>& constraints)
 }
 
 Status MappingSolver::moveImagePoint(int i, const Eigen::Vector2d& image) {
-  if (i < 0 || i >= numConstraints())
-    return invalidArgument("constraint " + std::to_string(i) + " does not exist (there are " +
-                           std::to_string(numConstraints()) + ")");
+  FLEXI_RETURN_IF_ERROR(checkIndex(i));
   if (!image.allFinite())
     return invalidArgument("constraints[" + std::to_string(i) + "].image: expected finite numbers");
   constraints_[i].image = image;
@@ -94,9 +104,7 @@ Status MappingSolver::moveImagePoint(int i, const Eigen::Vector2d& image) {
 }
 
 Status MappingSolver::moveMeshPoint(int i, const SurfacePoint& p) {
-  if (i < 0 || i >= numConstraints())
-    return invalidArgument("constraint " + std::to_string(i) + " does not exist (there are " +
-                           std::to_string(numConstraints()) + ")");
+  FLEXI_RETURN_IF_ERROR(checkIndex(i));
   FLEXI_RETURN_IF_ERROR(validatePoint(p, "constraints[" + std::to_string(i) + "].mesh"));
   FLEXI_RETURN_IF_ERROR(distances_->moveSource(i, welded_->toWelded(p)));
   constraints_[i].mesh = p;
@@ -121,9 +129,7 @@ Status MappingSolver::addConstraint(const Constraint& c) {
 }
 
 Status MappingSolver::removeConstraint(int i) {
-  if (i < 0 || i >= numConstraints())
-    return invalidArgument("constraint " + std::to_string(i) + " does not exist (there are " +
-                           std::to_string(numConstraints()) + ")");
+  FLEXI_RETURN_IF_ERROR(checkIndex(i));
   FLEXI_RETURN_IF_ERROR(distances_->removeSource(i));
   constraints_.erase(constraints_.begin() + i);
   const Eigen::Index n = numConstraints();
@@ -138,8 +144,7 @@ Status MappingSolver::removeConstraint(int i) {
 }
 
 Status MappingSolver::setWeightOptions(const MlsWeightOptions& weights) {
-  if (!(weights.alpha > 0) || !std::isfinite(weights.alpha)) return invalidArgument("alpha must be a positive number");
-  if (!(weights.beta > 0) || !std::isfinite(weights.beta)) return invalidArgument("beta must be a positive number");
+  FLEXI_RETURN_IF_ERROR(validateWeightOptions(weights));
   options_.weights = weights;
   weights_valid_ = affine_valid_ = affine_cached_ = false;
   return Status::ok();

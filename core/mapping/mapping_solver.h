@@ -72,6 +72,7 @@ class MappingSolver {
 
  private:
   MappingSolver() = default;
+  Status checkIndex(int i) const;
   Status validatePoint(const SurfacePoint& p, const std::string& where) const;
   Eigen::Vector3d position(const SurfacePoint& p) const;  // on the welded mesh
   void refreshWeights();
