@@ -9,10 +9,7 @@
 namespace flexi {
 namespace {
 
-void expectMessage(const Status& s, const std::string& substring) {
-  EXPECT_NE(s.message().find(substring), std::string::npos) << "message: " << s.message();
-}
-
+using test::expectMessage;
 TEST(DracoReader, CubeKeepsPointAndFaceOrder) {
   const Mesh cube = test::makeCube();
   const std::filesystem::path dir = test::tempDir("draco_cube");

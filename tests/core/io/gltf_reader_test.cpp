@@ -11,11 +11,8 @@
 namespace flexi {
 namespace {
 
+using test::expectMessage;
 using test::GltfDoc;
-
-void expectMessage(const Status& s, const std::string& substring) {
-  EXPECT_NE(s.message().find(substring), std::string::npos) << "message: " << s.message();
-}
 
 Expected<Mesh> readGlb(const GltfDoc& doc) { return readMeshFromMemory(test::toGlbBytes(doc), "model.glb"); }
 

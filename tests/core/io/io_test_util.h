@@ -15,6 +15,7 @@
 #include <sstream>
 #include <string>
 
+#include "core/io/mesh_reader.h"
 #include "core/mesh/mesh.h"
 
 namespace flexi::test {
@@ -49,6 +50,18 @@ inline std::string sharedMeshPath(const std::string& relative) {
 }
 
 /// The unit cube [0,1]^3: 8 vertices, 12 counter-clockwise (outward) triangles.
+/// Expects the status message to contain `substring`.
+inline void expectMessage(const Status& s, const std::string& substring) {
+  EXPECT_NE(s.message().find(substring), std::string::npos) << "message: " << s.message();
+}
+
+/// Reads a fixture that must fail and returns its error.
+inline Status fixtureError(const std::string& name) {
+  const Expected<Mesh> m = readMesh(fixturePath(name));
+  EXPECT_FALSE(m.hasValue()) << name << " should not load";
+  return m.status();
+}
+
 inline Mesh makeCube() {
   Mesh m;
   m.positions.resize(8, 3);

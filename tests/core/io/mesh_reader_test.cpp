@@ -10,11 +10,8 @@
 namespace flexi {
 namespace {
 
+using test::expectMessage;
 using test::PlyEncoding;
-
-void expectMessage(const Status& s, const std::string& substring) {
-  EXPECT_NE(s.message().find(substring), std::string::npos) << "message: " << s.message();
-}
 
 // The cube plus a duplicate of vertex 0 (index 8), an unreferenced vertex (9) and a zero-area
 // face using the duplicate: what every reader must keep exactly as written.

@@ -10,19 +10,11 @@
 namespace flexi {
 namespace {
 
+using test::expectMessage;
+using test::fixtureError;
 using test::fixturePath;
 
 // The error of reading fixture `name`, which must fail.
-Status fixtureError(const std::string& name) {
-  const Expected<Mesh> m = readMesh(fixturePath(name));
-  EXPECT_FALSE(m.hasValue()) << name << " should not load";
-  return m.status();
-}
-
-void expectMessage(const Status& s, const std::string& substring) {
-  EXPECT_NE(s.message().find(substring), std::string::npos) << "message: " << s.message();
-}
-
 TEST(ObjReader, FaceIndexOutOfRangeNamesFileAndLine) {
   const Status s = fixtureError("face_index_out_of_range.obj");
   EXPECT_EQ(s.code(), StatusCode::kParseError);

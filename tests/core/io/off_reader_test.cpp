@@ -8,17 +8,9 @@
 namespace flexi {
 namespace {
 
+using test::expectMessage;
+using test::fixtureError;
 using test::fixturePath;
-
-void expectMessage(const Status& s, const std::string& substring) {
-  EXPECT_NE(s.message().find(substring), std::string::npos) << "message: " << s.message();
-}
-
-Status fixtureError(const std::string& name) {
-  const Expected<Mesh> m = readMesh(fixturePath(name));
-  EXPECT_FALSE(m.hasValue()) << name << " should not load";
-  return m.status();
-}
 
 TEST(OffReader, CubeRoundTrip) {
   const Mesh cube = test::makeCube();

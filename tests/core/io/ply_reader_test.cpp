@@ -8,18 +8,10 @@
 namespace flexi {
 namespace {
 
+using test::expectMessage;
+using test::fixtureError;
 using test::fixturePath;
 using test::PlyEncoding;
-
-void expectMessage(const Status& s, const std::string& substring) {
-  EXPECT_NE(s.message().find(substring), std::string::npos) << "message: " << s.message();
-}
-
-Status fixtureError(const std::string& name) {
-  const Expected<Mesh> m = readMesh(fixturePath(name));
-  EXPECT_FALSE(m.hasValue()) << name << " should not load";
-  return m.status();
-}
 
 // A binary PLY body assembled value by value.
 struct Bytes {
