@@ -211,10 +211,8 @@ Expected<const Mapping*> MappingSolver::solve(MappingMode mode) {
   refreshWeights();
   const Positions& V = welded_->positions;
   MappingStats stats;
-  ImagePoints& T_local = T_;
-  std::vector<LocalCamera>& cams_local = cams_;
-  const ImagePoints* T = &T_local;
-  const std::vector<LocalCamera>* cams = &cams_local;
+  const ImagePoints* T = &T_;
+  const std::vector<LocalCamera>* cams = &cams_;
   switch (mode) {
     case MappingMode::kAffine: {
       if (!affine_valid_) {
@@ -239,24 +237,24 @@ Expected<const Mapping*> MappingSolver::solve(MappingMode mode) {
     }
     case MappingMode::kSimilarity:
       similarity_.solve(V, points_, weights_, q_, *adjacency_, heat_->components(), distance_sum_, options_.similarity,
-                        &T_local, &cams_local, &stats);
+                        &T_, &cams_, &stats);
       stats.seed_vertex = stats.seed_vertex >= 0 ? welded_->from_welded[stats.seed_vertex] : -1;
       break;
     case MappingMode::kGlobalAffine: {
       LocalCamera cam;
       const Eigen::VectorXd ones = Eigen::VectorXd::Ones(numConstraints());
       weightedAffineCamera(points_, q_, ones.data(), &cam.M, &cam.c);
-      T_local.resize(V.rows(), 2);
-      for (Eigen::Index v = 0; v < V.rows(); ++v) T_local.row(v) = cam.apply(V.row(v).transpose()).transpose();
-      cams_local.assign(static_cast<size_t>(V.rows()), cam);  // same size: no reallocation
+      T_.resize(V.rows(), 2);
+      for (Eigen::Index v = 0; v < V.rows(); ++v) T_.row(v) = cam.apply(V.row(v).transpose()).transpose();
+      cams_.assign(static_cast<size_t>(V.rows()), cam);  // same size: no reallocation
       break;
     }
     case MappingMode::kGlobalPerspective: {
       FLEXI_ASSIGN_OR_RETURN(const ProjectionMatrix P, estimateProjectionDlt(points_, q_));
-      T_local.resize(V.rows(), 2);
-      cams_local.resize(static_cast<size_t>(V.rows()));
+      T_.resize(V.rows(), 2);
+      cams_.resize(static_cast<size_t>(V.rows()));
       for (Eigen::Index v = 0; v < V.rows(); ++v)
-        T_local.row(v) = projectPoint(P, V.row(v).transpose(), &cams_local[v]).transpose();
+        T_.row(v) = projectPoint(P, V.row(v).transpose(), &cams_[v]).transpose();
       break;
     }
   }
