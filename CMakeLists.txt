@@ -23,6 +23,19 @@ find_package(Threads REQUIRED)
 find_package(Cholmod REQUIRED)
 set(BLA_VENDOR OpenBLAS)
 find_package(BLAS REQUIRED)
+find_package(TBB REQUIRED)
+find_package(PkgConfig REQUIRED)
+# Debian's OpenImageIOConfig.cmake references files that are not installed; its .pc file is right.
+pkg_check_modules(OIIO REQUIRED IMPORTED_TARGET OpenImageIO)
+# The EGL render backend is built when EGL and libOpenGL (GLVND) are present; the CPU backend always.
+set(OpenGL_GL_PREFERENCE GLVND)
+find_package(OpenGL COMPONENTS OpenGL EGL)
+option(FLEXI_ENABLE_EGL "Build the EGL render backend when EGL and libOpenGL are found" ON)
+set(FLEXI_WITH_EGL OFF)
+if(FLEXI_ENABLE_EGL AND OpenGL_OpenGL_FOUND AND OpenGL_EGL_FOUND)
+  set(FLEXI_WITH_EGL ON)
+endif()
+message(STATUS "FlexiStickers: EGL render backend ${FLEXI_WITH_EGL}")
 
 # Warnings for our own targets only (never global flags).
 add_library(flexi_warnings INTERFACE)

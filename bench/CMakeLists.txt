@@ -3,6 +3,6 @@ file(GLOB FLEXI_BENCHES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cp
 foreach(src ${FLEXI_BENCHES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE flexi::core benchmark::benchmark flexi_warnings)
+  target_link_libraries(${name} PRIVATE flexi::render benchmark::benchmark flexi_warnings)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
 endforeach()

@@ -10,6 +10,9 @@ packages=(
   nlohmann-json3-dev       # JSON (also the glTF 2.0 / GLB reader's parser)
   libdraco-dev draco       # Draco meshes (.drc) and the reference draco tools
   libcli11-dev             # command line
+  libopenimageio-dev       # image reading/writing (PNG, JPEG, TIFF, EXR, WebP), EXIF orientation
+  libtbb-dev               # work-stealing parallel loops of the CPU renderer
+  libegl-dev libopengl-dev libegl-mesa0 libgl1-mesa-dri  # headless OpenGL 4.5 (EGL surfaceless, llvmpipe)
   libgtest-dev libgmock-dev libbenchmark-dev  # tests and benchmarks
   nodejs npm               # the JSON Schema reference validator (ajv) used by the protocol tests
 )
