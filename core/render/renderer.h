@@ -70,10 +70,12 @@ struct Layer {
 /// The atlas being painted.
 struct AtlasTarget {
   int width = 0, height = 0;
-  const LinearImage* base = nullptr;  // width x height base colour (e.g. the input texture), or null
+  const LinearImage* base = nullptr;  // width x height base colour (e.g. the input texture; its premultiplied rgb is used), or null
   Eigen::Vector4f base_color{0.5f, 0.5f, 0.5f, 1.0f};  // linear straight RGBA where base is null
   /// width * height entries: the texel whose composite texel k takes (k itself, or another texel
-  /// for gutter texels dilated from their chart), or -1 to keep k's own. Empty: no dilation.
+  /// for gutter texels dilated from their chart), or -1 to keep k's own. A source texel is never
+  /// itself dilated (its entry is itself or -1), so the copy is order-independent. Null or
+  /// empty: no dilation.
   const std::vector<int32_t>* dilation = nullptr;
 };
 

@@ -1,5 +1,8 @@
 #include "core/visibility/dbuffer.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -8,16 +11,53 @@
 #include "core/render/cpu/raster.h"
 
 namespace flexi {
+namespace {
 
-Expected<DBuffer> DBuffer::build(const Triangles& faces, const ImagePoints& T, const Eigen::VectorXd& F, int width,
-                                 int height, const DBufferOptions& options) {
+constexpr int kBandRows = 16;  // rows per parallel task: small enough to balance, large enough to amortize binning
+
+}  // namespace
+
+Status DBuffer::checkSize(int width, int height) {
   if (width <= 0 || height <= 0)
     return invalidArgument("D-Buffer size must be positive, got " + std::to_string(width) + "x" +
                            std::to_string(height));
   if (int64_t{width} * height > (int64_t{1} << 28))
     return resourceExhausted("D-Buffer of " + std::to_string(width) + "x" + std::to_string(height) +
                              " pixels is too large");
+  return Status::ok();
+}
+
+Expected<DBuffer> DBuffer::build(const Triangles& faces, const ImagePoints& T, const Eigen::VectorXd& F, int width,
+                                 int height, const DBufferOptions& options) {
+  FLEXI_RETURN_IF_ERROR(checkSize(width, height));
   if (T.rows() != F.size()) return invalidArgument("D-Buffer: T and F have different vertex counts");
+  render::LayerGeometry g;
+  for (Eigen::Index f = 0; f < faces.rows(); ++f) {
+    const int32_t v[3] = {faces(f, 0), faces(f, 1), faces(f, 2)};
+    for (int32_t x : v)
+      if (x < 0 || x >= T.rows())
+        return invalidArgument("D-Buffer: face " + std::to_string(f) + " references a vertex outside T");
+    bool finite = true;
+    for (int32_t x : v) finite = finite && std::isfinite(F[x]) && T.row(x).allFinite();
+    if (!finite) continue;
+    for (int32_t x : v) {
+      g.image_xy.push_back(static_cast<float>(T(x, 0)));
+      g.image_xy.push_back(static_cast<float>(T(x, 1)));
+      g.depth.push_back(static_cast<float>(F[x]));
+    }
+    g.face_slack.push_back(faceSlack(T.row(v[0]).transpose(), T.row(v[1]).transpose(), T.row(v[2]).transpose(),
+                                     F[v[0]], F[v[1]], F[v[2]]));
+    g.face_lod.push_back(0.0f);
+  }
+  return build(g, Eigen::Vector2d(1.0, 1.0), width, height, options);
+}
+
+Expected<DBuffer> DBuffer::build(const render::LayerGeometry& g, const Eigen::Vector2d& scale, int width, int height,
+                                 const DBufferOptions& options) {
+  FLEXI_RETURN_IF_ERROR(checkSize(width, height));
+  const int64_t nf = static_cast<int64_t>(g.face_slack.size());
+  if (static_cast<int64_t>(g.image_xy.size()) != 6 * nf || static_cast<int64_t>(g.depth.size()) != 3 * nf)
+    return invalidArgument("D-Buffer: stream lengths do not match the face count " + std::to_string(nf));
   DBuffer b;
   b.width_ = width;
   b.height_ = height;
@@ -25,44 +65,49 @@ Expected<DBuffer> DBuffer::build(const Triangles& faces, const ImagePoints& T, c
   const size_t n = static_cast<size_t>(width) * height;
   b.depth_.assign(n, std::numeric_limits<float>::infinity());
   b.slack_.assign(n, 0.0f);
-  const double half_diagonal = std::sqrt(0.5);
-  for (Eigen::Index f = 0; f < faces.rows(); ++f) {
-    const int32_t v0 = faces(f, 0), v1 = faces(f, 1), v2 = faces(f, 2);
-    if (v0 < 0 || v1 < 0 || v2 < 0 || v0 >= T.rows() || v1 >= T.rows() || v2 >= T.rows())
-      return invalidArgument("D-Buffer: face " + std::to_string(f) + " references a vertex outside T");
-    const double f0 = F[v0], f1 = F[v1], f2 = F[v2];
-    if (!std::isfinite(f0) || !std::isfinite(f1) || !std::isfinite(f2)) continue;
-    const Eigen::Vector2d a = T.row(v0).transpose(), c1 = T.row(v1).transpose(), c2 = T.row(v2).transpose();
-    // Image-space gradient of the linear F on this triangle.
-    const Eigen::Vector2d e1 = c1 - a, e2 = c2 - a;
-    const double det = e1.x() * e2.y() - e1.y() * e2.x();
-    if (det == 0.0) continue;
-    const Eigen::Vector2d grad((f1 - f0) * e2.y() - (f2 - f0) * e1.y(), (f2 - f0) * e1.x() - (f1 - f0) * e2.x());
-    const float slack = static_cast<float>(grad.norm() / std::abs(det) * half_diagonal);
-    render::rasterizeTriangle(a, c1, c2, width, height, [&](int i, int j, const Eigen::Vector3d& w) {
-      const size_t k = static_cast<size_t>(j) * width + i;
-      const float d = static_cast<float>(w[0] * f0 + w[1] * f1 + w[2] * f2);
-      if (d < b.depth_[k]) {
-        b.depth_[k] = d;
-        b.slack_[k] = slack;
-      }
-    });
-  }
-  return b;
-}
 
-bool DBuffer::visible(const Eigen::Vector2d& image, double f) const {
-  if (!(image.x() >= 0 && image.y() >= 0 && image.x() < width_ && image.y() < height_) || !std::isfinite(f))
-    return false;
-  const int i = static_cast<int>(image.x()), j = static_cast<int>(image.y());
-  const double d = depth(i, j);
-  if (!std::isfinite(d)) return false;
-  float slack = 0.0f;
-  for (int y = std::max(0, j - 1); y <= std::min(height_ - 1, j + 1); ++y)
-    for (int x = std::max(0, i - 1); x <= std::min(width_ - 1, i + 1); ++x)
-      slack = std::max(slack, slack_[static_cast<size_t>(y) * width_ + x]);
-  // float storage adds a relative rounding of 2^-24 to B.
-  return f <= d + slack + (options_.epsilon + 1e-7) * std::max(1.0, std::abs(d));
+  auto corner = [&](int64_t f, int k) {
+    return Eigen::Vector2d(double(g.image_xy[6 * f + 2 * k]) * scale.x(), double(g.image_xy[6 * f + 2 * k + 1]) * scale.y());
+  };
+  // Bin faces into row bands (CSR, face order kept inside each band so ties go to the lower index).
+  const int bands = (height + kBandRows - 1) / kBandRows;
+  std::vector<int> first(static_cast<size_t>(nf)), last(static_cast<size_t>(nf));
+  std::vector<int64_t> start(static_cast<size_t>(bands) + 1, 0);
+  for (int64_t f = 0; f < nf; ++f) {
+    render::triangleRowRange(corner(f, 0), corner(f, 1), corner(f, 2), height, first[f], last[f]);
+    if (first[f] > last[f]) continue;
+    for (int band = first[f] / kBandRows; band <= last[f] / kBandRows; ++band) ++start[band + 1];
+  }
+  for (int band = 0; band < bands; ++band) start[band + 1] += start[band];
+  std::vector<int32_t> binned(static_cast<size_t>(start[bands]));
+  {
+    std::vector<int64_t> fill(start.begin(), start.end() - 1);
+    for (int64_t f = 0; f < nf; ++f) {
+      if (first[f] > last[f]) continue;
+      for (int band = first[f] / kBandRows; band <= last[f] / kBandRows; ++band)
+        binned[fill[band]++] = static_cast<int32_t>(f);
+    }
+  }
+  tbb::parallel_for(tbb::blocked_range<int>(0, bands), [&](const tbb::blocked_range<int>& r) {
+    for (int band = r.begin(); band < r.end(); ++band) {
+      const int row_begin = band * kBandRows, row_end = std::min(height, row_begin + kBandRows);
+      for (int64_t idx = start[band]; idx < start[band + 1]; ++idx) {
+        const int64_t f = binned[idx];
+        const double f0 = g.depth[3 * f], f1 = g.depth[3 * f + 1], f2 = g.depth[3 * f + 2];
+        const float slack = g.face_slack[f];
+        render::rasterizeTriangleRows(corner(f, 0), corner(f, 1), corner(f, 2), width, row_begin, row_end,
+                                      [&](int i, int j, const Eigen::Vector3d& w) {
+                                        const size_t k = static_cast<size_t>(j) * width + i;
+                                        const float d = static_cast<float>(w[0] * f0 + w[1] * f1 + w[2] * f2);
+                                        if (d < b.depth_[k]) {
+                                          b.depth_[k] = d;
+                                          b.slack_[k] = slack;
+                                        }
+                                      });
+      }
+    }
+  });
+  return b;
 }
 
 int64_t DBuffer::coveredPixels() const {

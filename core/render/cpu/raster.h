@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <utility>
 
 namespace flexi::render {
 
@@ -25,9 +26,12 @@ inline constexpr int64_t kSubpixel = int64_t{1} << kSubpixelBits;
 /// [0, 1]) with respect to the snapped vertices. Coordinates are in pixels, x right, y down.
 /// Vertices farther than 2^20 pixels from the target are outside its supported range: such
 /// triangles must be clipped by the caller (returns false, produces nothing).
+/// Same as rasterizeTriangle, producing only the rows row_begin <= j < row_end (a band of the
+/// target; the parallel renderer gives each thread its own band, and the union over bands is
+/// exactly the full triangle).
 template <class Fragment>
-bool rasterizeTriangle(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c, int width,
-                       int height, Fragment&& fragment) {
+bool rasterizeTriangleRows(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c, int width,
+                           int row_begin, int row_end, Fragment&& fragment) {
   constexpr double kLimit = double(1 << 20);
   for (const Eigen::Vector2d* p : {&a, &b, &c})
     if (!(std::abs(p->x()) < kLimit && std::abs(p->y()) < kLimit)) return false;
@@ -63,7 +67,7 @@ bool rasterizeTriangle(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const
   auto first = [](int64_t lo) { return static_cast<int>((lo - kSubpixel / 2 + kSubpixel - 1) >> kSubpixelBits); };
   auto last = [](int64_t hi) { return static_cast<int>((hi - kSubpixel / 2) >> kSubpixelBits); };
   const int i0 = std::max(0, first(min_x)), i1 = std::min(width - 1, last(max_x));
-  const int j0 = std::max(0, first(min_y)), j1 = std::min(height - 1, last(max_y));
+  const int j0 = std::max(row_begin, first(min_y)), j1 = std::min(row_end - 1, last(max_y));
   const double inv_area = 1.0 / static_cast<double>(area);
   for (int j = j0; j <= j1; ++j) {
     const int64_t py = int64_t{j} * kSubpixel + kSubpixel / 2;
@@ -84,6 +88,28 @@ bool rasterizeTriangle(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const
     }
   }
   return true;
+}
+
+template <class Fragment>
+bool rasterizeTriangle(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c, int width,
+                       int height, Fragment&& fragment) {
+  return rasterizeTriangleRows(a, b, c, width, 0, height, std::forward<Fragment>(fragment));
+}
+
+/// Rows [first, last] a triangle can produce (its snapped bounding box), clamped to [0, height);
+/// first > last when it produces none. For binning triangles into row bands.
+inline void triangleRowRange(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c, int height,
+                             int& first_row, int& last_row) {
+  auto snap = [](double v) { return static_cast<int64_t>(std::llround(v * kSubpixel)); };
+  const double lo = std::min({a.y(), b.y(), c.y()}), hi = std::max({a.y(), b.y(), c.y()});
+  if (!(lo > -double(1 << 20) && hi < double(1 << 20))) {
+    first_row = 1;
+    last_row = 0;
+    return;
+  }
+  const int64_t min_y = snap(lo), max_y = snap(hi);
+  first_row = std::max(0, static_cast<int>((min_y - kSubpixel / 2 + kSubpixel - 1) >> kSubpixelBits));
+  last_row = std::min(height - 1, static_cast<int>((max_y - kSubpixel / 2) >> kSubpixelBits));
 }
 
 }  // namespace flexi::render

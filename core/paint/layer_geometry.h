@@ -1,0 +1,36 @@
+#pragma once
+// The per-corner streams a render layer is made of (core/render/renderer.h), built from a mesh, its
+// atlas layout and one sticker's mapping: everything per face is computed here once, so neither
+// backend does per-texel work beyond the two passes.
+
+#include <vector>
+
+#include "core/common/status.h"
+#include "core/mapping/mapping.h"
+#include "core/mesh/mesh.h"
+#include "core/render/renderer.h"
+
+namespace flexi {
+
+/// The atlas a mesh is painted into: per-corner UVs (glTF convention, (0,0) top-left) at a size.
+struct AtlasLayout {
+  int width = 0, height = 0;        // texels
+  const TexCoords* uvs = nullptr;   // #UV by 2
+  const Triangles* face_uvs = nullptr;  // #F by 3 into uvs, mesh face order
+};
+
+/// Largest D-Buffer side: the photo's resolution, scaled down (aspect kept) so that its longer
+/// side is at most `max_side` (0 = the photo's own resolution).
+void dbufferSize(int image_width, int image_height, int max_side, int& width, int& height);
+
+/// Builds the streams of one layer into `geometry` (reusing its storage). Faces with a corner
+/// whose T or F is not finite are left out (no constraint reaches them); kept_faces receives the
+/// mesh face index of every stream face. image_width/height: the photo; dbuffer_width/height:
+/// the D-Buffer (face_slack is computed in its pixels). face_lod = log2 of the larger length of
+/// the atlas → image Jacobian's columns (OpenGL's isotropic level of detail), 0 for faces
+/// without atlas area. Weights are left empty (all 1).
+Status buildLayerGeometry(const Triangles& faces, const AtlasLayout& atlas, const Mapping& mapping, int image_width,
+                          int image_height, int dbuffer_width, int dbuffer_height, render::LayerGeometry& geometry,
+                          std::vector<int32_t>& kept_faces);
+
+}  // namespace flexi

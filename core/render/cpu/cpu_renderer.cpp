@@ -1,0 +1,250 @@
+#include "core/render/cpu/cpu_renderer.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/combinable.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <functional>
+#include <optional>
+#include <string>
+
+#include "core/render/cpu/raster.h"
+#include "core/visibility/dbuffer.h"
+
+namespace flexi::render {
+namespace {
+
+constexpr int kBandRows = 16;         // atlas rows per parallel task
+constexpr int kMaxAtlasSide = 16384;  // beyond any atlas we produce (8192), with margin
+
+Status checkLayer(const Layer& layer, size_t index) {
+  const std::string where = "layer " + std::to_string(index) + ": ";
+  if (layer.image == nullptr || layer.image->empty()) return invalidArgument(where + "no source image");
+  const LayerGeometry& g = layer.geometry;
+  const size_t n = g.face_lod.size();
+  if (g.atlas_xy.size() != 6 * n || g.image_xy.size() != 6 * n || g.depth.size() != 3 * n ||
+      g.face_slack.size() != n || (!g.weight.empty() && g.weight.size() != 3 * n))
+    return invalidArgument(where + "stream lengths do not match the face count " + std::to_string(n));
+  if (layer.use_dbuffer && (layer.dbuffer_width <= 0 || layer.dbuffer_height <= 0))
+    return invalidArgument(where + "D-Buffer size must be positive, got " + std::to_string(layer.dbuffer_width) +
+                           "x" + std::to_string(layer.dbuffer_height));
+  return Status::ok();
+}
+
+Eigen::Vector2d dbufferScale(const Layer& layer) {
+  return {double(layer.dbuffer_width) / layer.image->width(), double(layer.dbuffer_height) / layer.image->height()};
+}
+
+Eigen::Vector2d atlasCorner(const LayerGeometry& g, int64_t f, int k) {
+  return {g.atlas_xy[6 * f + 2 * k], g.atlas_xy[6 * f + 2 * k + 1]};
+}
+
+// Faces of one layer binned into atlas row bands (CSR), face order kept within a band.
+struct Bins {
+  std::vector<int64_t> start;  // bands + 1
+  std::vector<int32_t> faces;
+};
+
+Bins binAtlasRows(const LayerGeometry& g, int height, int bands) {
+  const int64_t nf = g.numFaces();
+  std::vector<int> first(static_cast<size_t>(nf)), last(static_cast<size_t>(nf));
+  Bins bins;
+  bins.start.assign(static_cast<size_t>(bands) + 1, 0);
+  for (int64_t f = 0; f < nf; ++f) {
+    triangleRowRange(atlasCorner(g, f, 0), atlasCorner(g, f, 1), atlasCorner(g, f, 2), height, first[f], last[f]);
+    if (first[f] > last[f]) continue;
+    for (int b = first[f] / kBandRows; b <= last[f] / kBandRows; ++b) ++bins.start[b + 1];
+  }
+  for (int b = 0; b < bands; ++b) bins.start[b + 1] += bins.start[b];
+  bins.faces.resize(static_cast<size_t>(bins.start[bands]));
+  std::vector<int64_t> fill(bins.start.begin(), bins.start.end() - 1);
+  for (int64_t f = 0; f < nf; ++f) {
+    if (first[f] > last[f]) continue;
+    for (int b = first[f] / kBandRows; b <= last[f] / kBandRows; ++b) bins.faces[fill[b]++] = static_cast<int32_t>(f);
+  }
+  return bins;
+}
+
+// What a layer's D-Buffer pass left for pass 2.
+struct LayerState {
+  const MipPyramid* image = nullptr;
+  Eigen::Vector2d image_size{0, 0};
+  Eigen::Vector2d scale{1, 1};  // D-Buffer pixels per image pixel
+  std::optional<DBuffer> dbuffer;
+};
+
+class CpuRenderer final : public Renderer {
+ public:
+  explicit CpuRenderer(int threads) : arena_(threads > 0 ? threads : tbb::task_arena::automatic) {}
+
+  std::string name() const override { return "cpu"; }
+
+  Status buildDBuffers(std::span<const Layer> layers) override {
+    state_.clear();
+    for (size_t l = 0; l < layers.size(); ++l) FLEXI_RETURN_IF_ERROR(checkLayer(layers[l], l));
+    std::vector<LayerState> state(layers.size());
+    for (size_t l = 0; l < layers.size(); ++l) {
+      const Layer& layer = layers[l];
+      state[l].image = layer.image;
+      state[l].image_size = {layer.image->width(), layer.image->height()};
+      if (!layer.use_dbuffer) continue;
+      state[l].scale = dbufferScale(layer);
+      std::optional<Expected<DBuffer>> b;
+      arena_.execute([&] {
+        b.emplace(DBuffer::build(layer.geometry, state[l].scale, layer.dbuffer_width, layer.dbuffer_height));
+      });
+      if (!b->hasValue()) return b->status();
+      state[l].dbuffer.emplace(std::move(*b).value());
+    }
+    state_ = std::move(state);
+    return Status::ok();
+  }
+
+  Expected<std::vector<uint8_t>> visible(int layer, std::span<const float> image_xy,
+                                         std::span<const float> depth) override {
+    if (layer < 0 || static_cast<size_t>(layer) >= state_.size())
+      return invalidArgument("visible: layer " + std::to_string(layer) + " has had no D-Buffer pass");
+    if (image_xy.size() != 2 * depth.size()) return invalidArgument("visible: image_xy must hold 2 values per depth");
+    const LayerState& s = state_[static_cast<size_t>(layer)];
+    std::vector<uint8_t> out(depth.size());
+    arena_.execute([&] {
+      tbb::parallel_for(tbb::blocked_range<size_t>(0, depth.size(), 4096), [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t k = r.begin(); k < r.end(); ++k) out[k] = test(s, image_xy[2 * k], image_xy[2 * k + 1], depth[k]);
+      });
+    });
+    return out;
+  }
+
+  Expected<PaintResult> paint(const AtlasTarget& target, std::span<const Layer> layers) override;
+
+ private:
+  // renderer.h's visibility rule for a point of a layer.
+  static bool test(const LayerState& s, float x, float y, float f) {
+    if (!(x >= 0.0f && y >= 0.0f && x < s.image_size.x() && y < s.image_size.y())) return false;
+    if (!s.dbuffer) return true;
+    return s.dbuffer->visible({float(x * s.scale.x()), float(y * s.scale.y())}, f);
+  }
+
+  tbb::task_arena arena_;
+  std::vector<LayerState> state_;
+};
+
+Expected<PaintResult> CpuRenderer::paint(const AtlasTarget& target, std::span<const Layer> layers) {
+  const int W = target.width, H = target.height;
+  if (W <= 0 || H <= 0 || W > kMaxAtlasSide || H > kMaxAtlasSide)
+    return invalidArgument("atlas size must be 1.." + std::to_string(kMaxAtlasSide) + " per side, got " +
+                           std::to_string(W) + "x" + std::to_string(H));
+  const size_t n = static_cast<size_t>(W) * H;
+  if (target.base && (target.base->width != W || target.base->height != H))
+    return invalidArgument("base image is " + std::to_string(target.base->width) + "x" +
+                           std::to_string(target.base->height) + ", the atlas " + std::to_string(W) + "x" +
+                           std::to_string(H));
+  if (target.dilation && !target.dilation->empty() && target.dilation->size() != n)
+    return invalidArgument("dilation map has " + std::to_string(target.dilation->size()) + " entries, the atlas " +
+                           std::to_string(n) + " texels");
+  if (layers.size() != state_.size())
+    return failedPrecondition("paint: " + std::to_string(layers.size()) + " layers but the D-Buffer pass saw " +
+                              std::to_string(state_.size()));
+  for (size_t l = 0; l < layers.size(); ++l) {
+    FLEXI_RETURN_IF_ERROR(checkLayer(layers[l], l));
+    if (layers[l].image != state_[l].image || layers[l].use_dbuffer != state_[l].dbuffer.has_value())
+      return failedPrecondition("paint: layer " + std::to_string(l) + " differs from the D-Buffer pass");
+  }
+
+  PaintResult result;
+  result.atlas.width = W;
+  result.atlas.height = H;
+  result.atlas.rgba.resize(n * 4);
+  const int bands = (H + kBandRows - 1) / kBandRows;
+  std::vector<Bins> bins(layers.size());
+  tbb::combinable<int64_t> painted([] { return int64_t{0}; });
+  // Per thread: accumulators of one band, 5 floats per texel (C.rgb, W, A).
+  tbb::enumerable_thread_specific<std::vector<float>> scratch;
+
+  arena_.execute([&] {
+    tbb::parallel_for(size_t{0}, layers.size(), [&](size_t l) { bins[l] = binAtlasRows(layers[l].geometry, H, bands); });
+    tbb::parallel_for(tbb::blocked_range<int>(0, bands), [&](const tbb::blocked_range<int>& r) {
+      std::vector<float>& acc = scratch.local();
+      acc.resize(static_cast<size_t>(W) * kBandRows * 5);
+      for (int band = r.begin(); band < r.end(); ++band) {
+        const int row_begin = band * kBandRows, row_end = std::min(H, row_begin + kBandRows);
+        std::fill(acc.begin(), acc.begin() + static_cast<size_t>(W) * (row_end - row_begin) * 5, 0.0f);
+        for (size_t l = 0; l < layers.size(); ++l) {
+          const LayerGeometry& g = layers[l].geometry;
+          const LayerState& s = state_[l];
+          const MipPyramid& image = *s.image;
+          const bool weighted = !g.weight.empty();
+          for (int64_t idx = bins[l].start[band]; idx < bins[l].start[band + 1]; ++idx) {
+            const int64_t f = bins[l].faces[idx];
+            const float* t = &g.image_xy[6 * f];
+            const float* d = &g.depth[3 * f];
+            const float* w = weighted ? &g.weight[3 * f] : nullptr;
+            const float lod = g.face_lod[f];
+            rasterizeTriangleRows(
+                atlasCorner(g, f, 0), atlasCorner(g, f, 1), atlasCorner(g, f, 2), W, row_begin, row_end,
+                [&](int i, int j, const Eigen::Vector3d& b) {
+                  const float b0 = float(b[0]), b1 = float(b[1]), b2 = float(b[2]);
+                  const float x = b0 * t[0] + b1 * t[2] + b2 * t[4];
+                  const float y = b0 * t[1] + b1 * t[3] + b2 * t[5];
+                  const float fv = b0 * d[0] + b1 * d[1] + b2 * d[2];
+                  if (!test(s, x, y, fv)) return;
+                  const float wv = w ? b0 * w[0] + b1 * w[1] + b2 * w[2] : 1.0f;
+                  const Eigen::Vector4f p = image.sample(x, y, lod);
+                  float* a = &acc[(static_cast<size_t>(j - row_begin) * W + i) * 5];
+                  a[0] += wv * p[0];
+                  a[1] += wv * p[1];
+                  a[2] += wv * p[2];
+                  a[3] += wv * p[3];
+                  a[4] = std::max(a[4], p[3]);
+                });
+          }
+        }
+        // Composite the band.
+        int64_t count = 0;
+        for (int j = row_begin; j < row_end; ++j) {
+          for (int i = 0; i < W; ++i) {
+            const float* a = &acc[(static_cast<size_t>(j - row_begin) * W + i) * 5];
+            const size_t k = static_cast<size_t>(j) * W + i;
+            float base[3];
+            if (target.base) {
+              const uint16_t* px = target.base->rgba.data() + 4 * k;
+              for (int c = 0; c < 3; ++c) base[c] = px[c] * (1.0f / 65535.0f);
+            } else {
+              for (int c = 0; c < 3; ++c) base[c] = target.base_color[c];
+            }
+            const float A = a[4];
+            const float inv = a[3] > 0.0f ? 1.0f / a[3] : 0.0f;
+            uint8_t* out = &result.atlas.rgba[4 * k];
+            for (int c = 0; c < 3; ++c) out[c] = quantize8(linearToSrgb(A * (a[c] * inv) + (1.0f - A) * base[c]));
+            out[3] = quantize8(A);
+            count += A > 0.0f;
+          }
+        }
+        painted.local() += count;
+      }
+    });
+    if (target.dilation && !target.dilation->empty()) {
+      const std::vector<int32_t>& src = *target.dilation;
+      uint8_t* px = result.atlas.rgba.data();
+      tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 1 << 14), [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t k = r.begin(); k < r.end(); ++k) {
+          const int32_t s = src[k];
+          if (s >= 0 && static_cast<size_t>(s) != k) std::memcpy(px + 4 * k, px + 4 * static_cast<size_t>(s), 4);
+        }
+      });
+    }
+  });
+  result.painted_texels = painted.combine(std::plus<int64_t>());
+  return result;
+}
+
+}  // namespace
+
+std::unique_ptr<Renderer> createCpuRenderer(int threads) { return std::make_unique<CpuRenderer>(threads); }
+
+}  // namespace flexi::render
