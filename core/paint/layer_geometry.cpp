@@ -1,5 +1,6 @@
 #include "core/paint/layer_geometry.h"
 
+#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 #include <string>
