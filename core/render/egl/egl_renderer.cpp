@@ -1,0 +1,639 @@
+#include "core/render/egl/egl_renderer.h"
+
+#include <algorithm>
+#include <array>
+#include <bit>
+#include <climits>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <unordered_map>
+#include <unordered_set>
+#include <vector>
+
+#include "core/render/egl/egl_context.h"
+#include "core/render/egl/egl_shaders.h"
+#include "core/render/egl/gl_util.h"
+
+namespace flexi::render {
+namespace {
+
+using egl::Buffer;
+using egl::EglContext;
+using egl::Framebuffer;
+using egl::Program;
+using egl::Query;
+using egl::Renderbuffer;
+using egl::Texture;
+using egl::VertexArray;
+namespace sh = egl::shaders;
+
+// What the driver allows; checked before anything is allocated.
+struct Limits {
+  int max_side = 0;            // textures, renderbuffers, framebuffers and viewports, per side
+  int64_t max_ssbo_bytes = 0;  // one shader storage buffer binding
+  int64_t max_groups_x = 0;    // compute work groups per dispatch along x
+};
+
+// steps[q], q = 1..255: the least float v with quantize(v) >= q, for a quantize that is a
+// non-decreasing step function on [0, 1] with quantize(0) = 0 and quantize(1) = 255. Positive
+// floats order like their bit patterns, so a bisection on the bits finds each step exactly.
+template <class Quantize>
+std::array<float, 256> quantizationSteps(Quantize quantize) {
+  std::array<float, 256> steps{};
+  steps[0] = -std::numeric_limits<float>::infinity();  // never read by the search
+  const uint32_t one = std::bit_cast<uint32_t>(1.0f);
+  for (int q = 1; q < 256; ++q) {
+    uint32_t lo = 0, hi = one;  // quantize(lo) < q <= quantize(hi)
+    while (hi - lo > 1) {
+      const uint32_t mid = lo + (hi - lo) / 2;
+      (quantize(std::bit_cast<float>(mid)) >= q ? hi : lo) = mid;
+    }
+    steps[q] = std::bit_cast<float>(hi);
+  }
+  return steps;
+}
+
+std::string sizeText(int w, int h) { return std::to_string(w) + "x" + std::to_string(h); }
+
+Status checkSide(const std::string& what, int w, int h, const Limits& limits) {
+  if (w <= 0 || h <= 0 || w > limits.max_side || h > limits.max_side)
+    return invalidArgument(what + " must be 1.." + std::to_string(limits.max_side) +
+                           " per side on this GL device, got " + sizeText(w, h));
+  return Status::ok();
+}
+
+Status checkLayer(const Layer& layer, size_t index, const Limits& limits) {
+  const std::string where = "layer " + std::to_string(index) + ": ";
+  if (layer.image == nullptr || layer.image->empty()) return invalidArgument(where + "no source image");
+  FLEXI_RETURN_IF_ERROR(checkSide(where + "source image", layer.image->width(), layer.image->height(), limits));
+  const LayerGeometry& g = layer.geometry;
+  const size_t n = g.face_lod.size();
+  if (g.atlas_xy.size() != 6 * n || g.image_xy.size() != 6 * n || g.depth.size() != 3 * n || g.face_slack.size() != n ||
+      (!g.weight.empty() && g.weight.size() != 3 * n))
+    return invalidArgument(where + "stream lengths do not match the face count " + std::to_string(n));
+  if (3 * n > static_cast<size_t>(INT_MAX) || 24 * static_cast<int64_t>(n) > limits.max_ssbo_bytes)
+    return resourceExhausted(where + std::to_string(n) + " faces exceed what one GL draw can read (" +
+                             std::to_string(limits.max_ssbo_bytes) + " bytes per stream)");
+  if (layer.use_dbuffer)
+    FLEXI_RETURN_IF_ERROR(checkSide(where + "D-Buffer size", layer.dbuffer_width, layer.dbuffer_height, limits));
+  return Status::ok();
+}
+
+void upload(Buffer& buffer, const void* data, size_t bytes) {
+  if (!buffer) buffer = egl::createBuffer();
+  // A new data store each frame (orphaning): the driver never waits for the previous draw.
+  glNamedBufferData(buffer.get(), static_cast<GLsizeiptr>(bytes), data, GL_STREAM_DRAW);
+}
+void upload(Buffer& buffer, const std::vector<float>& v) { upload(buffer, v.data(), v.size() * sizeof(float)); }
+
+// Least and largest finite value (0, 0 when there is none).
+std::pair<float, float> finiteRange(const std::vector<float>& v) {
+  float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+  for (float x : v) {
+    if (!std::isfinite(x)) continue;
+    lo = std::min(lo, x);
+    hi = std::max(hi, x);
+  }
+  return lo <= hi ? std::pair{lo, hi} : std::pair{0.0f, 0.0f};
+}
+
+// One layer's GL state between buildDBuffers and paint.
+struct LayerSlot {
+  Buffer atlas_xy, image_xy, depth, weight, face_lod, face_slack;
+  Texture threshold;  // R32F, dbuffer size: renderer.h's visibility threshold per D-Buffer pixel
+  Framebuffer threshold_fbo;
+  int threshold_w = 0, threshold_h = 0;
+  // What buildDBuffers saw (paint and visible require the same layers).
+  const MipPyramid* image = nullptr;
+  int image_w = 0, image_h = 0;
+  int64_t faces = 0;
+  bool use_dbuffer = false;
+  int dbuffer_w = 0, dbuffer_h = 0;
+};
+
+// Every GL object of a renderer; destroyed with the context current.
+struct GlState {
+  egl::GlErrorLog errors;
+  VertexArray vao;  // empty: all streams are pulled from storage buffers
+  Program dbuffer, threshold, paint, composite, count, visible;
+  Texture dummy_float, dummy_uint, dummy_int;  // bound to samplers a pass does not read
+  Buffer dummy_buffer;
+  Query samples;
+  // Pass 1 scratch, shared by the layers (only the threshold is kept per layer).
+  Texture depth_slack;  // RG32F (F, face_slack of the winner)
+  Renderbuffer depth;   // DEPTH_COMPONENT32F
+  Framebuffer pass1_fbo;
+  int scratch_w = 0, scratch_h = 0;
+  // Atlas targets.
+  Texture accum_cw, accum_a, out;  // RGBA32F (C.rgb, W), R32F A, RGBA8UI result
+  Framebuffer accum_fbo, out_fbo;
+  int atlas_w = 0, atlas_h = 0;
+  Texture base, dilation;  // RGBA16UI, R32I; atlas size
+  int base_w = 0, base_h = 0, dilation_w = 0, dilation_h = 0;
+  std::unordered_map<uint64_t, Texture> photos;  // by MipPyramid::id()
+  std::vector<LayerSlot> slots;
+  bool built = false;
+  Buffer query_points, query_depth, query_result;
+
+  // Drops every cached data object (after a GL error); programs and dummies stay.
+  void dropCaches() {
+    depth_slack.reset();
+    depth.reset();
+    pass1_fbo.reset();
+    scratch_w = scratch_h = 0;
+    accum_cw.reset();
+    accum_a.reset();
+    out.reset();
+    accum_fbo.reset();
+    out_fbo.reset();
+    atlas_w = atlas_h = 0;
+    base.reset();
+    dilation.reset();
+    base_w = base_h = dilation_w = dilation_h = 0;
+    photos.clear();
+    slots.clear();
+    built = false;
+    query_points.reset();
+    query_depth.reset();
+    query_result.reset();
+  }
+};
+
+class EglRenderer final : public Renderer {
+ public:
+  explicit EglRenderer(std::unique_ptr<EglContext> context) : context_(std::move(context)) {}
+  ~EglRenderer() override {
+    EglContext::ScopedCurrent current(*context_);
+    gl_.reset();
+  }
+
+  Status init();
+  std::string name() const override { return name_; }
+  Status buildDBuffers(std::span<const Layer> layers) override;
+  Expected<std::vector<uint8_t>> visible(int layer, std::span<const float> image_xy,
+                                         std::span<const float> depth) override;
+  Expected<PaintResult> paint(const AtlasTarget& target, std::span<const Layer> layers) override;
+
+ private:
+  Status drawDBuffers(std::span<const Layer> layers);
+  Status queryVisible(const LayerSlot& slot, std::span<const float> image_xy, std::span<const float> depth,
+                      std::vector<uint8_t>& out);
+  Status drawAtlas(const AtlasTarget& target, std::span<const Layer> layers, PaintResult& result);
+  Expected<GLuint> photoTexture(const MipPyramid& image);
+  Status ensureScratch(int w, int h);
+  Status ensureAtlas(int w, int h);
+  void setVisibility(GLuint program, const LayerSlot& slot);
+  // Turns pending GL errors into the call's Status; on any failure drops the caches.
+  Status finish(Status status, const std::string& what);
+
+  std::unique_ptr<EglContext> context_;
+  std::unique_ptr<GlState> gl_;
+  std::string name_;
+  Limits limits_;
+};
+
+Status EglRenderer::init() {
+  EglContext::ScopedCurrent current(*context_);
+  FLEXI_RETURN_IF_ERROR(current.status());
+  GLint major = 0, minor = 0, profile = 0;
+  glGetIntegerv(GL_MAJOR_VERSION, &major);
+  glGetIntegerv(GL_MINOR_VERSION, &minor);
+  glGetIntegerv(GL_CONTEXT_PROFILE_MASK, &profile);
+  if (major < 4 || (major == 4 && minor < 5) || !(profile & GL_CONTEXT_CORE_PROFILE_BIT))
+    return unimplemented("the EGL context is OpenGL " + std::to_string(major) + "." + std::to_string(minor) +
+                         ", not 4.5 core");
+  const auto* renderer = reinterpret_cast<const char*>(glGetString(GL_RENDERER));
+  name_ = std::string("egl (") + (renderer ? renderer : "unknown") + ")";
+
+  GLint tex = 0, rb = 0, fbw = 0, fbh = 0, viewport[2] = {0, 0}, groups = 0;
+  GLint64 ssbo = 0;
+  glGetIntegerv(GL_MAX_TEXTURE_SIZE, &tex);
+  glGetIntegerv(GL_MAX_RENDERBUFFER_SIZE, &rb);
+  glGetIntegerv(GL_MAX_FRAMEBUFFER_WIDTH, &fbw);
+  glGetIntegerv(GL_MAX_FRAMEBUFFER_HEIGHT, &fbh);
+  glGetIntegerv(GL_MAX_VIEWPORT_DIMS, viewport);
+  glGetInteger64v(GL_MAX_SHADER_STORAGE_BLOCK_SIZE, &ssbo);
+  glGetIntegeri_v(GL_MAX_COMPUTE_WORK_GROUP_COUNT, 0, &groups);
+  limits_.max_side = std::min({tex, rb, fbw, fbh, viewport[0], viewport[1]});
+  limits_.max_ssbo_bytes = ssbo;
+  limits_.max_groups_x = groups;
+
+  gl_ = std::make_unique<GlState>();
+  GlState& g = *gl_;
+  g.errors.install();
+  auto link = [](Program& program, std::initializer_list<std::pair<GLenum, std::string>> stages) -> Status {
+    FLEXI_ASSIGN_OR_RETURN(program, egl::linkProgram(stages));
+    return Status::ok();
+  };
+  FLEXI_RETURN_IF_ERROR(
+      link(g.dbuffer, {{GL_VERTEX_SHADER, sh::dbufferVertex()}, {GL_FRAGMENT_SHADER, sh::dbufferFragment()}}));
+  FLEXI_RETURN_IF_ERROR(
+      link(g.threshold, {{GL_VERTEX_SHADER, sh::fullscreenVertex()}, {GL_FRAGMENT_SHADER, sh::thresholdFragment()}}));
+  FLEXI_RETURN_IF_ERROR(
+      link(g.paint, {{GL_VERTEX_SHADER, sh::paintVertex()}, {GL_FRAGMENT_SHADER, sh::paintFragment()}}));
+  FLEXI_RETURN_IF_ERROR(
+      link(g.composite, {{GL_VERTEX_SHADER, sh::fullscreenVertex()}, {GL_FRAGMENT_SHADER, sh::compositeFragment()}}));
+  FLEXI_RETURN_IF_ERROR(
+      link(g.count, {{GL_VERTEX_SHADER, sh::fullscreenVertex()}, {GL_FRAGMENT_SHADER, sh::countFragment()}}));
+  FLEXI_RETURN_IF_ERROR(link(g.visible, {{GL_COMPUTE_SHADER, sh::visibleCompute()}}));
+
+  const std::array<float, 256> srgb = quantizationSteps([](float v) { return int{quantize8(linearToSrgb(v))}; });
+  const std::array<float, 256> unorm = quantizationSteps([](float v) { return int{quantize8(v)}; });
+  glProgramUniform1fv(g.composite.get(), sh::kCoSrgbSteps, 256, srgb.data());
+  glProgramUniform1fv(g.composite.get(), sh::kCoUnormSteps, 256, unorm.data());
+  glProgramUniform1f(g.composite.get(), sh::kCoUnit16, 1.0f / 65535.0f);
+
+  GLuint id = 0;
+  glCreateVertexArrays(1, &id);
+  g.vao.reset(id);
+  glBindVertexArray(g.vao.get());
+  glCreateQueries(GL_SAMPLES_PASSED, 1, &id);
+  g.samples.reset(id);
+  g.dummy_float = egl::createTexture2D(GL_R32F, 1, 1);
+  g.dummy_uint = egl::createTexture2D(GL_RGBA16UI, 1, 1);
+  g.dummy_int = egl::createTexture2D(GL_R32I, 1, 1);
+  g.dummy_buffer = egl::createBuffer();
+  glNamedBufferData(g.dummy_buffer.get(), 16, nullptr, GL_STATIC_DRAW);
+
+  // Fixed state: depth written unchanged from clip z (no [-1, 1] remap, which would lose half the
+  // float depth precision), never clipped by it; no dithering of the integer result.
+  glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE);
+  glEnable(GL_DEPTH_CLAMP);
+  glDisable(GL_DITHER);
+  glDisable(GL_CULL_FACE);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 4);
+  glPixelStorei(GL_PACK_ALIGNMENT, 4);
+  return g.errors.check("creating the EGL renderer's GL resources");
+}
+
+Status EglRenderer::finish(Status status, const std::string& what) {
+  Status gl = gl_->errors.check(what);
+  if (!gl) status = gl;  // the GL error explains a failure better (e.g. out of memory)
+  if (!status) gl_->dropCaches();
+  return status;
+}
+
+Status EglRenderer::ensureScratch(int w, int h) {
+  GlState& g = *gl_;
+  if (g.scratch_w >= w && g.scratch_h >= h) return Status::ok();
+  const int sw = std::max(w, g.scratch_w), sh = std::max(h, g.scratch_h);
+  g.pass1_fbo.reset();
+  g.depth_slack = egl::createTexture2D(GL_RG32F, sw, sh);
+  g.depth = egl::createRenderbuffer(GL_DEPTH_COMPONENT32F, sw, sh);
+  FLEXI_ASSIGN_OR_RETURN(g.pass1_fbo, egl::createFramebuffer({g.depth_slack.get()}, g.depth.get()));
+  g.scratch_w = sw;
+  g.scratch_h = sh;
+  return Status::ok();
+}
+
+Status EglRenderer::ensureAtlas(int w, int h) {
+  GlState& g = *gl_;
+  if (g.atlas_w == w && g.atlas_h == h) return Status::ok();
+  g.atlas_w = g.atlas_h = 0;
+  g.accum_fbo.reset();
+  g.out_fbo.reset();
+  g.accum_cw = egl::createTexture2D(GL_RGBA32F, w, h);
+  g.accum_a = egl::createTexture2D(GL_R32F, w, h);
+  g.out = egl::createTexture2D(GL_RGBA8UI, w, h);
+  FLEXI_ASSIGN_OR_RETURN(g.accum_fbo, egl::createFramebuffer({g.accum_cw.get(), g.accum_a.get()}));
+  FLEXI_ASSIGN_OR_RETURN(g.out_fbo, egl::createFramebuffer({g.out.get()}));
+  g.atlas_w = w;
+  g.atlas_h = h;
+  return Status::ok();
+}
+
+Expected<GLuint> EglRenderer::photoTexture(const MipPyramid& image) {
+  GlState& g = *gl_;
+  if (auto it = g.photos.find(image.id()); it != g.photos.end()) return it->second.get();
+  const int w = image.width(), h = image.height(), levels = image.levels();
+  const int full = std::bit_width(static_cast<unsigned>(std::max(w, h)));  // levels down to 1 x 1
+  if (levels > full) return invalidArgument("mip pyramid has more levels than its size allows");
+  for (int k = 0; k < levels; ++k) {
+    const LinearImage& level = image.level(k);
+    // The pyramid's own invariant (mip_pyramid.h: the GL level sizes).
+    FLEXI_ASSERT(level.width == std::max(1, w >> k) && level.height == std::max(1, h >> k) &&
+                     level.rgba.size() == static_cast<size_t>(level.width) * level.height * 4,
+                 "mip level " + std::to_string(k) + " does not have the GL level size");
+  }
+  GLuint id = 0;
+  glCreateTextures(GL_TEXTURE_2D, 1, &id);
+  Texture texture(id);
+  glTextureStorage2D(id, levels, GL_RGBA16, w, h);
+  for (int k = 0; k < levels; ++k) {
+    const LinearImage& level = image.level(k);
+    glTextureSubImage2D(id, k, 0, 0, level.width, level.height, GL_RGBA, GL_UNSIGNED_SHORT, level.rgba.data());
+  }
+  glTextureParameteri(id, GL_TEXTURE_BASE_LEVEL, 0);
+  glTextureParameteri(id, GL_TEXTURE_MAX_LEVEL, levels - 1);
+  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR_MIPMAP_LINEAR);
+  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  glTextureParameteri(id, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+  glTextureParameteri(id, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+  return g.photos.emplace(image.id(), std::move(texture)).first->second.get();
+}
+
+void EglRenderer::setVisibility(GLuint program, const LayerSlot& slot) {
+  glProgramUniform2f(program, sh::kVisImageSize, static_cast<float>(slot.image_w), static_cast<float>(slot.image_h));
+  glProgramUniform2f(program, sh::kVisDbScale, static_cast<float>(double(slot.dbuffer_w) / slot.image_w),
+                     static_cast<float>(double(slot.dbuffer_h) / slot.image_h));
+  glProgramUniform2f(program, sh::kVisDbSize, static_cast<float>(slot.dbuffer_w), static_cast<float>(slot.dbuffer_h));
+  glProgramUniform1i(program, sh::kVisUseDb, slot.use_dbuffer ? 1 : 0);
+  glBindTextureUnit(sh::kThresholdUnit, slot.use_dbuffer ? slot.threshold.get() : gl_->dummy_float.get());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Pass 1
+
+Status EglRenderer::buildDBuffers(std::span<const Layer> layers) {
+  if (gl_) gl_->built = false;
+  for (size_t l = 0; l < layers.size(); ++l) FLEXI_RETURN_IF_ERROR(checkLayer(layers[l], l, limits_));
+  EglContext::ScopedCurrent current(*context_);
+  FLEXI_RETURN_IF_ERROR(current.status());
+  return finish(drawDBuffers(layers), "building the D-Buffers");
+}
+
+Status EglRenderer::drawDBuffers(std::span<const Layer> layers) {
+  GlState& g = *gl_;
+  g.slots.resize(layers.size());
+  int need_w = 0, need_h = 0;
+  for (const Layer& layer : layers)
+    if (layer.use_dbuffer) {
+      need_w = std::max(need_w, layer.dbuffer_width);
+      need_h = std::max(need_h, layer.dbuffer_height);
+    }
+  if (need_w > 0) FLEXI_RETURN_IF_ERROR(ensureScratch(need_w, need_h));
+
+  for (size_t l = 0; l < layers.size(); ++l) {
+    const Layer& layer = layers[l];
+    const LayerGeometry& geo = layer.geometry;
+    LayerSlot& slot = g.slots[l];
+    slot.image = layer.image;
+    slot.image_w = layer.image->width();
+    slot.image_h = layer.image->height();
+    slot.faces = geo.numFaces();
+    slot.use_dbuffer = layer.use_dbuffer;
+    slot.dbuffer_w = layer.use_dbuffer ? layer.dbuffer_width : 0;
+    slot.dbuffer_h = layer.use_dbuffer ? layer.dbuffer_height : 0;
+    if (!layer.use_dbuffer) continue;
+    const int w = layer.dbuffer_width, h = layer.dbuffer_height;
+    if (slot.threshold_w != w || slot.threshold_h != h) {
+      slot.threshold_fbo.reset();
+      slot.threshold = egl::createTexture2D(GL_R32F, w, h);
+      slot.threshold_w = slot.threshold_h = 0;
+      FLEXI_ASSIGN_OR_RETURN(slot.threshold_fbo, egl::createFramebuffer({slot.threshold.get()}));
+      slot.threshold_w = w;
+      slot.threshold_h = h;
+    }
+
+    // Least F, empty = +inf with slack 0; depth cleared to 1 (every face lies in [0, 0.5]).
+    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, g.pass1_fbo.get());
+    glViewport(0, 0, w, h);
+    glEnable(GL_SCISSOR_TEST);
+    glScissor(0, 0, w, h);
+    const float empty[4] = {std::numeric_limits<float>::infinity(), 0.0f, 0.0f, 0.0f};
+    const float far = 1.0f;
+    glDepthMask(GL_TRUE);
+    glClearNamedFramebufferfv(g.pass1_fbo.get(), GL_COLOR, 0, empty);
+    glClearNamedFramebufferfv(g.pass1_fbo.get(), GL_DEPTH, 0, &far);
+    glDisable(GL_SCISSOR_TEST);
+    if (slot.faces > 0) {
+      upload(slot.image_xy, geo.image_xy);
+      upload(slot.depth, geo.depth);
+      upload(slot.face_slack, geo.face_slack);
+      // The depth range is taken once per upload; double keeps a huge range finite.
+      const auto [lo, hi] = finiteRange(geo.depth);
+      const float depth_scale = hi > lo ? static_cast<float>(0.5 / (double(hi) - double(lo))) : 0.0f;
+      glEnable(GL_DEPTH_TEST);
+      glDepthFunc(GL_LESS);
+      glUseProgram(g.dbuffer.get());
+      glProgramUniform2f(g.dbuffer.get(), sh::kDbNdcScale, 2.0f / slot.image_w, 2.0f / slot.image_h);
+      glProgramUniform2f(g.dbuffer.get(), sh::kDbDepthRange, lo, depth_scale);
+      glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, slot.image_xy.get());
+      glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, slot.depth.get());
+      glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 2, slot.face_slack.get());
+      glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(3 * slot.faces));
+      glDisable(GL_DEPTH_TEST);
+    }
+
+    // The threshold B + 3x3 max slack + epsilon, so that pass 2 and queries need one fetch.
+    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, slot.threshold_fbo.get());
+    glViewport(0, 0, w, h);
+    glUseProgram(g.threshold.get());
+    glProgramUniform2i(g.threshold.get(), sh::kThSize, w, h);
+    glBindTextureUnit(0, g.depth_slack.get());
+    glDrawArrays(GL_TRIANGLES, 0, 3);
+  }
+  g.built = true;
+  return Status::ok();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Visibility queries
+
+Expected<std::vector<uint8_t>> EglRenderer::visible(int layer, std::span<const float> image_xy,
+                                                    std::span<const float> depth) {
+  if (!gl_->built) return failedPrecondition("visible: buildDBuffers has not succeeded");
+  if (layer < 0 || static_cast<size_t>(layer) >= gl_->slots.size())
+    return invalidArgument("visible: layer " + std::to_string(layer) + " has had no D-Buffer pass");
+  if (image_xy.size() != 2 * depth.size()) return invalidArgument("visible: image_xy must hold 2 values per depth");
+  std::vector<uint8_t> out;
+  if (depth.empty()) return out;
+  if (static_cast<int64_t>(image_xy.size_bytes()) > limits_.max_ssbo_bytes || depth.size() > UINT32_MAX / 2)
+    return resourceExhausted("visible: " + std::to_string(depth.size()) + " points exceed one GL storage buffer");
+  EglContext::ScopedCurrent current(*context_);
+  FLEXI_RETURN_IF_ERROR(current.status());
+  FLEXI_RETURN_IF_ERROR(
+      finish(queryVisible(gl_->slots[static_cast<size_t>(layer)], image_xy, depth, out), "visibility query"));
+  return out;
+}
+
+Status EglRenderer::queryVisible(const LayerSlot& slot, std::span<const float> image_xy, std::span<const float> depth,
+                                 std::vector<uint8_t>& out) {
+  GlState& g = *gl_;
+  const size_t n = depth.size();
+  const size_t words = (n + 3) / 4;
+  upload(g.query_points, image_xy.data(), image_xy.size_bytes());
+  upload(g.query_depth, depth.data(), depth.size_bytes());
+  upload(g.query_result, nullptr, words * 4);
+  const GLuint program = g.visible.get();
+  glUseProgram(program);
+  setVisibility(program, slot);
+  glProgramUniform1ui(program, sh::kVqCount, static_cast<GLuint>(n));
+  glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, g.query_points.get());
+  glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, g.query_depth.get());
+  glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 2, g.query_result.get());
+  const int64_t groups = static_cast<int64_t>((words + sh::kVqLocalSize - 1) / sh::kVqLocalSize);
+  for (int64_t first = 0; first < groups; first += limits_.max_groups_x) {
+    glProgramUniform1ui(program, sh::kVqFirstWord, static_cast<GLuint>(first * sh::kVqLocalSize));
+    glDispatchCompute(static_cast<GLuint>(std::min(limits_.max_groups_x, groups - first)), 1, 1);
+  }
+  glMemoryBarrier(GL_BUFFER_UPDATE_BARRIER_BIT);
+  out.resize(words * 4);
+  // One byte per point in order: the packed words are little endian, as is every host we run on.
+  static_assert(std::endian::native == std::endian::little);
+  glGetNamedBufferSubData(g.query_result.get(), 0, static_cast<GLsizeiptr>(words * 4), out.data());
+  out.resize(n);
+  return Status::ok();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Pass 2, composite, dilation, readback
+
+Expected<PaintResult> EglRenderer::paint(const AtlasTarget& target, std::span<const Layer> layers) {
+  const int W = target.width, H = target.height;
+  FLEXI_RETURN_IF_ERROR(checkSide("atlas size", W, H, limits_));
+  const size_t n = static_cast<size_t>(W) * H;
+  if (target.base && (target.base->width != W || target.base->height != H || target.base->rgba.size() != 4 * n))
+    return invalidArgument("base image is " + sizeText(target.base->width, target.base->height) + ", the atlas " +
+                           sizeText(W, H));
+  if (target.dilation && !target.dilation->empty()) {
+    if (target.dilation->size() != n)
+      return invalidArgument("dilation map has " + std::to_string(target.dilation->size()) + " entries, the atlas " +
+                             std::to_string(n) + " texels");
+    const int32_t texels = static_cast<int32_t>(std::min<size_t>(n, INT32_MAX));
+    for (size_t k = 0; k < n; ++k) {
+      const int32_t s = (*target.dilation)[k];
+      if (s < -1 || s >= texels)
+        return invalidArgument("dilation entry " + std::to_string(k) + " is " + std::to_string(s) +
+                               ", not -1 or a texel index");
+    }
+  }
+  GlState& g = *gl_;
+  if (!g.built) return failedPrecondition("paint: buildDBuffers has not succeeded");
+  if (layers.size() != g.slots.size())
+    return failedPrecondition("paint: " + std::to_string(layers.size()) + " layers but the D-Buffer pass saw " +
+                              std::to_string(g.slots.size()));
+  for (size_t l = 0; l < layers.size(); ++l) {
+    FLEXI_RETURN_IF_ERROR(checkLayer(layers[l], l, limits_));
+    const Layer& layer = layers[l];
+    const LayerSlot& slot = g.slots[l];
+    if (layer.image != slot.image || layer.image->width() != slot.image_w || layer.image->height() != slot.image_h ||
+        layer.use_dbuffer != slot.use_dbuffer || layer.geometry.numFaces() != slot.faces ||
+        (layer.use_dbuffer && (layer.dbuffer_width != slot.dbuffer_w || layer.dbuffer_height != slot.dbuffer_h)))
+      return failedPrecondition("paint: layer " + std::to_string(l) + " differs from the D-Buffer pass");
+  }
+  EglContext::ScopedCurrent current(*context_);
+  FLEXI_RETURN_IF_ERROR(current.status());
+  PaintResult result;
+  FLEXI_RETURN_IF_ERROR(finish(drawAtlas(target, layers, result), "painting the atlas"));
+  return result;
+}
+
+Status EglRenderer::drawAtlas(const AtlasTarget& target, std::span<const Layer> layers, PaintResult& result) {
+  GlState& g = *gl_;
+  const int W = target.width, H = target.height;
+  std::vector<GLuint> photos(layers.size());
+  for (size_t l = 0; l < layers.size(); ++l) {
+    if (layers[l].geometry.numFaces() == 0) continue;
+    FLEXI_ASSIGN_OR_RETURN(photos[l], photoTexture(*layers[l].image));
+  }
+  FLEXI_RETURN_IF_ERROR(ensureAtlas(W, H));
+
+  // Pass 2: C.rgb, W added, A by GL_MAX, over the layers in order.
+  const float zero[4] = {0.0f, 0.0f, 0.0f, 0.0f};
+  glClearNamedFramebufferfv(g.accum_fbo.get(), GL_COLOR, 0, zero);
+  glClearNamedFramebufferfv(g.accum_fbo.get(), GL_COLOR, 1, zero);
+  glBindFramebuffer(GL_DRAW_FRAMEBUFFER, g.accum_fbo.get());
+  glViewport(0, 0, W, H);
+  glEnable(GL_BLEND);
+  glBlendEquationi(0, GL_FUNC_ADD);
+  glBlendFunci(0, GL_ONE, GL_ONE);
+  glBlendEquationi(1, GL_MAX);
+  glBlendFunci(1, GL_ONE, GL_ONE);
+  const GLuint paint = g.paint.get();
+  glUseProgram(paint);
+  glProgramUniform2f(paint, sh::kPaintNdcScale, 2.0f / W, 2.0f / H);
+  for (size_t l = 0; l < layers.size(); ++l) {
+    const LayerGeometry& geo = layers[l].geometry;
+    LayerSlot& slot = g.slots[l];
+    if (slot.faces == 0) continue;
+    upload(slot.atlas_xy, geo.atlas_xy);
+    upload(slot.image_xy, geo.image_xy);
+    upload(slot.depth, geo.depth);
+    upload(slot.face_lod, geo.face_lod);
+    const bool weighted = !geo.weight.empty();
+    if (weighted) upload(slot.weight, geo.weight);
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, slot.atlas_xy.get());
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, slot.image_xy.get());
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 2, slot.depth.get());
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 3, weighted ? slot.weight.get() : g.dummy_buffer.get());
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 4, slot.face_lod.get());
+    glProgramUniform1i(paint, sh::kPaintHasWeight, weighted ? 1 : 0);
+    setVisibility(paint, slot);
+    glBindTextureUnit(sh::kPhotoUnit, photos[l]);
+    glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(3 * slot.faces));
+  }
+  glDisable(GL_BLEND);
+
+  // Composite + dilation + encoding into RGBA8UI. The base and the dilation map are uploaded each
+  // frame (into kept storage): the caller may have changed them in place.
+  const bool has_base = target.base != nullptr;
+  const bool has_dilation = target.dilation != nullptr && !target.dilation->empty();
+  if (has_base) {
+    if (g.base_w != W || g.base_h != H) {
+      g.base = egl::createTexture2D(GL_RGBA16UI, W, H);
+      g.base_w = W;
+      g.base_h = H;
+    }
+    glTextureSubImage2D(g.base.get(), 0, 0, 0, W, H, GL_RGBA_INTEGER, GL_UNSIGNED_SHORT, target.base->rgba.data());
+  }
+  if (has_dilation) {
+    if (g.dilation_w != W || g.dilation_h != H) {
+      g.dilation = egl::createTexture2D(GL_R32I, W, H);
+      g.dilation_w = W;
+      g.dilation_h = H;
+    }
+    glTextureSubImage2D(g.dilation.get(), 0, 0, 0, W, H, GL_RED_INTEGER, GL_INT, target.dilation->data());
+  }
+  const GLuint composite = g.composite.get();
+  glBindFramebuffer(GL_DRAW_FRAMEBUFFER, g.out_fbo.get());
+  glUseProgram(composite);
+  glProgramUniform1i(composite, sh::kCoWidth, W);
+  glProgramUniform1i(composite, sh::kCoHasBase, has_base ? 1 : 0);
+  glProgramUniform1i(composite, sh::kCoHasDilation, has_dilation ? 1 : 0);
+  glProgramUniform3f(composite, sh::kCoBaseColor, target.base_color[0], target.base_color[1], target.base_color[2]);
+  glBindTextureUnit(0, g.accum_cw.get());
+  glBindTextureUnit(1, g.accum_a.get());
+  glBindTextureUnit(2, has_base ? g.base.get() : g.dummy_uint.get());
+  glBindTextureUnit(3, has_dilation ? g.dilation.get() : g.dummy_int.get());
+  glDrawArrays(GL_TRIANGLES, 0, 3);
+
+  // painted_texels: texels with A > 0 before dilation, as the fragments an occlusion query sees
+  // pass a shader that discards the others (no readback of A, no atomics).
+  glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
+  glUseProgram(g.count.get());
+  glBeginQuery(GL_SAMPLES_PASSED, g.samples.get());
+  glDrawArrays(GL_TRIANGLES, 0, 3);
+  glEndQuery(GL_SAMPLES_PASSED);
+  glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+
+  result.atlas.width = W;
+  result.atlas.height = H;
+  result.atlas.rgba.resize(static_cast<size_t>(W) * H * 4);
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, g.out_fbo.get());
+  glNamedFramebufferReadBuffer(g.out_fbo.get(), GL_COLOR_ATTACHMENT0);
+  glReadnPixels(0, 0, W, H, GL_RGBA_INTEGER, GL_UNSIGNED_BYTE, static_cast<GLsizei>(result.atlas.rgba.size()),
+                result.atlas.rgba.data());
+  GLuint64 painted = 0;
+  glGetQueryObjectui64v(g.samples.get(), GL_QUERY_RESULT, &painted);
+  result.painted_texels = static_cast<int64_t>(painted);
+
+  // Keep the photo textures this frame used; the others belong to pyramids that are gone or idle.
+  std::unordered_set<uint64_t> used;
+  for (const Layer& layer : layers) used.insert(layer.image->id());
+  std::erase_if(g.photos, [&](const auto& entry) { return !used.contains(entry.first); });
+  return Status::ok();
+}
+
+}  // namespace
+
+Expected<std::unique_ptr<Renderer>> createEglRenderer(const EglRendererOptions& options) {
+  FLEXI_ASSIGN_OR_RETURN(std::unique_ptr<EglContext> context,
+                         EglContext::create(options.platform, options.debug_context));
+  auto renderer = std::make_unique<EglRenderer>(std::move(context));
+  FLEXI_RETURN_IF_ERROR(renderer->init());
+  return std::unique_ptr<Renderer>(std::move(renderer));
+}
+
+}  // namespace flexi::render
