@@ -1,6 +1,7 @@
 // flexistickers — command-line front end of the texturing engine.
 //
 //   flexistickers map  --mesh MESH --constraints C.json [--mode M] [--alpha A] [--beta B] --out mapping.json
+//   flexistickers texture --mesh MESH --image IMG --constraints C.json --out model.glb [options]
 //   flexistickers demo --out DIR     (writes a generated photographed-object case to map)
 //
 // Any bad input ends with a non-zero exit code and one line on stderr.
@@ -13,10 +14,15 @@
 #include <iostream>
 #include <string>
 
+#include "cli/texture_command.h"
 #include "core/io/mesh_reader.h"
 #include "core/io/obj_writer.h"
 #include "core/mapping/mapping_solver.h"
+#include "core/image/image_convert.h"
+#include "core/image/image_io.h"
+#include "core/synthetic/photo_render.h"
 #include "core/synthetic/photo_scene.h"
+#include "core/synthetic/procedural_texture.h"
 #include "protocol/constraints_json.h"
 #include "protocol/mapping_json.h"
 
@@ -97,11 +103,21 @@ int runDemo(const std::string& dir) {
   set.constraints = scene.constraints;
   set.ids.assign(scene.constraints.size(), "");
   if (Status s = writeText(c_path, protocol::toJson(set).dump(2) + "\n"); !s) return fail(s.message());
+  // The "photo": the object, carrying a procedural texture through the model's UVs, seen by the
+  // scene's pinhole camera.
+  const std::string photo_path = (std::filesystem::path(dir) / "photo.png").string();
+  const MipPyramid texture = MipPyramid::build(makeProceduralTexture());
+  PhotoRenderOptions po;
+  po.width = scene.image_width;
+  po.height = scene.image_height;
+  auto photo = SyntheticPhoto::render(scene.object, scene.model.uvs, scene.model.face_uvs, texture, scene.camera, po);
+  if (!photo) return fail("demo photo: " + photo.status().message());
+  if (Status s = writeImage(toImage8(photo->image()), photo_path); !s) return fail(s.message());
   std::fprintf(stderr,
                "demo case: a %d-face cylinder and %zu constraints from a %dx%d perspective photo of a tapered, bent "
-               "cylinder\nwrote %s and %s\n",
+               "cylinder\nwrote %s, %s and %s\n",
                scene.model.numFaces(), scene.constraints.size(), scene.image_width, scene.image_height,
-               mesh_path.c_str(), c_path.c_str());
+               mesh_path.c_str(), c_path.c_str(), photo_path.c_str());
   return 0;
 }
 
@@ -127,6 +143,36 @@ int main(int argc, char** argv) {
   map_cmd->add_flag("--cameras", map.cameras, "Also write the per-vertex local cameras");
   map_cmd->add_flag("--quiet", map.quiet, "No summary on stderr");
 
+  cli::TextureArgs tex;
+  CLI::App* tex_cmd =
+      app.add_subcommand("texture", "Paint a texture atlas from photos (stickers) and write the textured model");
+  tex_cmd->add_option("--mesh", tex.mesh, "Mesh file (.obj .ply .off .gltf .glb .drc)")->required();
+  tex_cmd->add_option("--image", tex.image, "Photo of the first sticker (PNG, JPEG, TIFF, EXR, WebP, ...)");
+  tex_cmd->add_option("--constraints", tex.constraints, "Constraints of the first sticker (JSON)");
+  tex_cmd->add_option("--sticker", tex.stickers, "Another sticker: IMAGE CONSTRAINTS.json (repeatable)")
+      ->expected(2)
+      ->take_all();
+  tex_cmd->add_option("--out", tex.out, "Textured model: .glb (atlas embedded) or .obj (+ .mtl + texture)")
+      ->required();
+  tex_cmd->add_option("--atlas-out", tex.atlas_out, "Also write the atlas (PNG; alpha = sticker coverage)");
+  tex_cmd->add_option("--atlas-size", tex.atlas_size, "Atlas width = height in texels, 256..8192")
+      ->capture_default_str();
+  tex_cmd->add_option("--renderer", tex.renderer, "auto | egl | cpu (auto: EGL when a context can be made)")
+      ->capture_default_str();
+  tex_cmd->add_option("--mode", tex.mode, "Mapping mode for every sticker (default: each file's, else similarity)");
+  tex_cmd->add_flag("--no-dbuffer", tex.no_dbuffer, "Paint wherever T lands in the photo (no visibility test)");
+  tex_cmd->add_flag("--draco", tex.draco, "Compress the GLB's mesh with Draco (KHR_draco_mesh_compression)");
+  tex_cmd->add_option("--texture-format", tex.texture_format, "Embedded atlas encoding: png | jpeg")
+      ->capture_default_str();
+  tex_cmd->add_flag("--regenerate-atlas", tex.regenerate_atlas, "Ignore the mesh's own UVs and generate an atlas");
+  tex_cmd->add_option("--dbuffer-max-side", tex.dbuffer_max_side,
+                      "Cap of the D-Buffer's longer side in pixels (0: the photo's resolution)")
+      ->capture_default_str();
+  tex_cmd->add_option("--max-image-pixels", tex.max_image_pixels,
+                      "Refuse images whose header claims more pixels (decompression bombs)")
+      ->capture_default_str();
+  tex_cmd->add_flag("--quiet", tex.quiet, "No summary on stderr");
+
   std::string demo_dir;
   CLI::App* demo_cmd = app.add_subcommand("demo", "Write a generated demo case (mesh + constraints) to map");
   demo_cmd->add_option("--out", demo_dir, "Output directory")->required();
@@ -143,6 +189,7 @@ int main(int argc, char** argv) {
   try {
     if (*map_cmd) return runMap(map);
     if (*demo_cmd) return runDemo(demo_dir);
+    if (*tex_cmd) return cli::runTexture(tex);
   } catch (const std::exception& e) {
     // Only broken invariants throw; report them as one line rather than aborting.
     return fail(std::string("internal error: ") + e.what());

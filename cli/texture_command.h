@@ -1,0 +1,30 @@
+#pragma once
+// `flexistickers texture`: mesh + photos + constraints → textured model (GLB / OBJ) and atlas.
+
+#include <string>
+#include <vector>
+
+namespace flexi::cli {
+
+struct TextureArgs {
+  std::string mesh;
+  std::string image, constraints;    // the first sticker (optional when --sticker is given)
+  std::vector<std::string> stickers;  // more stickers: IMG C.json pairs, flattened
+  std::string out;                    // .glb or .obj
+  std::string atlas_out;              // optional PNG of the atlas (alpha = sticker coverage)
+  std::string mode;                   // overrides every constraint file's mode
+  std::string renderer = "auto";
+  std::string texture_format = "png";
+  int atlas_size = 1024;
+  int dbuffer_max_side = 2048;
+  long long max_image_pixels = 1LL << 28;
+  bool no_dbuffer = false;
+  bool draco = false;
+  bool regenerate_atlas = false;
+  bool quiet = false;
+};
+
+/// Runs the command; returns the process exit code (errors: one line on stderr, exit 1).
+int runTexture(const TextureArgs& args);
+
+}  // namespace flexi::cli

@@ -1,0 +1,133 @@
+// End-to-end tests of `flexistickers texture`: real files, real process, exit codes; the GLB is
+// read back by the engine's own reader and the atlas PNG by the image module.
+
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "core/image/image_convert.h"
+#include "core/image/image_io.h"
+#include "core/io/mesh_reader.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace flexi;
+
+struct CliRun {
+  int exit_code = -1;
+  std::string stderr_text;
+};
+
+CliRun run(const std::string& args) {
+  const fs::path err = fs::temp_directory_path() / ("flexi_tex_stderr_" + std::to_string(::getpid()));
+  const std::string cmd = std::string(FLEXI_CLI_PATH) + " " + args + " 2>" + err.string() + " >/dev/null";
+  const int status = std::system(cmd.c_str());
+  CliRun r;
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  std::ifstream in(err);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  r.stderr_text = ss.str();
+  fs::remove(err);
+  return r;
+}
+
+class TextureCli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("flexi_tex_" + std::to_string(::getpid()) + "_" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::create_directories(dir_);
+    ASSERT_EQ(run("demo --out " + dir_.string()).exit_code, 0);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string path(const std::string& name) const { return (dir_ / name).string(); }
+  std::string base() const {
+    return "texture --mesh " + path("model.obj") + " --image " + path("photo.png") + " --constraints " +
+           path("constraints.json") + " --renderer cpu --atlas-size 256";
+  }
+  fs::path dir_;
+};
+
+TEST_F(TextureCli, WritesAGlbTheReaderLoadsAndAnAtlasWithCoverage) {
+  const CliRun r = run(base() + " --out " + path("model.glb") + " --atlas-out " + path("atlas.png"));
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  EXPECT_NE(r.stderr_text.find("renderer: cpu"), std::string::npos) << r.stderr_text;
+  auto glb = readMesh(path("model.glb"));
+  ASSERT_TRUE(glb.hasValue()) << glb.status().toString();
+  auto obj = readMesh(path("model.obj"));
+  ASSERT_TRUE(obj.hasValue());
+  EXPECT_EQ(glb->numFaces(), obj->numFaces());
+  EXPECT_TRUE(glb->hasUVs());
+  auto atlas = readImage(path("atlas.png"));
+  ASSERT_TRUE(atlas.hasValue()) << atlas.status().toString();
+  EXPECT_EQ(atlas->width, 256);
+  int64_t covered = 0, total = int64_t{256} * 256;
+  for (int64_t k = 0; k < total; ++k) covered += atlas->rgba[4 * k + 3] > 0;
+  // The photo shows one side of the object: some but far from all of the atlas is painted.
+  EXPECT_GT(covered, total / 20);
+  EXPECT_LT(covered, total * 9 / 10);
+}
+
+TEST_F(TextureCli, NoDBufferPaintsMore) {
+  ASSERT_EQ(run(base() + " --out " + path("a.glb") + " --atlas-out " + path("on.png")).exit_code, 0);
+  ASSERT_EQ(run(base() + " --no-dbuffer --out " + path("b.glb") + " --atlas-out " + path("off.png")).exit_code, 0);
+  auto on = readImage(path("on.png")), off = readImage(path("off.png"));
+  ASSERT_TRUE(on.hasValue() && off.hasValue());
+  int64_t n_on = 0, n_off = 0;
+  for (size_t k = 3; k < on->rgba.size(); k += 4) {
+    n_on += on->rgba[k] > 0;
+    n_off += off->rgba[k] > 0;
+  }
+  EXPECT_GT(n_off, n_on * 3 / 2);  // the back of the cylinder maps into the photo too
+}
+
+TEST_F(TextureCli, TwoStickersObjOutputAndDraco) {
+  const CliRun r = run(base() + " --sticker " + path("photo.png") + " " + path("constraints.json") +
+                       " --mode affine --out " + path("out.obj"));
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  EXPECT_TRUE(fs::exists(path("out.mtl")));
+  EXPECT_TRUE(fs::exists(path("out.png")));
+  auto obj = readMesh(path("out.obj"));
+  ASSERT_TRUE(obj.hasValue()) << obj.status().toString();
+  EXPECT_FALSE(obj->texture_path.empty());
+  const CliRun d = run(base() + " --draco --texture-format jpeg --out " + path("d.glb"));
+  ASSERT_EQ(d.exit_code, 0) << d.stderr_text;
+  auto glb = readMesh(path("d.glb"));
+  ASSERT_TRUE(glb.hasValue()) << glb.status().toString();
+}
+
+TEST_F(TextureCli, BadInputEndsWithOneLineAndExitCode1) {
+  {
+    std::ofstream(path("broken.png"), std::ios::binary) << "\x89PNG\r\n\x1a\n truncated";
+  }
+  const std::string mesh = " --mesh " + path("model.obj");
+  const std::string c = " --constraints " + path("constraints.json");
+  const std::string out = " --out " + path("x.glb");
+  const std::pair<std::string, std::string> cases[] = {
+      {"texture" + mesh + " --image " + path("broken.png") + c + out, "broken.png"},
+      {"texture" + mesh + " --image " + path("missing.png") + c + out, "missing.png"},
+      {"texture" + mesh + " --image " + path("photo.png") + c + out + " --renderer vulkan", "--renderer"},
+      {"texture" + mesh + " --image " + path("photo.png") + c + out + " --atlas-size 100", "--atlas-size"},
+      {"texture" + mesh + " --image " + path("photo.png") + c + " --out " + path("x.fbx"), "--out"},
+      {"texture" + mesh + " --image " + path("photo.png") + c + out + " --max-image-pixels 1000", "1000"},
+      {"texture" + mesh + out, "no sticker"},
+  };
+  for (const auto& [args, needle] : cases) {
+    const CliRun r = run(args);
+    EXPECT_EQ(r.exit_code, 1) << args;
+    EXPECT_NE(r.stderr_text.find("flexistickers: error: "), std::string::npos) << r.stderr_text;
+    EXPECT_NE(r.stderr_text.find(needle), std::string::npos) << "expected '" << needle << "' in: " << r.stderr_text;
+    int lines = 0;
+    for (char ch : r.stderr_text) lines += ch == '\n';
+    EXPECT_EQ(lines, 1) << r.stderr_text;
+  }
+}
+
+}  // namespace
