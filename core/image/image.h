@@ -10,6 +10,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <vector>
 
 namespace flexi {
@@ -44,6 +45,47 @@ inline float linearToSrgb(float l) {
 inline uint8_t quantize8(float v) {
   v = v < 0.0f ? 0.0f : (v > 1.0f ? 1.0f : v);
   return static_cast<uint8_t>(v * 255.0f + 0.5f);
+}
+
+namespace detail {
+// Exact, fast quantize8(linearToSrgb(l)): the result is a monotonic step function of l, so it is
+// fixed by the 255 smallest floats at which it steps up (found once by bisection on the float
+// bit patterns with the formula itself). A 4096-bucket index gives the byte at the start of l's
+// bucket; at most a couple of thresholds follow inside a bucket.
+struct SrgbEncodeTable {
+  float threshold[257];        // threshold[b]: least l with result >= b (b = 1..255); [256] = +inf
+  uint8_t bucket[4097];        // result at l = k / 4096
+  SrgbEncodeTable() {
+    auto exact = [](float l) { return quantize8(linearToSrgb(l)); };
+    threshold[0] = -1.0f;
+    for (int b = 1; b <= 255; ++b) {
+      uint32_t lo = 0, hi = 0x3f800000u;  // bit patterns of 0.0f and 1.0f
+      while (lo < hi) {
+        const uint32_t mid = lo + (hi - lo) / 2;
+        float m;
+        std::memcpy(&m, &mid, 4);
+        if (exact(m) >= b) hi = mid; else lo = mid + 1;
+      }
+      std::memcpy(&threshold[b], &lo, 4);
+    }
+    threshold[256] = 2.0f;
+    for (int k = 0; k <= 4096; ++k) bucket[k] = exact(float(k) / 4096.0f);
+  }
+};
+inline const SrgbEncodeTable& srgbEncodeTable() {
+  static const SrgbEncodeTable table;
+  return table;
+}
+}  // namespace detail
+
+/// quantize8(linearToSrgb(l)), bit for bit, without pow: for per-texel encoding.
+inline uint8_t encodeSrgb8(float l) {
+  if (!(l > 0.0f)) return 0;
+  if (l >= 1.0f) return 255;
+  const detail::SrgbEncodeTable& t = detail::srgbEncodeTable();
+  int b = t.bucket[static_cast<int>(l * 4096.0f)];
+  while (l >= t.threshold[b + 1]) ++b;
+  return static_cast<uint8_t>(b);
 }
 
 }  // namespace flexi

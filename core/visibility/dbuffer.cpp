@@ -54,60 +54,70 @@ Expected<DBuffer> DBuffer::build(const Triangles& faces, const ImagePoints& T, c
 
 Expected<DBuffer> DBuffer::build(const render::LayerGeometry& g, const Eigen::Vector2d& scale, int width, int height,
                                  const DBufferOptions& options) {
+  DBuffer b;
+  FLEXI_RETURN_IF_ERROR(b.rebuild(g, scale, width, height, options));
+  return b;
+}
+
+Status DBuffer::rebuild(const render::LayerGeometry& g, const Eigen::Vector2d& scale, int width, int height,
+                        const DBufferOptions& options) {
+  width_ = height_ = 0;
   FLEXI_RETURN_IF_ERROR(checkSize(width, height));
   const int64_t nf = static_cast<int64_t>(g.face_slack.size());
   if (static_cast<int64_t>(g.image_xy.size()) != 6 * nf || static_cast<int64_t>(g.depth.size()) != 3 * nf)
     return invalidArgument("D-Buffer: stream lengths do not match the face count " + std::to_string(nf));
-  DBuffer b;
-  b.width_ = width;
-  b.height_ = height;
-  b.options_ = options;
+  width_ = width;
+  height_ = height;
+  options_ = options;
   const size_t n = static_cast<size_t>(width) * height;
-  b.depth_.assign(n, std::numeric_limits<float>::infinity());
-  b.slack_.assign(n, 0.0f);
+  depth_.resize(n);
+  slack_.resize(n);
 
   auto corner = [&](int64_t f, int k) {
     return Eigen::Vector2d(double(g.image_xy[6 * f + 2 * k]) * scale.x(), double(g.image_xy[6 * f + 2 * k + 1]) * scale.y());
   };
   // Bin faces into row bands (CSR, face order kept inside each band so ties go to the lower index).
   const int bands = (height + kBandRows - 1) / kBandRows;
-  std::vector<int> first(static_cast<size_t>(nf)), last(static_cast<size_t>(nf));
-  std::vector<int64_t> start(static_cast<size_t>(bands) + 1, 0);
+  first_.resize(static_cast<size_t>(nf));
+  last_.resize(static_cast<size_t>(nf));
+  start_.assign(static_cast<size_t>(bands) + 1, 0);
   for (int64_t f = 0; f < nf; ++f) {
-    render::triangleRowRange(corner(f, 0), corner(f, 1), corner(f, 2), height, first[f], last[f]);
-    if (first[f] > last[f]) continue;
-    for (int band = first[f] / kBandRows; band <= last[f] / kBandRows; ++band) ++start[band + 1];
+    render::triangleRowRange(corner(f, 0), corner(f, 1), corner(f, 2), height, first_[f], last_[f]);
+    if (first_[f] > last_[f]) continue;
+    for (int band = first_[f] / kBandRows; band <= last_[f] / kBandRows; ++band) ++start_[band + 1];
   }
-  for (int band = 0; band < bands; ++band) start[band + 1] += start[band];
-  std::vector<int32_t> binned(static_cast<size_t>(start[bands]));
-  {
-    std::vector<int64_t> fill(start.begin(), start.end() - 1);
-    for (int64_t f = 0; f < nf; ++f) {
-      if (first[f] > last[f]) continue;
-      for (int band = first[f] / kBandRows; band <= last[f] / kBandRows; ++band)
-        binned[fill[band]++] = static_cast<int32_t>(f);
-    }
+  for (int band = 0; band < bands; ++band) start_[band + 1] += start_[band];
+  binned_.resize(static_cast<size_t>(start_[bands]));
+  fill_.assign(start_.begin(), start_.end() - 1);
+  for (int64_t f = 0; f < nf; ++f) {
+    if (first_[f] > last_[f]) continue;
+    for (int band = first_[f] / kBandRows; band <= last_[f] / kBandRows; ++band)
+      binned_[fill_[band]++] = static_cast<int32_t>(f);
   }
   tbb::parallel_for(tbb::blocked_range<int>(0, bands), [&](const tbb::blocked_range<int>& r) {
     for (int band = r.begin(); band < r.end(); ++band) {
       const int row_begin = band * kBandRows, row_end = std::min(height, row_begin + kBandRows);
-      for (int64_t idx = start[band]; idx < start[band + 1]; ++idx) {
-        const int64_t f = binned[idx];
+      // Each task clears its own rows: the clear is parallel and stays in this core's cache.
+      const size_t k0 = static_cast<size_t>(row_begin) * width, k1 = static_cast<size_t>(row_end) * width;
+      std::fill(depth_.begin() + k0, depth_.begin() + k1, std::numeric_limits<float>::infinity());
+      std::fill(slack_.begin() + k0, slack_.begin() + k1, 0.0f);
+      for (int64_t idx = start_[band]; idx < start_[band + 1]; ++idx) {
+        const int64_t f = binned_[idx];
         const double f0 = g.depth[3 * f], f1 = g.depth[3 * f + 1], f2 = g.depth[3 * f + 2];
         const float slack = g.face_slack[f];
         render::rasterizeTriangleRows(corner(f, 0), corner(f, 1), corner(f, 2), width, row_begin, row_end,
                                       [&](int i, int j, const Eigen::Vector3d& w) {
                                         const size_t k = static_cast<size_t>(j) * width + i;
                                         const float d = static_cast<float>(w[0] * f0 + w[1] * f1 + w[2] * f2);
-                                        if (d < b.depth_[k]) {
-                                          b.depth_[k] = d;
-                                          b.slack_[k] = slack;
+                                        if (d < depth_[k]) {
+                                          depth_[k] = d;
+                                          slack_[k] = slack;
                                         }
                                       });
       }
     }
   });
-  return b;
+  return Status::ok();
 }
 
 int64_t DBuffer::coveredPixels() const {

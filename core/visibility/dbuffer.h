@@ -54,6 +54,10 @@ class DBuffer {
   /// bands (TBB, in the caller's task arena); the result does not depend on the thread count.
   static Expected<DBuffer> build(const render::LayerGeometry& geometry, const Eigen::Vector2d& scale, int width,
                                  int height, const DBufferOptions& options = {});
+  /// The same into this buffer, reusing its storage (no allocation, no page faults when the size
+  /// is unchanged: what an interactive repaint wants). On error the buffer is left empty.
+  Status rebuild(const render::LayerGeometry& geometry, const Eigen::Vector2d& scale, int width, int height,
+                 const DBufferOptions& options = {});
 
   /// True when a surface point at buffer position `p` with value `f` is the visible one there.
   /// Points outside the buffer, or on a pixel no triangle covers, are not visible.
@@ -88,6 +92,10 @@ class DBuffer {
   DBufferOptions options_;
   std::vector<float> depth_;  // width x height, row-major, +inf = empty
   std::vector<float> slack_;  // faceSlack of the winning triangle
+  // Binning scratch, kept between rebuilds.
+  std::vector<int> first_, last_;
+  std::vector<int64_t> start_, fill_;
+  std::vector<int32_t> binned_;
 };
 
 }  // namespace flexi

@@ -75,7 +75,8 @@ struct LayerState {
   const MipPyramid* image = nullptr;
   Eigen::Vector2d image_size{0, 0};
   Eigen::Vector2d scale{1, 1};  // D-Buffer pixels per image pixel
-  std::optional<DBuffer> dbuffer;
+  bool has_dbuffer = false;
+  DBuffer dbuffer;
 };
 
 class CpuRenderer final : public Renderer {
@@ -85,29 +86,32 @@ class CpuRenderer final : public Renderer {
   std::string name() const override { return "cpu"; }
 
   Status buildDBuffers(std::span<const Layer> layers) override {
-    state_.clear();
+    num_layers_ = 0;
     for (size_t l = 0; l < layers.size(); ++l) FLEXI_RETURN_IF_ERROR(checkLayer(layers[l], l));
-    std::vector<LayerState> state(layers.size());
+    // Layer states (and their D-Buffer storage) are kept between frames: no reallocation.
+    if (state_.size() < layers.size()) state_.resize(layers.size());
     for (size_t l = 0; l < layers.size(); ++l) {
       const Layer& layer = layers[l];
-      state[l].image = layer.image;
-      state[l].image_size = {layer.image->width(), layer.image->height()};
+      LayerState& s = state_[l];
+      s.image = layer.image;
+      s.image_size = {layer.image->width(), layer.image->height()};
+      s.scale = {1, 1};
+      s.has_dbuffer = false;
       if (!layer.use_dbuffer) continue;
-      state[l].scale = dbufferScale(layer);
-      std::optional<Expected<DBuffer>> b;
-      arena_.execute([&] {
-        b.emplace(DBuffer::build(layer.geometry, state[l].scale, layer.dbuffer_width, layer.dbuffer_height));
-      });
-      if (!b->hasValue()) return b->status();
-      state[l].dbuffer.emplace(std::move(*b).value());
+      s.scale = dbufferScale(layer);
+      Status st;
+      arena_.execute(
+          [&] { st = s.dbuffer.rebuild(layer.geometry, s.scale, layer.dbuffer_width, layer.dbuffer_height); });
+      FLEXI_RETURN_IF_ERROR(st);
+      s.has_dbuffer = true;
     }
-    state_ = std::move(state);
+    num_layers_ = layers.size();
     return Status::ok();
   }
 
   Expected<std::vector<uint8_t>> visible(int layer, std::span<const float> image_xy,
                                          std::span<const float> depth) override {
-    if (layer < 0 || static_cast<size_t>(layer) >= state_.size())
+    if (layer < 0 || static_cast<size_t>(layer) >= num_layers_)
       return invalidArgument("visible: layer " + std::to_string(layer) + " has had no D-Buffer pass");
     if (image_xy.size() != 2 * depth.size()) return invalidArgument("visible: image_xy must hold 2 values per depth");
     const LayerState& s = state_[static_cast<size_t>(layer)];
@@ -126,12 +130,13 @@ class CpuRenderer final : public Renderer {
   // renderer.h's visibility rule for a point of a layer.
   static bool test(const LayerState& s, float x, float y, float f) {
     if (!(x >= 0.0f && y >= 0.0f && x < s.image_size.x() && y < s.image_size.y())) return false;
-    if (!s.dbuffer) return true;
-    return s.dbuffer->visible({float(x * s.scale.x()), float(y * s.scale.y())}, f);
+    if (!s.has_dbuffer) return true;
+    return s.dbuffer.visible({float(x * s.scale.x()), float(y * s.scale.y())}, f);
   }
 
   tbb::task_arena arena_;
-  std::vector<LayerState> state_;
+  std::vector<LayerState> state_;  // the first num_layers_ belong to the last buildDBuffers
+  size_t num_layers_ = 0;
 };
 
 Expected<PaintResult> CpuRenderer::paint(const AtlasTarget& target, std::span<const Layer> layers) {
@@ -147,12 +152,12 @@ Expected<PaintResult> CpuRenderer::paint(const AtlasTarget& target, std::span<co
   if (target.dilation && !target.dilation->empty() && target.dilation->size() != n)
     return invalidArgument("dilation map has " + std::to_string(target.dilation->size()) + " entries, the atlas " +
                            std::to_string(n) + " texels");
-  if (layers.size() != state_.size())
+  if (layers.size() != num_layers_)
     return failedPrecondition("paint: " + std::to_string(layers.size()) + " layers but the D-Buffer pass saw " +
-                              std::to_string(state_.size()));
+                              std::to_string(num_layers_));
   for (size_t l = 0; l < layers.size(); ++l) {
     FLEXI_RETURN_IF_ERROR(checkLayer(layers[l], l));
-    if (layers[l].image != state_[l].image || layers[l].use_dbuffer != state_[l].dbuffer.has_value())
+    if (layers[l].image != state_[l].image || layers[l].use_dbuffer != state_[l].has_dbuffer)
       return failedPrecondition("paint: layer " + std::to_string(l) + " differs from the D-Buffer pass");
   }
 
@@ -220,7 +225,7 @@ Expected<PaintResult> CpuRenderer::paint(const AtlasTarget& target, std::span<co
             const float A = a[4];
             const float inv = a[3] > 0.0f ? 1.0f / a[3] : 0.0f;
             uint8_t* out = &result.atlas.rgba[4 * k];
-            for (int c = 0; c < 3; ++c) out[c] = quantize8(linearToSrgb(A * (a[c] * inv) + (1.0f - A) * base[c]));
+            for (int c = 0; c < 3; ++c) out[c] = encodeSrgb8(A * (a[c] * inv) + (1.0f - A) * base[c]);
             out[3] = quantize8(A);
             count += A > 0.0f;
           }

@@ -4,6 +4,7 @@
 
 #include <cmath>
 
+#include "core/image/image.h"
 #include "core/mesh/primitives.h"
 #include "core/paint/feathering.h"
 #include "core/paint/gutter_dilation.h"
@@ -122,6 +123,28 @@ TEST(Feathering, WeightRampsFromTheCoverageBoundary) {
   }
   const std::vector<float> all = solver.weights(std::vector<uint8_t>(grid.numVertices(), 1), options);
   for (float x : all) EXPECT_EQ(x, 1.0f);
+}
+
+}  // namespace
+}  // namespace flexi
+
+namespace flexi {
+namespace {
+
+TEST(SrgbEncode, TableEncoderEqualsTheFormulaBitForBit) {
+  // Every float in [0, 1] would be 2^30 values; check a dense sweep plus every threshold's
+  // neighbours, where an off-by-one would show.
+  for (int k = 0; k <= 2000000; ++k) {
+    const float l = float(k) / 2000000.0f;
+    ASSERT_EQ(encodeSrgb8(l), quantize8(linearToSrgb(l))) << l;
+  }
+  for (int b = 1; b <= 255; ++b) {
+    const float t = detail::srgbEncodeTable().threshold[b];
+    for (float l : {std::nextafter(t, 0.0f), t, std::nextafter(t, 1.0f)}) ASSERT_EQ(encodeSrgb8(l), quantize8(linearToSrgb(l)));
+  }
+  EXPECT_EQ(encodeSrgb8(-1.0f), 0);
+  EXPECT_EQ(encodeSrgb8(std::nanf("")), 0);
+  EXPECT_EQ(encodeSrgb8(7.0f), 255);
 }
 
 }  // namespace
