@@ -1,0 +1,311 @@
+// Ground truth for painting (issue 3 "Proof"): the model cylinder of makePhotoScene carries a known
+// procedural texture in its own UV layout; a synthetic photo of the photographed object (tapered,
+// bent, same vertex order, carrying the same texture) is rendered with a true z-buffer; the atlas
+// is painted back from that photo with the mapping recovered from the scene's 12 constraints, on
+// the CPU renderer. Because the atlas is the model's own UV layout at the texture's size, atlas
+// texel (i, j) should come out as texture texel (i, j), and every texel's surface point is either
+// truly visible in the photo or not. Measured per mode:
+//   - PSNR of the painted texels against the known texture, in sRGB 8-bit (what a viewer shows;
+//     the atlas is sRGB8 and the texture is converted with linearToSrgb + quantize8), RGB only:
+//     over all painted texels, over those also truly visible, and over the "resolved" ones among
+//     those: where the photo has at least one pixel per texel in every direction (the smaller
+//     singular value of the true atlas → photo Jacobian >= 1). Near the silhouettes the photo
+//     squeezes many texels into a pixel and no mapping could bring their detail back, so the
+//     resolved PSNR is the one that measures registration;
+//   - coverage precision (painted texels that are truly visible) and recall (truly visible texels
+//     that are painted), with and without the D-Buffer.
+// The identity check: object = model under a far, long-focal camera (weak perspective, the paper's
+// assumption) must give a high PSNR, which a half-pixel offset or a v flip anywhere in the chain
+// (photo renderer, mapping, layer geometry, renderer, sampler) would destroy.
+
+#include <gtest/gtest.h>
+
+#include <Eigen/LU>
+#include <Eigen/SVD>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <optional>
+#include <string>
+
+#include "core/image/mip_pyramid.h"
+#include "core/mapping/mapping_solver.h"
+#include "core/paint/atlas_painter.h"
+#include "core/render/cpu/cpu_renderer.h"
+#include "core/synthetic/photo_render.h"
+#include "core/synthetic/photo_scene.h"
+#include "core/synthetic/procedural_texture.h"
+
+namespace flexi {
+namespace {
+
+// Atlas = texture size. 1024 x 512 keeps texels about square on the model (circumference 2π
+// against height 3), so the renderer's isotropic level of detail blurs neither axis for the other.
+constexpr int kAtlasW = 1024, kAtlasH = 512;
+
+double secondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+std::vector<uint8_t> toSrgb8(const LinearImage& t) {
+  std::vector<uint8_t> out(static_cast<size_t>(t.width) * t.height * 3);
+  for (size_t k = 0; k < out.size() / 3; ++k)
+    for (int c = 0; c < 3; ++c) out[3 * k + c] = quantize8(linearToSrgb(t.rgba[4 * k + c] / 65535.0f));
+  return out;
+}
+
+// Everything one scene's measurements need, built once per test.
+struct Bench {
+  PhotoScene scene;
+  LinearImage texture;
+  std::vector<uint8_t> texture8;  // sRGB8 RGB of the texture
+  std::optional<SyntheticPhoto> photo;
+  MipPyramid pyramid;  // of the photo: the sticker's image
+  TexelSurfacePoints texels;
+  std::vector<uint8_t> truly_visible;  // per texel: its surface point is visible in the photo
+  std::vector<uint8_t> resolved;       // per texel: >= 1 photo pixel per texel in every direction
+  std::optional<MappingSolver> solver;
+};
+
+Bench makeBench(const PhotoSceneOptions& options) {
+  Bench b;
+  b.scene = makePhotoScene(options);
+  b.texture = makeProceduralTexture({.width = kAtlasW, .height = kAtlasH});
+  b.texture8 = toSrgb8(b.texture);
+  auto photo =
+      SyntheticPhoto::render(b.scene.object, b.scene.model.uvs, b.scene.model.face_uvs, MipPyramid::build(b.texture),
+                             b.scene.camera, {b.scene.image_width, b.scene.image_height, 2});
+  EXPECT_TRUE(photo.hasValue()) << photo.status().toString();
+  b.photo.emplace(std::move(*photo));
+  b.pyramid = MipPyramid::build(b.photo->image());
+  b.texels = texelSurfacePoints(kAtlasW, kAtlasH, b.scene.model.uvs, b.scene.model.face_uvs);
+  // Per face, the true atlas → photo Jacobian (atlas corners vs the true projections).
+  const Mesh& m = b.scene.model;
+  std::vector<uint8_t> face_resolved(static_cast<size_t>(m.numFaces()), 0);
+  const Eigen::Vector2d size(kAtlasW, kAtlasH);
+  for (int32_t f = 0; f < m.numFaces(); ++f) {
+    auto a = [&](int k) { return Eigen::Vector2d(m.uvs.row(m.face_uvs(f, k)).transpose().cwiseProduct(size)); };
+    auto t = [&](int k) { return Eigen::Vector2d(b.scene.truth.row(m.faces(f, k)).transpose()); };
+    Eigen::Matrix2d A, T;
+    A << a(1) - a(0), a(2) - a(0);
+    T << t(1) - t(0), t(2) - t(0);
+    if (std::abs(A.determinant()) < 1e-12) continue;  // cap faces: no atlas area
+    face_resolved[f] = Eigen::JacobiSVD<Eigen::Matrix2d>(T * A.inverse()).singularValues()[1] >= 1.0;
+  }
+  b.truly_visible.assign(b.texels.face.size(), 0);
+  b.resolved.assign(b.texels.face.size(), 0);
+  for (size_t k = 0; k < b.texels.face.size(); ++k) {
+    if (b.texels.face[k] < 0) continue;
+    b.truly_visible[k] = b.photo->visible(b.texels.at(static_cast<int64_t>(k)));
+    b.resolved[k] = b.truly_visible[k] && face_resolved[b.texels.face[k]];
+  }
+  auto solver = MappingSolver::create(m);
+  EXPECT_TRUE(solver.hasValue()) << solver.status().toString();
+  b.solver.emplace(std::move(*solver));
+  EXPECT_TRUE(b.solver->setConstraints(b.scene.constraints).isOk());
+  return b;
+}
+
+double psnr(double sse, int64_t values) {
+  return values ? 10 * std::log10(255.0 * 255.0 * double(values) / std::max(sse, 1e-9)) : 0;
+}
+
+struct Score {
+  double psnr = 0;           // painted texels
+  double psnr_visible = 0;   // painted and truly visible
+  double psnr_resolved = 0;  // painted, truly visible and resolved
+  double precision = 0;      // painted texels that are truly visible
+  double recall = 0;         // truly visible texels that are painted
+};
+
+Score score(const Bench& b, const Image8& atlas) {
+  double sse = 0, sse_visible = 0, sse_resolved = 0;
+  int64_t painted = 0, both = 0, visible = 0, resolved = 0;
+  for (size_t k = 0; k < b.texels.face.size(); ++k) {
+    if (b.texels.face[k] < 0) continue;  // outside every chart (none in this layout)
+    const bool p = atlas.rgba[4 * k + 3] > 0, v = b.truly_visible[k];
+    visible += v;
+    if (!p) continue;
+    double e = 0;
+    for (int c = 0; c < 3; ++c) {
+      const double d = double(atlas.rgba[4 * k + c]) - double(b.texture8[3 * k + c]);
+      e += d * d;
+    }
+    ++painted;
+    sse += e;
+    if (!v) continue;
+    ++both;
+    sse_visible += e;
+    if (b.resolved[k]) {
+      ++resolved;
+      sse_resolved += e;
+    }
+  }
+  return {psnr(sse, 3 * painted), psnr(sse_visible, 3 * both), psnr(sse_resolved, 3 * resolved),
+          painted ? double(both) / painted : 0, visible ? double(both) / visible : 0};
+}
+
+Score paintAndScore(const Bench& b, const MipPyramid& photo, const Mapping& mapping, bool use_dbuffer) {
+  auto renderer = render::createCpuRenderer();
+  const AtlasLayout layout{kAtlasW, kAtlasH, &b.scene.model.uvs, &b.scene.model.face_uvs};
+  const StickerLayerInput sticker{&photo, &mapping, use_dbuffer};
+  auto result = paintAtlas(*renderer, b.scene.model, layout, {&sticker, 1});
+  EXPECT_TRUE(result.hasValue()) << result.status().toString();
+  return result.hasValue() ? score(b, result->atlas) : Score{};
+}
+Score paintAndScore(const Bench& b, const Mapping& mapping, bool use_dbuffer = true) {
+  return paintAndScore(b, b.pyramid, mapping, use_dbuffer);
+}
+
+// What painting without registration scores: the texture against copies of itself moved by
+// offsets unrelated to its periods (mean squared error over the offsets), over all texels.
+double unregisteredPsnr(const Bench& b) {
+  const int offsets[4][2] = {{37, 23}, {150, 91}, {301, 200}, {555, 333}};
+  double sse = 0;
+  for (const auto& o : offsets)
+    for (int j = 0; j < kAtlasH; ++j)
+      for (int i = 0; i < kAtlasW; ++i) {
+        const size_t a = size_t(j) * kAtlasW + i, c = size_t((j + o[1]) % kAtlasH) * kAtlasW + (i + o[0]) % kAtlasW;
+        for (int ch = 0; ch < 3; ++ch) {
+          const double d = double(b.texture8[3 * a + ch]) - double(b.texture8[3 * c + ch]);
+          sse += d * d;
+        }
+      }
+  return psnr(sse, int64_t{4} * 3 * kAtlasW * kAtlasH);
+}
+
+void record(const std::string& name, const Score& s) {
+  ::testing::Test::RecordProperty(name + "_psnr", std::to_string(s.psnr));
+  ::testing::Test::RecordProperty(name + "_psnr_visible", std::to_string(s.psnr_visible));
+  ::testing::Test::RecordProperty(name + "_psnr_resolved", std::to_string(s.psnr_resolved));
+  ::testing::Test::RecordProperty(name + "_precision", std::to_string(s.precision));
+  ::testing::Test::RecordProperty(name + "_recall", std::to_string(s.recall));
+}
+
+void print(const char* name, const Score& s) {
+  std::printf("%-34s PSNR %6.2f dB  visible %6.2f  resolved %6.2f   precision %.4f  recall %.4f\n", name, s.psnr,
+              s.psnr_visible, s.psnr_resolved, s.precision, s.recall);
+}
+
+TEST(PaintGroundTruth, RecoveredMappingsRepaintTheKnownTextureOfAWarpedObject) {
+  const auto t0 = std::chrono::steady_clock::now();
+  Bench b = makeBench({});
+  const double unregistered = unregisteredPsnr(b);
+  int64_t visible = 0, resolved = 0;
+  for (size_t k = 0; k < b.truly_visible.size(); ++k) {
+    visible += b.truly_visible[k];
+    resolved += b.resolved[k];
+  }
+  std::printf(
+      "warped object: %lld of %d texels truly visible, %lld of them resolved; unregistered texture PSNR "
+      "%.2f dB\n",
+      static_cast<long long>(visible), kAtlasW * kAtlasH, static_cast<long long>(resolved), unregistered);
+  RecordProperty("unregistered_psnr", std::to_string(unregistered));
+  const MappingMode modes[4] = {MappingMode::kAffine, MappingMode::kSimilarity, MappingMode::kGlobalAffine,
+                                MappingMode::kGlobalPerspective};
+  Score on[4], off[4];
+  for (int m = 0; m < 4; ++m) {
+    auto mapping = b.solver->solve(modes[m]);
+    ASSERT_TRUE(mapping.hasValue()) << mapping.status().toString();
+    on[m] = paintAndScore(b, **mapping, true);
+    off[m] = paintAndScore(b, **mapping, false);
+    const std::string name = toString(modes[m]);
+    print((name + ", D-Buffer").c_str(), on[m]);
+    print((name + ", no D-Buffer").c_str(), off[m]);
+    record(name, on[m]);
+    record(name + "_no_dbuffer", off[m]);
+  }
+  std::printf("%.2f s\n", secondsSince(t0));
+  const Score &affine = on[0], &similarity = on[1], &global_affine = on[2];
+  // Registration (resolved texels). Measured 18.0 / 14.5 / 13.7 dB for affine / similarity /
+  // global-affine against 10.85 unregistered, in the order of their reprojection errors (5.4 /
+  // 12.7 / 19.9 px, photo_scene_test): local cameras beat one global camera.
+  EXPECT_GT(affine.psnr_resolved, global_affine.psnr_resolved + 3.0);
+  EXPECT_GT(similarity.psnr_resolved, global_affine.psnr_resolved + 0.3);
+  for (int m = 0; m < 3; ++m) EXPECT_GT(on[m].psnr_resolved, unregistered + 2.5) << toString(modes[m]);
+  // All painted texels (measured 12.2 / 10.8 / 10.7 dB): the unresolved margins along the
+  // silhouettes (half the visible texels; the photo gives them a local mean, about 3 dB better
+  // than unregistered whatever the mapping) and the slivers the D-Buffer lets through weigh in.
+  // Affine stays clear of no registration; the D-Buffer helps every mode.
+  EXPECT_GT(affine.psnr, unregistered + 1.0);
+  EXPECT_GT(affine.psnr, similarity.psnr);
+  // Coverage. With the D-Buffer nearly every truly visible texel is painted; what else is painted
+  // is the strong-perspective sliver between the true silhouette and T's fold (dbuffer_scenes_test):
+  // measured precision 0.90 / 0.84 / 0.91, recall 1.000 / 0.997 / 1.000.
+  const double precision_floor[3] = {0.88, 0.82, 0.89};
+  for (int m = 0; m < 3; ++m) {
+    EXPECT_GT(on[m].precision, precision_floor[m]) << toString(modes[m]);
+    EXPECT_GT(on[m].recall, 0.99) << toString(modes[m]);
+    // Without it the back is painted as well: precision falls to the visible share (0.45).
+    EXPECT_LT(off[m].precision, 0.5) << toString(modes[m]);
+    EXPECT_GT(off[m].recall, 0.99) << toString(modes[m]);
+    EXPECT_GT(on[m].psnr, off[m].psnr) << toString(modes[m]);
+  }
+}
+
+TEST(PaintGroundTruth, IdentityUnderAWeakPerspectiveCameraIsNearlyLossless) {
+  // Object = model, camera 200 units away with a 50000 px focal length (depth range 1% of the
+  // distance): the photo shows the model at about 1.5 px per texel facing the camera. Painting it
+  // back with the true projection T = P v must reproduce the texture up to the blur of the two
+  // resamplings (texture → photo → atlas), and any convention error in the chain (photo renderer,
+  // layer geometry, rasterizer, mip sampler) shows: the PSNR must peak at zero sub-pixel offset.
+  PhotoSceneOptions o;
+  o.object_radius_bottom = o.object_radius_top = o.model_radius;
+  o.object_height = o.model_height;
+  o.object_bend = 0.0;
+  o.camera_distance = 200.0;
+  o.focal_px = 50000.0;
+  const auto t0 = std::chrono::steady_clock::now();
+  Bench b = makeBench(o);
+  auto affine = b.solver->solve(MappingMode::kAffine);
+  ASSERT_TRUE(affine.hasValue()) << affine.status().toString();
+  Mapping truth = **affine;  // F from the constraints (for the D-Buffer), T replaced by the truth
+  truth.image = b.scene.truth;
+  const Score exact = paintAndScore(b, truth);
+  const Score recovered = paintAndScore(b, **affine);
+  print("identity, true T", exact);
+  print("identity, affine T", recovered);
+  record("identity_true", exact);
+  record("identity_affine", recovered);
+  // Sub-pixel offsets of T in x and y.
+  double shifted[4];
+  const double dx[4] = {-0.25, 0.25, 0, 0}, dy[4] = {0, 0, -0.25, 0.25};
+  for (int k = 0; k < 4; ++k) {
+    Mapping m = truth;
+    m.image.col(0).array() += dx[k];
+    m.image.col(1).array() += dy[k];
+    shifted[k] = paintAndScore(b, m).psnr_resolved;
+  }
+  std::printf("identity, T offset by (-1/4, 0) (1/4, 0) (0, -1/4) (0, 1/4) px: resolved PSNR %.2f %.2f %.2f %.2f dB\n",
+              shifted[0], shifted[1], shifted[2], shifted[3]);
+  // v flip: T flipped alone (the classic bug) against photo and T flipped together (a no-op).
+  Mapping flipped = truth;
+  flipped.image.col(1) = double(b.scene.image_height) - flipped.image.col(1).array();
+  LinearImage upside_down = b.photo->image();
+  const size_t row = size_t(upside_down.width) * 4;
+  for (int j = 0; j < upside_down.height / 2; ++j)
+    std::swap_ranges(upside_down.rgba.begin() + j * row, upside_down.rgba.begin() + (j + 1) * row,
+                     upside_down.rgba.begin() + (upside_down.height - 1 - j) * row);
+  const Score flip_t = paintAndScore(b, flipped);
+  const Score flip_both = paintAndScore(b, MipPyramid::build(upside_down), flipped, true);
+  std::printf("identity, T flipped in v: PSNR %.2f dB; photo and T flipped: %.2f dB; %.2f s\n", flip_t.psnr,
+              flip_both.psnr, secondsSince(t0));
+  RecordProperty("identity_flipped_t_psnr", std::to_string(flip_t.psnr));
+
+  // Measured: true T 32.9 dB resolved (24.5 over all painted texels: the silhouettes, where the
+  // photo squeezes up to hundreds of texels into a pixel), affine T 32.8; precision 1.000, recall
+  // 0.975 (the D-Buffer's fold band along the silhouettes, see dbuffer_scenes_test).
+  EXPECT_GT(exact.psnr_resolved, 30.0);
+  EXPECT_GT(recovered.psnr_resolved, 30.0);
+  EXPECT_GT(exact.psnr, 22.0);
+  EXPECT_GT(exact.precision, 0.99);
+  EXPECT_GT(exact.recall, 0.96);
+  // A quarter pixel off in either axis costs 0.6 to 0.9 dB (measured); any bias in the chain
+  // would move the peak away from zero.
+  for (int k = 0; k < 4; ++k) EXPECT_LT(shifted[k], exact.psnr_resolved - 0.25) << k;
+  EXPECT_NEAR(flip_both.psnr, exact.psnr, 0.01);
+  EXPECT_LT(flip_t.psnr, 15.0) << "a v flip must be unmistakable";
+}
+
+}  // namespace
+}  // namespace flexi
