@@ -30,6 +30,13 @@ endif()
 # The JSON Schema check of the golden examples runs the reference validator (npm ajv) when the
 # test command has installed it (tools/test.sh does).
 find_program(NODE_EXECUTABLE node)
+# The export tests run the Khronos glTF Validator (npm gltf-validator in tests/export, installed by
+# tools/test.sh) and Debian's draco_decoder; each test skips when its tool is missing.
+find_program(DRACO_DECODER_EXECUTABLE draco_decoder)
+target_compile_definitions(flexi_test_support INTERFACE
+  FLEXI_NODE_EXECUTABLE="$<$<BOOL:${NODE_EXECUTABLE}>:${NODE_EXECUTABLE}>"
+  FLEXI_EXPORT_TESTS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/export"
+  FLEXI_DRACO_DECODER_EXECUTABLE="$<$<BOOL:${DRACO_DECODER_EXECUTABLE}>:${DRACO_DECODER_EXECUTABLE}>")
 if(NODE_EXECUTABLE)
   add_test(NAME protocol.schema_examples
            COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/protocol/validate_examples.mjs
