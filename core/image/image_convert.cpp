@@ -1,0 +1,214 @@
+#include "core/image/image_convert.h"
+
+#include <algorithm>
+#include <array>
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <string>
+
+#include "core/common/status.h"
+
+namespace flexi {
+namespace {
+
+void checkImage(int width, int height, size_t values, const char* what) {
+  FLEXI_ASSERT(width > 0 && height > 0, std::string(what) + ": empty image");
+  FLEXI_ASSERT(values == static_cast<size_t>(width) * static_cast<size_t>(height) * 4,
+               std::string(what) + ": pixel vector size does not match width * height * 4");
+}
+
+const std::array<float, 256>& srgb8ToLinearTable() {
+  static const std::array<float, 256> table = [] {
+    std::array<float, 256> t{};
+    for (int i = 0; i < 256; ++i) t[static_cast<size_t>(i)] = srgbToLinear(static_cast<float>(i) / 255.0f);
+    return t;
+  }();
+  return table;
+}
+
+uint8_t encode8Exact(float c) { return quantize8(linearToSrgb(c)); }
+
+// thresholds[k - 1] = the smallest float c in [0, 1] with quantize8(linearToSrgb(c)) >= k, found by
+// bisection on the bit patterns of non-negative floats (ordered like their values). The encode is
+// monotone, so the code of c is the number of thresholds <= c (the test checks every 16-bit
+// value and a million random floats against the formula).
+const std::array<float, 255>& encodeThresholds() {
+  static const std::array<float, 255> thresholds = [] {
+    std::array<float, 255> t{};
+    const uint32_t one = std::bit_cast<uint32_t>(1.0f);
+    for (int k = 1; k <= 255; ++k) {
+      uint32_t lo = 0, hi = one;  // encode(lo) < k (for k >= 1, encode(0) = 0), encode(hi) = 255 >= k
+      while (hi - lo > 1) {
+        const uint32_t mid = lo + (hi - lo) / 2;
+        if (encode8Exact(std::bit_cast<float>(mid)) >= k)
+          hi = mid;
+        else
+          lo = mid;
+      }
+      t[static_cast<size_t>(k - 1)] = std::bit_cast<float>(hi);
+    }
+    return t;
+  }();
+  return thresholds;
+}
+
+// quantize8(linearToSrgb(c)) for c in [0, 1]: a branch-free binary search over the 255 thresholds.
+inline uint8_t encode8(const float* thresholds, float c) {
+  // Search the 256-entry array {-inf-like sentinel..., thresholds}: count thresholds <= c.
+  int n = 0;
+  for (int step = 128; step >= 1; step >>= 1)
+    if (n + step <= 255 && thresholds[n + step - 1] <= c) n += step;
+  return static_cast<uint8_t>(n);
+}
+
+struct Tap {
+  int first = 0;          // first input index
+  int count = 0;          // number of input indices
+  int weight_offset = 0;  // into Taps::weights
+};
+
+struct Taps {
+  std::vector<Tap> taps;       // one per output index
+  std::vector<float> weights;  // concatenated
+  int max_count = 0;
+};
+
+// The input indices and weights of every output index along one axis (see the header).
+Taps axisTaps(int in, int out) {
+  Taps t;
+  t.taps.resize(static_cast<size_t>(out));
+  const double scale = static_cast<double>(in) / out;
+  for (int i = 0; i < out; ++i) {
+    Tap& tap = t.taps[static_cast<size_t>(i)];
+    tap.weight_offset = static_cast<int>(t.weights.size());
+    if (out < in) {
+      // Area average over [i * scale, (i + 1) * scale).
+      const double x0 = i * scale, x1 = (i + 1) * scale;
+      const int k0 = static_cast<int>(std::floor(x0));
+      const int k1 = std::min(in - 1, static_cast<int>(std::ceil(x1)) - 1);
+      tap.first = k0;
+      for (int k = k0; k <= k1; ++k) {
+        const double overlap = std::min(x1, k + 1.0) - std::max(x0, static_cast<double>(k));
+        t.weights.push_back(static_cast<float>(overlap / scale));
+      }
+      tap.count = k1 - k0 + 1;
+    } else {
+      const double s = (i + 0.5) * scale - 0.5;
+      const int k0 = static_cast<int>(std::floor(s));
+      const double f = s - k0;
+      const int a = std::clamp(k0, 0, in - 1), b = std::clamp(k0 + 1, 0, in - 1);
+      if (a == b || f == 0.0) {
+        tap.first = f == 0.0 ? a : b;
+        tap.count = 1;
+        t.weights.push_back(1.0f);
+      } else {
+        tap.first = a;
+        tap.count = 2;
+        t.weights.push_back(static_cast<float>(1.0 - f));
+        t.weights.push_back(static_cast<float>(f));
+      }
+    }
+    t.max_count = std::max(t.max_count, tap.count);
+  }
+  return t;
+}
+
+}  // namespace
+
+LinearImage toLinear(const Image8& image) {
+  checkImage(image.width, image.height, image.rgba.size(), "toLinear");
+  const std::array<float, 256>& lin = srgb8ToLinearTable();
+  LinearImage out;
+  out.width = image.width;
+  out.height = image.height;
+  out.rgba.resize(image.rgba.size());
+  const uint8_t* s = image.rgba.data();
+  uint16_t* d = out.rgba.data();
+  const size_t n = image.rgba.size() / 4;
+  for (size_t p = 0; p < n; ++p, s += 4, d += 4) {
+    // 16-bit alpha A = a8 * 257 (exactly a8 / 255 * 65535); colour = round(linear * A). readImage
+    // uses the same arithmetic, so decoding a PNG of an Image8 equals toLinear of it bit for bit.
+    const uint32_t a = uint32_t{s[3]} * 257;
+    const float af = static_cast<float>(a);
+    for (int c = 0; c < 3; ++c) d[c] = static_cast<uint16_t>(lin[s[c]] * af + 0.5f);
+    d[3] = static_cast<uint16_t>(a);
+  }
+  return out;
+}
+
+Image8 toImage8(const LinearImage& image) {
+  checkImage(image.width, image.height, image.rgba.size(), "toImage8");
+  const float* thresholds = encodeThresholds().data();
+  Image8 out;
+  out.width = image.width;
+  out.height = image.height;
+  out.rgba.resize(image.rgba.size());
+  const uint16_t* s = image.rgba.data();
+  uint8_t* d = out.rgba.data();
+  const size_t n = image.rgba.size() / 4;
+  for (size_t p = 0; p < n; ++p, s += 4, d += 4) {
+    if (s[3] == 0) {
+      d[0] = d[1] = d[2] = d[3] = 0;
+      continue;
+    }
+    const float a = static_cast<float>(s[3]);
+    for (int c = 0; c < 3; ++c) d[c] = encode8(thresholds, std::min(1.0f, static_cast<float>(s[c]) / a));
+    d[3] = quantize8(a / 65535.0f);
+  }
+  return out;
+}
+
+LinearImage resizeLinear(const LinearImage& image, int width, int height) {
+  checkImage(image.width, image.height, image.rgba.size(), "resizeLinear");
+  FLEXI_ASSERT(width > 0 && height > 0, "resizeLinear: target size must be positive");
+  if (width == image.width && height == image.height) return image;
+  const Taps tx = axisTaps(image.width, width);
+  const Taps ty = axisTaps(image.height, height);
+
+  // Rows are resampled horizontally on demand into a ring of float rows; an output row needs
+  // the contiguous input rows [first, first + count), and `first` never decreases, so a ring of
+  // max_count rows indexed by row % max_count holds every row an output row needs.
+  const size_t row_values = static_cast<size_t>(width) * 4;
+  const int ring = ty.max_count;
+  std::vector<float> rows(row_values * static_cast<size_t>(ring));
+  std::vector<int> ring_row(static_cast<size_t>(ring), -1);
+  auto horizontal = [&](int r) -> const float* {
+    const size_t slot = static_cast<size_t>(r % ring);
+    float* dst = rows.data() + slot * row_values;
+    if (ring_row[slot] == r) return dst;
+    ring_row[slot] = r;
+    const uint16_t* src = image.pixel(0, r);
+    for (int i = 0; i < width; ++i) {
+      const Tap& tap = tx.taps[static_cast<size_t>(i)];
+      const float* w = tx.weights.data() + tap.weight_offset;
+      float acc[4] = {0, 0, 0, 0};
+      for (int k = 0; k < tap.count; ++k) {
+        const uint16_t* px = src + static_cast<size_t>(tap.first + k) * 4;
+        for (int c = 0; c < 4; ++c) acc[c] += w[k] * static_cast<float>(px[c]);
+      }
+      std::memcpy(dst + static_cast<size_t>(i) * 4, acc, sizeof acc);
+    }
+    return dst;
+  };
+
+  LinearImage out;
+  out.width = width;
+  out.height = height;
+  out.rgba.resize(row_values * static_cast<size_t>(height));
+  std::vector<float> acc(row_values);
+  for (int j = 0; j < height; ++j) {
+    const Tap& tap = ty.taps[static_cast<size_t>(j)];
+    const float* w = ty.weights.data() + tap.weight_offset;
+    std::fill(acc.begin(), acc.end(), 0.0f);
+    for (int k = 0; k < tap.count; ++k) {
+      const float* h = horizontal(tap.first + k);
+      for (size_t v = 0; v < row_values; ++v) acc[v] += w[k] * h[v];
+    }
+    uint16_t* dst = out.pixel(0, j);
+    for (size_t v = 0; v < row_values; ++v) dst[v] = static_cast<uint16_t>(std::clamp(acc[v], 0.0f, 65535.0f) + 0.5f);
+  }
+  return out;
+}
+
+}  // namespace flexi
