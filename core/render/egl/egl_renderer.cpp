@@ -22,7 +22,6 @@ using egl::Buffer;
 using egl::EglContext;
 using egl::Framebuffer;
 using egl::Program;
-using egl::Query;
 using egl::Renderbuffer;
 using egl::Texture;
 using egl::VertexArray;
@@ -36,12 +35,14 @@ struct Limits {
 };
 
 // steps[q], q = 1..255: the least float v with quantize(v) >= q, for a quantize that is a
-// non-decreasing step function on [0, 1] with quantize(0) = 0 and quantize(1) = 255. Positive
-// floats order like their bit patterns, so a bisection on the bits finds each step exactly.
+// non-decreasing step function on [0, 1] with quantize(0) = 0 and quantize(1) = 255; steps[0] =
+// -inf and steps[256] = +inf close the table. Positive floats order like their bit patterns, so a
+// bisection on the bits finds each step exactly.
 template <class Quantize>
-std::array<float, 256> quantizationSteps(Quantize quantize) {
-  std::array<float, 256> steps{};
-  steps[0] = -std::numeric_limits<float>::infinity();  // never read by the search
+std::array<float, 257> quantizationSteps(Quantize quantize) {
+  std::array<float, 257> steps{};
+  steps[0] = -std::numeric_limits<float>::infinity();
+  steps[256] = std::numeric_limits<float>::infinity();
   const uint32_t one = std::bit_cast<uint32_t>(1.0f);
   for (int q = 1; q < 256; ++q) {
     uint32_t lo = 0, hi = one;  // quantize(lo) < q <= quantize(hi)
@@ -98,12 +99,36 @@ std::pair<float, float> finiteRange(const std::vector<float>& v) {
   return lo <= hi ? std::pair{lo, hi} : std::pair{0.0f, 0.0f};
 }
 
+// The pixels of a w x h buffer that faces at positions `xy` (pairs, scaled by `scale`) can
+// cover, with a one-pixel margin: [x0, x1) x [y0, y1), empty when nothing is finite.
+struct Region {
+  int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+  bool empty() const { return x0 >= x1 || y0 >= y1; }
+  bool contains(const Region& r) const { return r.empty() || (x0 <= r.x0 && y0 <= r.y0 && r.x1 <= x1 && r.y1 <= y1); }
+};
+Region coverRegion(const std::vector<float>& xy, double sx, double sy, int w, int h) {
+  float lo[2] = {std::numeric_limits<float>::infinity(), std::numeric_limits<float>::infinity()};
+  float hi[2] = {-lo[0], -lo[1]};
+  for (size_t k = 0; k < xy.size(); ++k) {
+    const float v = xy[k];
+    if (!std::isfinite(v)) continue;
+    lo[k & 1] = std::min(lo[k & 1], v);
+    hi[k & 1] = std::max(hi[k & 1], v);
+  }
+  if (!(lo[0] <= hi[0] && lo[1] <= hi[1])) return {};
+  auto clampTo = [](double v, int n) { return static_cast<int>(std::clamp(v, 0.0, static_cast<double>(n))); };
+  return {clampTo(std::floor(lo[0] * sx) - 1, w), clampTo(std::floor(lo[1] * sy) - 1, h),
+          clampTo(std::ceil(hi[0] * sx) + 2, w), clampTo(std::ceil(hi[1] * sy) + 2, h)};
+}
+
 // One layer's GL state between buildDBuffers and paint.
 struct LayerSlot {
   Buffer atlas_xy, image_xy, depth, weight, face_lod, face_slack;
+  Buffer indices;     // pass 2: corner indices, magnified faces first
   Texture threshold;  // R32F, dbuffer size: renderer.h's visibility threshold per D-Buffer pixel
   Framebuffer threshold_fbo;
   int threshold_w = 0, threshold_h = 0;
+  Region threshold_written;  // where the threshold may differ from -inf (all of it when new)
   // What buildDBuffers saw (paint and visible require the same layers).
   const MipPyramid* image = nullptr;
   int image_w = 0, image_h = 0;
@@ -116,18 +141,20 @@ struct LayerSlot {
 struct GlState {
   egl::GlErrorLog errors;
   VertexArray vao;  // empty: all streams are pulled from storage buffers
-  Program dbuffer, threshold, paint, composite, count, visible;
+  Program dbuffer, threshold, paint, paint_magnified, composite, visible;
   Texture dummy_float, dummy_uint, dummy_int;  // bound to samplers a pass does not read
   Buffer dummy_buffer;
-  Query samples;
   // Pass 1 scratch, shared by the layers (only the threshold is kept per layer).
   Texture depth_slack;  // RG32F (F, face_slack of the winner)
   Renderbuffer depth;   // DEPTH_COMPONENT32F
   Framebuffer pass1_fbo;
   int scratch_w = 0, scratch_h = 0;
   // Atlas targets.
-  Texture accum_cw, accum_a, out;  // RGBA32F (C.rgb, W), R32F A, RGBA8UI result
+  Texture accum_cw, accum_a;  // RGBA32F (C.rgb, W), R32F A
+  Texture out, painted;       // RGBA8UI the atlas, R8UI 1 where A > 0 before dilation
   Framebuffer accum_fbo, out_fbo;
+  std::vector<uint8_t> painted_flags;  // readback of `painted`
+  std::vector<uint32_t> indices;       // pass 2 index scratch
   int atlas_w = 0, atlas_h = 0;
   Texture base, dilation;  // RGBA16UI, R32I; atlas size
   int base_w = 0, base_h = 0, dilation_w = 0, dilation_h = 0;
@@ -145,6 +172,8 @@ struct GlState {
     accum_cw.reset();
     accum_a.reset();
     out.reset();
+    painted.reset();
+    painted_flags = {};
     accum_fbo.reset();
     out_fbo.reset();
     atlas_w = atlas_h = 0;
@@ -231,25 +260,23 @@ Status EglRenderer::init() {
   FLEXI_RETURN_IF_ERROR(
       link(g.threshold, {{GL_VERTEX_SHADER, sh::fullscreenVertex()}, {GL_FRAGMENT_SHADER, sh::thresholdFragment()}}));
   FLEXI_RETURN_IF_ERROR(
-      link(g.paint, {{GL_VERTEX_SHADER, sh::paintVertex()}, {GL_FRAGMENT_SHADER, sh::paintFragment()}}));
+      link(g.paint, {{GL_VERTEX_SHADER, sh::paintVertex()}, {GL_FRAGMENT_SHADER, sh::paintFragment(false)}}));
+  FLEXI_RETURN_IF_ERROR(
+      link(g.paint_magnified, {{GL_VERTEX_SHADER, sh::paintVertex()}, {GL_FRAGMENT_SHADER, sh::paintFragment(true)}}));
   FLEXI_RETURN_IF_ERROR(
       link(g.composite, {{GL_VERTEX_SHADER, sh::fullscreenVertex()}, {GL_FRAGMENT_SHADER, sh::compositeFragment()}}));
-  FLEXI_RETURN_IF_ERROR(
-      link(g.count, {{GL_VERTEX_SHADER, sh::fullscreenVertex()}, {GL_FRAGMENT_SHADER, sh::countFragment()}}));
   FLEXI_RETURN_IF_ERROR(link(g.visible, {{GL_COMPUTE_SHADER, sh::visibleCompute()}}));
 
-  const std::array<float, 256> srgb = quantizationSteps([](float v) { return int{quantize8(linearToSrgb(v))}; });
-  const std::array<float, 256> unorm = quantizationSteps([](float v) { return int{quantize8(v)}; });
-  glProgramUniform1fv(g.composite.get(), sh::kCoSrgbSteps, 256, srgb.data());
-  glProgramUniform1fv(g.composite.get(), sh::kCoUnormSteps, 256, unorm.data());
+  const std::array<float, 257> srgb = quantizationSteps([](float v) { return int{quantize8(linearToSrgb(v))}; });
+  const std::array<float, 257> unorm = quantizationSteps([](float v) { return int{quantize8(v)}; });
+  glProgramUniform1fv(g.composite.get(), sh::kCoSrgbSteps, 257, srgb.data());
+  glProgramUniform1fv(g.composite.get(), sh::kCoUnormSteps, 257, unorm.data());
   glProgramUniform1f(g.composite.get(), sh::kCoUnit16, 1.0f / 65535.0f);
 
   GLuint id = 0;
   glCreateVertexArrays(1, &id);
   g.vao.reset(id);
   glBindVertexArray(g.vao.get());
-  glCreateQueries(GL_SAMPLES_PASSED, 1, &id);
-  g.samples.reset(id);
   g.dummy_float = egl::createTexture2D(GL_R32F, 1, 1);
   g.dummy_uint = egl::createTexture2D(GL_RGBA16UI, 1, 1);
   g.dummy_int = egl::createTexture2D(GL_R32I, 1, 1);
@@ -296,8 +323,9 @@ Status EglRenderer::ensureAtlas(int w, int h) {
   g.accum_cw = egl::createTexture2D(GL_RGBA32F, w, h);
   g.accum_a = egl::createTexture2D(GL_R32F, w, h);
   g.out = egl::createTexture2D(GL_RGBA8UI, w, h);
+  g.painted = egl::createTexture2D(GL_R8UI, w, h);
   FLEXI_ASSIGN_OR_RETURN(g.accum_fbo, egl::createFramebuffer({g.accum_cw.get(), g.accum_a.get()}));
-  FLEXI_ASSIGN_OR_RETURN(g.out_fbo, egl::createFramebuffer({g.out.get()}));
+  FLEXI_ASSIGN_OR_RETURN(g.out_fbo, egl::createFramebuffer({g.out.get(), g.painted.get()}));
   g.atlas_w = w;
   g.atlas_h = h;
   return Status::ok();
@@ -384,45 +412,58 @@ Status EglRenderer::drawDBuffers(std::span<const Layer> layers) {
       FLEXI_ASSIGN_OR_RETURN(slot.threshold_fbo, egl::createFramebuffer({slot.threshold.get()}));
       slot.threshold_w = w;
       slot.threshold_h = h;
+      slot.threshold_written = {0, 0, w, h};
     }
 
-    // Least F, empty = +inf with slack 0; depth cleared to 1 (every face lies in [0, 0.5]).
-    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, g.pass1_fbo.get());
-    glViewport(0, 0, w, h);
+    // Only the pixels the faces can cover are drawn; the rest of the threshold is -inf (empty).
+    Region region = coverRegion(geo.image_xy, double(w) / slot.image_w, double(h) / slot.image_h, w, h);
+    if (slot.faces == 0) region = {};
+    // The threshold pass rewrites all of the region; outside it the texture must be -inf, which
+    // it already is unless an earlier frame wrote there (a clear costs as much as a small pass).
+    if (!region.contains(slot.threshold_written)) {
+      const float none[4] = {-std::numeric_limits<float>::infinity(), 0.0f, 0.0f, 0.0f};
+      glClearNamedFramebufferfv(slot.threshold_fbo.get(), GL_COLOR, 0, none);
+    }
+    slot.threshold_written = region;
+    if (region.empty()) continue;
+
+    // Least F: empty = +inf with slack 0, depth cleared to 1 (every face lies in [0, 0.5]). The
+    // clear reaches one pixel past the region, which the threshold's 3x3 neighbourhood reads.
     glEnable(GL_SCISSOR_TEST);
-    glScissor(0, 0, w, h);
+    glScissor(std::max(0, region.x0 - 1), std::max(0, region.y0 - 1), region.x1 - region.x0 + 2,
+              region.y1 - region.y0 + 2);
     const float empty[4] = {std::numeric_limits<float>::infinity(), 0.0f, 0.0f, 0.0f};
     const float far = 1.0f;
     glDepthMask(GL_TRUE);
     glClearNamedFramebufferfv(g.pass1_fbo.get(), GL_COLOR, 0, empty);
     glClearNamedFramebufferfv(g.pass1_fbo.get(), GL_DEPTH, 0, &far);
-    glDisable(GL_SCISSOR_TEST);
-    if (slot.faces > 0) {
-      upload(slot.image_xy, geo.image_xy);
-      upload(slot.depth, geo.depth);
-      upload(slot.face_slack, geo.face_slack);
-      // The depth range is taken once per upload; double keeps a huge range finite.
-      const auto [lo, hi] = finiteRange(geo.depth);
-      const float depth_scale = hi > lo ? static_cast<float>(0.5 / (double(hi) - double(lo))) : 0.0f;
-      glEnable(GL_DEPTH_TEST);
-      glDepthFunc(GL_LESS);
-      glUseProgram(g.dbuffer.get());
-      glProgramUniform2f(g.dbuffer.get(), sh::kDbNdcScale, 2.0f / slot.image_w, 2.0f / slot.image_h);
-      glProgramUniform2f(g.dbuffer.get(), sh::kDbDepthRange, lo, depth_scale);
-      glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, slot.image_xy.get());
-      glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, slot.depth.get());
-      glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 2, slot.face_slack.get());
-      glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(3 * slot.faces));
-      glDisable(GL_DEPTH_TEST);
-    }
+    upload(slot.image_xy, geo.image_xy);
+    upload(slot.depth, geo.depth);
+    upload(slot.face_slack, geo.face_slack);
+    // The depth range is taken once per upload; double keeps a huge range finite.
+    const auto [lo, hi] = finiteRange(geo.depth);
+    const float depth_scale = hi > lo ? static_cast<float>(0.5 / (double(hi) - double(lo))) : 0.0f;
+    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, g.pass1_fbo.get());
+    glViewport(0, 0, w, h);
+    glScissor(region.x0, region.y0, region.x1 - region.x0, region.y1 - region.y0);
+    glEnable(GL_DEPTH_TEST);
+    glDepthFunc(GL_LESS);
+    glUseProgram(g.dbuffer.get());
+    glProgramUniform2f(g.dbuffer.get(), sh::kDbNdcScale, 2.0f / slot.image_w, 2.0f / slot.image_h);
+    glProgramUniform2f(g.dbuffer.get(), sh::kDbDepthRange, lo, depth_scale);
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, slot.image_xy.get());
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, slot.depth.get());
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 2, slot.face_slack.get());
+    glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(3 * slot.faces));
+    glDisable(GL_DEPTH_TEST);
 
     // The threshold B + 3x3 max slack + epsilon, so that pass 2 and queries need one fetch.
     glBindFramebuffer(GL_DRAW_FRAMEBUFFER, slot.threshold_fbo.get());
-    glViewport(0, 0, w, h);
     glUseProgram(g.threshold.get());
-    glProgramUniform2i(g.threshold.get(), sh::kThSize, w, h);
+    glProgramUniform2f(g.threshold.get(), sh::kThInvSize, 1.0f / g.scratch_w, 1.0f / g.scratch_h);
     glBindTextureUnit(0, g.depth_slack.get());
     glDrawArrays(GL_TRIANGLES, 0, 3);
+    glDisable(GL_SCISSOR_TEST);
   }
   g.built = true;
   return Status::ok();
@@ -541,9 +582,8 @@ Status EglRenderer::drawAtlas(const AtlasTarget& target, std::span<const Layer> 
   glBlendFunci(0, GL_ONE, GL_ONE);
   glBlendEquationi(1, GL_MAX);
   glBlendFunci(1, GL_ONE, GL_ONE);
-  const GLuint paint = g.paint.get();
-  glUseProgram(paint);
-  glProgramUniform2f(paint, sh::kPaintNdcScale, 2.0f / W, 2.0f / H);
+  for (const Program* program : {&g.paint, &g.paint_magnified})
+    glProgramUniform2f(program->get(), sh::kPaintNdcScale, 2.0f / W, 2.0f / H);
   for (size_t l = 0; l < layers.size(); ++l) {
     const LayerGeometry& geo = layers[l].geometry;
     LayerSlot& slot = g.slots[l];
@@ -554,15 +594,35 @@ Status EglRenderer::drawAtlas(const AtlasTarget& target, std::span<const Layer> 
     upload(slot.face_lod, geo.face_lod);
     const bool weighted = !geo.weight.empty();
     if (weighted) upload(slot.weight, geo.weight);
+    // Magnified faces first. Within a layer the order only changes the float summation order
+    // where faces overlap in the atlas (A is a maximum, order-free).
+    auto magnified = [&](int64_t f) { return !(geo.face_lod[static_cast<size_t>(f)] > 0.0f); };
+    size_t front = 0;
+    for (int64_t f = 0; f < slot.faces; ++f) front += magnified(f) ? 3 : 0;
+    g.indices.resize(static_cast<size_t>(3 * slot.faces));
+    size_t next[2] = {0, front};
+    for (int64_t f = 0; f < slot.faces; ++f) {
+      size_t& at = next[magnified(f) ? 0 : 1];
+      for (uint32_t c = 0; c < 3; ++c) g.indices[at++] = static_cast<uint32_t>(3 * f) + c;
+    }
+    upload(slot.indices, g.indices.data(), g.indices.size() * sizeof(uint32_t));
+    glVertexArrayElementBuffer(g.vao.get(), slot.indices.get());
     glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, slot.atlas_xy.get());
     glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, slot.image_xy.get());
     glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 2, slot.depth.get());
     glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 3, weighted ? slot.weight.get() : g.dummy_buffer.get());
     glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 4, slot.face_lod.get());
-    glProgramUniform1i(paint, sh::kPaintHasWeight, weighted ? 1 : 0);
-    setVisibility(paint, slot);
     glBindTextureUnit(sh::kPhotoUnit, photos[l]);
-    glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(3 * slot.faces));
+    const size_t counts[2] = {front, g.indices.size() - front};
+    const GLuint programs[2] = {g.paint_magnified.get(), g.paint.get()};
+    for (int k = 0; k < 2; ++k) {
+      if (counts[k] == 0) continue;
+      glUseProgram(programs[k]);
+      glProgramUniform1i(programs[k], sh::kPaintHasWeight, weighted ? 1 : 0);
+      setVisibility(programs[k], slot);
+      glDrawElements(GL_TRIANGLES, static_cast<GLsizei>(counts[k]), GL_UNSIGNED_INT,
+                     reinterpret_cast<const void*>(k == 0 ? 0 : front * sizeof(uint32_t)));
+    }
   }
   glDisable(GL_BLEND);
 
@@ -590,6 +650,7 @@ Status EglRenderer::drawAtlas(const AtlasTarget& target, std::span<const Layer> 
   glBindFramebuffer(GL_DRAW_FRAMEBUFFER, g.out_fbo.get());
   glUseProgram(composite);
   glProgramUniform1i(composite, sh::kCoWidth, W);
+  glProgramUniform1f(composite, sh::kCoInvWidth, 1.0f / W);
   glProgramUniform1i(composite, sh::kCoHasBase, has_base ? 1 : 0);
   glProgramUniform1i(composite, sh::kCoHasDilation, has_dilation ? 1 : 0);
   glProgramUniform3f(composite, sh::kCoBaseColor, target.base_color[0], target.base_color[1], target.base_color[2]);
@@ -599,15 +660,6 @@ Status EglRenderer::drawAtlas(const AtlasTarget& target, std::span<const Layer> 
   glBindTextureUnit(3, has_dilation ? g.dilation.get() : g.dummy_int.get());
   glDrawArrays(GL_TRIANGLES, 0, 3);
 
-  // painted_texels: texels with A > 0 before dilation, as the fragments an occlusion query sees
-  // pass a shader that discards the others (no readback of A, no atomics).
-  glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
-  glUseProgram(g.count.get());
-  glBeginQuery(GL_SAMPLES_PASSED, g.samples.get());
-  glDrawArrays(GL_TRIANGLES, 0, 3);
-  glEndQuery(GL_SAMPLES_PASSED);
-  glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
-
   result.atlas.width = W;
   result.atlas.height = H;
   result.atlas.rgba.resize(static_cast<size_t>(W) * H * 4);
@@ -615,9 +667,16 @@ Status EglRenderer::drawAtlas(const AtlasTarget& target, std::span<const Layer> 
   glNamedFramebufferReadBuffer(g.out_fbo.get(), GL_COLOR_ATTACHMENT0);
   glReadnPixels(0, 0, W, H, GL_RGBA_INTEGER, GL_UNSIGNED_BYTE, static_cast<GLsizei>(result.atlas.rgba.size()),
                 result.atlas.rgba.data());
-  GLuint64 painted = 0;
-  glGetQueryObjectui64v(g.samples.get(), GL_QUERY_RESULT, &painted);
-  result.painted_texels = static_cast<int64_t>(painted);
+  // painted_texels: the texels whose own A > 0 (flagged by the composite before dilation).
+  g.painted_flags.resize(static_cast<size_t>(W) * H);
+  glNamedFramebufferReadBuffer(g.out_fbo.get(), GL_COLOR_ATTACHMENT1);
+  glPixelStorei(GL_PACK_ALIGNMENT, 1);
+  glReadnPixels(0, 0, W, H, GL_RED_INTEGER, GL_UNSIGNED_BYTE, static_cast<GLsizei>(g.painted_flags.size()),
+                g.painted_flags.data());
+  glPixelStorei(GL_PACK_ALIGNMENT, 4);
+  int64_t painted = 0;
+  for (uint8_t flag : g.painted_flags) painted += flag;
+  result.painted_texels = painted;
 
   // Keep the photo textures this frame used; the others belong to pyramids that are gone or idle.
   std::unordered_set<uint64_t> used;

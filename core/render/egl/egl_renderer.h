@@ -7,15 +7,17 @@
 //   - pass 1, per layer: the faces at their D-Buffer positions into an RG32F (F, face_slack)
 //     target with a DEPTH_COMPONENT32F depth buffer holding F normalized over the layer's finite F
 //     range; GL_LESS in draw order keeps the least F and, on ties, the lowest face index. A
-//     full-screen pass then stores per D-Buffer pixel the visibility threshold
-//     B + max 3x3 slack + 1e-6 max(1, |B|) (-inf where empty) in an R32F texture kept per layer;
+//     full-screen pass (four textureGathers for the 3x3 slack maximum) then stores per D-Buffer
+//     pixel the visibility threshold B + max 3x3 slack + 1e-6 max(1, |B|), -inf where empty, in
+//     an R32F texture kept per layer. Both only touch the bounding box of the layer's faces.
 //   - pass 2: the faces at their atlas positions, additive blending into RGBA32F (C.rgb, W) and
 //     GL_MAX into R32F (A); the fragment shader applies the visibility rule with one texelFetch of
 //     the threshold and samples the photo with textureLod on a GL_RGBA16 texture holding exactly
-//     the MipPyramid's levels;
+//     the MipPyramid's levels (magnified faces, lod <= 0, are drawn apart with a constant lod 0).
 //   - composite, dilation, sRGB encoding and quantization in one full-screen pass into RGBA8UI
-//     (the encoding is bit-exact with linearToSrgb + quantize8: see egl_shaders.cpp), an
-//     occlusion query counts texels with A > 0 (painted_texels), glReadPixels reads the atlas.
+//     (the encoding is bit-exact with linearToSrgb + quantize8: see egl_shaders.cpp), with an R8UI
+//     flag of A > 0 before dilation beside it; glReadPixels reads both (painted_texels counts the
+//     flags).
 //   - visible(): a compute shader running the same GLSL visibility function as pass 2 on the
 //     points (so queries and painting agree on this device bit for bit), 4 points per invocation.
 //

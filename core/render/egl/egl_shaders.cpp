@@ -15,7 +15,7 @@ std::string prelude() {
   };
   define("DB_NDC_SCALE", kDbNdcScale);
   define("DB_DEPTH_RANGE", kDbDepthRange);
-  define("TH_SIZE", kThSize);
+  define("TH_INV_SIZE", kThInvSize);
   define("VIS_IMAGE_SIZE", kVisImageSize);
   define("VIS_DB_SCALE", kVisDbScale);
   define("VIS_DB_SIZE", kVisDbSize);
@@ -25,6 +25,7 @@ std::string prelude() {
   define("PAINT_HAS_WEIGHT", kPaintHasWeight);
   define("PHOTO_UNIT", kPhotoUnit);
   define("CO_WIDTH", kCoWidth);
+  define("CO_INV_WIDTH", kCoInvWidth);
   define("CO_HAS_BASE", kCoHasBase);
   define("CO_HAS_DILATION", kCoHasDilation);
   define("CO_BASE_COLOR", kCoBaseColor);
@@ -108,9 +109,13 @@ void main() { oDepthSlack = vec2(vF, vSlack); }
 }
 
 std::string thresholdFragment() {
+  // The 3x3 slack maximum as four textureGathers of the 2x2 blocks around c (each gathers the
+  // green channel of four texels), cheaper than nine fetches. Texels past the texture edge clamp
+  // to it; texels past the layer's region (the scratch may be larger) were cleared to slack 0,
+  // which, slack being >= 0, is the same as leaving them out.
   return prelude() + R"(
 layout(binding = 0) uniform sampler2D uDepthSlack;
-layout(location = TH_SIZE) uniform ivec2 uSize;
+layout(location = TH_INV_SIZE) uniform vec2 uInvSize;
 layout(location = 0) out float oThreshold;
 void main() {
   ivec2 c = ivec2(gl_FragCoord.xy);
@@ -119,11 +124,11 @@ void main() {
     oThreshold = uintBitsToFloat(0xff800000u);  // -inf: no finite f passes
     return;
   }
-  float s = 0.0;
-  for (int dy = -1; dy <= 1; ++dy)
-    for (int dx = -1; dx <= 1; ++dx)
-      s = max(s, texelFetch(uDepthSlack, clamp(c + ivec2(dx, dy), ivec2(0), uSize - 1), 0).g);
-  precise float threshold = B + s + 1e-6 * max(1.0, abs(B));
+  vec2 p = vec2(c);
+  vec4 s = max(max(textureGather(uDepthSlack, p * uInvSize, 1), textureGather(uDepthSlack, (p + vec2(1, 0)) * uInvSize, 1)),
+               max(textureGather(uDepthSlack, (p + vec2(0, 1)) * uInvSize, 1),
+                   textureGather(uDepthSlack, (p + vec2(1, 1)) * uInvSize, 1)));
+  precise float threshold = B + max(max(s.x, s.y), max(s.z, s.w)) + 1e-6 * max(1.0, abs(B));
   oThreshold = threshold;
 }
 )";
@@ -153,8 +158,11 @@ void main() {
 )";
 }
 
-std::string paintFragment() {
-  return prelude() + kVisibility + R"(
+std::string paintFragment(bool magnified) {
+  // Faces with lod <= 0 are magnified: GL then samples level 0 bilinearly, exactly what lod 0
+  // gives, and a constant lod lets the driver skip the per-pixel level selection (on llvmpipe the
+  // costliest part of the sample).
+  return prelude() + (magnified ? "#define PAINT_LOD 0.0\n" : "#define PAINT_LOD vLod\n") + kVisibility + R"(
 layout(binding = PHOTO_UNIT) uniform sampler2D uPhoto;
 noperspective in vec2 vT;
 noperspective in float vF;
@@ -164,7 +172,7 @@ layout(location = 0) out vec4 oCW;
 layout(location = 1) out float oA;
 void main() {
   if (!visibleAt(vT, vF)) discard;
-  vec4 P = textureLod(uPhoto, vT / uImageSize, vLod);
+  vec4 P = textureLod(uPhoto, vT / uImageSize, PAINT_LOD);
   oCW = vec4(vW * P.rgb, vW * P.a);
   oA = P.a;
 }
@@ -172,57 +180,71 @@ void main() {
 }
 
 std::string compositeFragment() {
-  // quantize8(linearToSrgb(l)) and quantize8(a) are step functions of a float; the C++ side
-  // computes, with the engine's own functions, the least float reaching each step q = 1..255, and
-  // the shader finds the step by binary search: bit-exact with the CPU whatever the GPU's pow.
+  // quantize8(linearToSrgb(l)) and quantize8(a) are step functions of a float. The C++ side
+  // computes, with the engine's own functions, the least float reaching each step q = 1..255; the
+  // shader takes the step its own formula gives (GPU pow is approximate) and settles it with one
+  // of those bounds, so the result is bit-exact with the CPU for any pow within 2e-5 of the truth.
   return prelude() + R"(
 layout(binding = 0) uniform sampler2D uCW;
 layout(binding = 1) uniform sampler2D uA;
 layout(binding = 2) uniform usampler2D uBase;
 layout(binding = 3) uniform isampler2D uDilation;
 layout(location = CO_WIDTH) uniform int uWidth;
+layout(location = CO_INV_WIDTH) uniform float uInvWidth;
 layout(location = CO_HAS_BASE) uniform int uHasBase;
 layout(location = CO_HAS_DILATION) uniform int uHasDilation;
 layout(location = CO_BASE_COLOR) uniform vec3 uBaseColor;
 layout(location = CO_UNIT16) uniform float uUnit16;
-layout(location = CO_SRGB_STEPS) uniform float uSrgbSteps[256];
-layout(location = CO_UNORM_STEPS) uniform float uUnormSteps[256];
+layout(location = CO_SRGB_STEPS) uniform float uSrgbSteps[257];    // [0] = -inf, [256] = +inf
+layout(location = CO_UNORM_STEPS) uniform float uUnormSteps[257];  // likewise
 layout(location = 0) out uvec4 oColor;
+layout(location = 1) out uint oPainted;  // own A > 0, before dilation: painted_texels
 
+// q0 = floor(x - 0.01) for the step x = 255 s + 0.5 the shader's own formula gives: with any
+// formula within 0.005 steps of the exact one, q0 is the exact step or the one below, and one
+// comparison with the exact bound of step q0 + 1 decides.
+uint srgbStep(float x, float v) {
+  int q = clamp(int(x - 0.01), 0, 255);
+  return uint(v >= uSrgbSteps[q + 1] ? q + 1 : q);
+}
+uint unormStep(float x, float v) {
+  int q = clamp(int(x - 0.01), 0, 255);
+  return uint(v >= uUnormSteps[q + 1] ? q + 1 : q);
+}
 uint encodeSrgb(float v) {
-  int q = 0;
-  for (int step = 128; step > 0; step >>= 1)
-    if (v >= uSrgbSteps[q + step]) q += step;
-  return uint(q);
+  float l = clamp(v, 0.0, 1.0);
+  float s = l <= 0.0031308 ? l * 12.92 : 1.055 * pow(l, 1.0 / 2.4) - 0.055;
+  return srgbStep(s * 255.0 + 0.5, v);
 }
-uint encodeUnorm(float v) {
-  int q = 0;
-  for (int step = 128; step > 0; step >>= 1)
-    if (v >= uUnormSteps[q + step]) q += step;
-  return uint(q);
-}
+uint encodeUnorm(float v) { return unormStep(clamp(v, 0.0, 1.0) * 255.0 + 0.5, v); }
 
 void main() {
-  ivec2 c = ivec2(gl_FragCoord.xy);
+  ivec2 own = ivec2(gl_FragCoord.xy), c = own;
+  float ownA = texelFetch(uA, own, 0).r;
   if (uHasDilation != 0) {
-    int k = texelFetch(uDilation, c, 0).r;
-    if (k >= 0) c = ivec2(k % uWidth, k / uWidth);
+    int k = texelFetch(uDilation, own, 0).r;
+    if (k >= 0) {
+      // k / width without integer division (slow in SIMD): the float quotient is within one of
+      // the true one for every atlas size GL allows, and the remainder's sign corrects it.
+      int y = int(float(k) * uInvWidth);
+      int x = k - y * uWidth;
+      if (x < 0) {
+        y -= 1;
+        x += uWidth;
+      } else if (x >= uWidth) {
+        y += 1;
+        x -= uWidth;
+      }
+      c = ivec2(x, y);
+    }
   }
+  float A = c == own ? ownA : texelFetch(uA, c, 0).r;
   vec4 cw = texelFetch(uCW, c, 0);
-  float A = texelFetch(uA, c, 0).r;
   vec3 base = uHasBase != 0 ? vec3(texelFetch(uBase, c, 0).rgb) * uUnit16 : uBaseColor;
   precise float inv = cw.a > 0.0 ? 1.0 / cw.a : 0.0;
   precise vec3 rgb = A * (cw.rgb * inv) + (1.0 - A) * base;
   oColor = uvec4(encodeSrgb(rgb.r), encodeSrgb(rgb.g), encodeSrgb(rgb.b), encodeUnorm(A));
-}
-)";
-}
-
-std::string countFragment() {
-  return prelude() + R"(
-layout(binding = 1) uniform sampler2D uA;
-void main() {
-  if (!(texelFetch(uA, ivec2(gl_FragCoord.xy), 0).r > 0.0)) discard;
+  oPainted = ownA > 0.0 ? 1u : 0u;
 }
 )";
 }

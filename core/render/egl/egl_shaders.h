@@ -16,7 +16,7 @@ inline constexpr int kDbNdcScale = 0;    // vec2: 2 / image size (image pixels �
 inline constexpr int kDbDepthRange = 1;  // vec2: (least finite F, 0.5 / (F range)) → window depth in [0, 0.5]
 
 // Threshold pass (fullscreenVertex / thresholdFragment): unit 0 the pass-1 (F, slack) texture.
-inline constexpr int kThSize = 0;  // ivec2: D-Buffer size
+inline constexpr int kThInvSize = 0;  // vec2: 1 / the pass-1 texture's size
 
 // The visibility rule (paintFragment and visibleCompute): unit 1 the layer's threshold texture.
 inline constexpr int kVisImageSize = 10;  // vec2: source image size
@@ -26,22 +26,23 @@ inline constexpr int kVisUseDb = 13;      // int: 1 when the layer uses its D-Bu
 inline constexpr int kThresholdUnit = 1;
 
 // Pass 2 (paintVertex / paintFragment): SSBOs 0 atlas_xy, 1 image_xy, 2 depth, 3 weight,
-// 4 face_lod; unit 0 the photo's mip pyramid; outputs 0 (C.rgb, W) added, 1 A by GL_MAX.
+// 4 face_lod; unit 0 the photo's mip pyramid; outputs 0 (C.rgb, W) added, 1 A by GL_MAX. Drawn
+// through an index buffer listing the magnified faces (lod <= 0) first, each class with its
+// program; gl_VertexID is then the index, so the streams stay in face order.
 inline constexpr int kPaintNdcScale = 0;   // vec2: 2 / atlas size
 inline constexpr int kPaintHasWeight = 1;  // int: 0 → weight 1 everywhere (empty weight stream)
 inline constexpr int kPhotoUnit = 0;
 
 // Composite (fullscreenVertex / compositeFragment): units 0 (C.rgb, W), 1 A, 2 base (RGBA16UI),
-// 3 dilation (R32I); output 0 RGBA8UI.
+// 3 dilation (R32I); outputs 0 RGBA8UI (the atlas), 1 R8UI (1 where the texel's own A > 0).
 inline constexpr int kCoWidth = 0;                        // int: atlas width (dilation index → texel)
 inline constexpr int kCoHasBase = 1;                      // int
 inline constexpr int kCoHasDilation = 2;                  // int
 inline constexpr int kCoBaseColor = 3;                    // vec3: linear base colour where there is no base image
 inline constexpr int kCoUnit16 = 4;                       // float: 1 / 65535 (as the CPU computes it)
-inline constexpr int kCoSrgbSteps = 5;                    // float[256]: see quantizationSteps()
-inline constexpr int kCoUnormSteps = kCoSrgbSteps + 256;  // float[256]
-
-// Coverage count (fullscreenVertex / countFragment): unit 1 A; discards texels with A = 0.
+inline constexpr int kCoInvWidth = 5;                     // float: 1 / atlas width
+inline constexpr int kCoSrgbSteps = 10;                   // float[257]: see quantizationSteps()
+inline constexpr int kCoUnormSteps = kCoSrgbSteps + 257;  // float[257]
 
 // Visibility queries (visibleCompute): SSBOs 0 image_xy, 1 depth, 2 packed result (4 points per
 // uint, one byte each, little endian); 64 invocations per group, 4 points per invocation.
@@ -54,9 +55,8 @@ std::string dbufferVertex();
 std::string dbufferFragment();
 std::string thresholdFragment();
 std::string paintVertex();
-std::string paintFragment();
+std::string paintFragment(bool magnified);  // for faces with lod <= 0 (NaN included)
 std::string compositeFragment();
-std::string countFragment();
 std::string visibleCompute();
 
 }  // namespace flexi::render::egl::shaders
