@@ -208,6 +208,21 @@ TEST_F(EglRendererTest, VisibleOutsideTheImageOrOnEmptyPixelsIsFalse) {
   EXPECT_EQ(*v, (std::vector<uint8_t>{1, 0, 0, 0, 1, 1}));
 }
 
+// Each buildDBuffers starts afresh: what an earlier frame drew elsewhere in the D-Buffer is gone.
+TEST_F(EglRendererTest, DBufferForgetsEarlierFrames) {
+  const MipPyramid image = MipPyramid::build(constantImage(64, 32, {1, 1, 1, 1}));
+  const std::vector<float> xy = {8.5f, 8.5f, 56.5f, 8.5f};
+  for (int round = 0; round < 3; ++round) {
+    const bool left = round != 1;
+    Layer layer = layerOf(image);
+    addQuad(layer.geometry, {0, 0}, {1, 1}, {left ? 0.0f : 48.0f, 0}, {left ? 16.0f : 64.0f, 16}, 1.0f, 0.5f);
+    ASSERT_TRUE(r().buildDBuffers({&layer, 1}).isOk());
+    auto v = r().visible(0, xy, std::vector<float>{1.0f, 1.0f});
+    ASSERT_TRUE(v.hasValue());
+    EXPECT_EQ(*v, (std::vector<uint8_t>{left, !left})) << "round " << round;
+  }
+}
+
 TEST_F(EglRendererTest, VisibleAnswersManyPointsInOrder) {
   // More points than one work group and not a multiple of 4: every answer lands at its index.
   const MipPyramid image = MipPyramid::build(constantImage(64, 64, {1, 1, 1, 1}));
