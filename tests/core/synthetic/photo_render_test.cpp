@@ -244,7 +244,6 @@ TEST(SyntheticPhoto, RejectsBadInput) {
   const Mesh m = quad({-1, -1, 5}, {1, -1, 5}, {1, 1, 5}, {-1, 1, 5});
   const MipPyramid tex = MipPyramid::build(constantTexture(1, 2, 3));
   const ProjectionMatrix P = pinhole(100, 50, 50);
-  EXPECT_TRUE(SyntheticPhoto::render(m, m.uvs, m.face_uvs, tex, P, {100, 100, 2}).hasValue());
   EXPECT_FALSE(SyntheticPhoto::render(m, m.uvs, m.face_uvs, tex, P, {0, 100, 2}).hasValue());
   EXPECT_FALSE(SyntheticPhoto::render(m, m.uvs, m.face_uvs, tex, P, {100, 100, 9}).hasValue());
   EXPECT_FALSE(SyntheticPhoto::render(m, m.uvs, m.face_uvs, MipPyramid{}, P, {100, 100, 2}).hasValue());
@@ -259,6 +258,7 @@ TEST(SyntheticPhoto, RejectsBadInput) {
   ASSERT_FALSE(r.hasValue());
   EXPECT_NE(r.status().message().find("behind the camera"), std::string::npos) << r.status().message();
   auto ok = SyntheticPhoto::render(m, m.uvs, m.face_uvs, tex, P, {100, 100, 2});
+  ASSERT_TRUE(ok.hasValue()) << ok.status().toString();
   EXPECT_FALSE(ok->visible(SurfacePoint::inFace(7, {1, 0, 0})));  // no such face
   EXPECT_FALSE(ok->visible(SurfacePoint::atVertex(9)));
   EXPECT_TRUE(ok->visible(SurfacePoint::atVertex(0)));
