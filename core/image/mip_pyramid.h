@@ -13,11 +13,14 @@
 //     likewise) clamped to the level, weights fract(s), fract(t).
 
 #include <Eigen/Core>
-#include <cmath>
 #include <cstdint>
 #include <vector>
 
 #include "core/image/image.h"
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 namespace flexi {
 
@@ -64,29 +67,51 @@ class MipPyramid {
   /// the edge. Non-finite coordinates give an edge texel (which one is unspecified).
   Eigen::Vector4f sampleLevel(int k, float u, float v) const {
     const LinearImage& l = levels_[static_cast<size_t>(k)];
-    // Clamping s to [-1, w] first keeps the integer conversion defined and changes nothing:
-    // every s <= 0 (>= w - 1) already reads texel 0 (w - 1) alone.
-    const float s = std::fmin(std::fmax(u * static_cast<float>(l.width) - 0.5f, -1.0f), static_cast<float>(l.width));
-    const float t = std::fmin(std::fmax(v * static_cast<float>(l.height) - 0.5f, -1.0f), static_cast<float>(l.height));
-    const float fs = std::floor(s), ft = std::floor(t);
-    const float a = s - fs, b = t - ft;
-    const int i0 = static_cast<int>(fs), j0 = static_cast<int>(ft);
-    const int x0 = i0 < 0 ? 0 : (i0 >= l.width ? l.width - 1 : i0);
-    const int x1 = i0 + 1 < 0 ? 0 : (i0 + 1 >= l.width ? l.width - 1 : i0 + 1);
-    const int y0 = j0 < 0 ? 0 : (j0 >= l.height ? l.height - 1 : j0);
-    const int y1 = j0 + 1 < 0 ? 0 : (j0 + 1 >= l.height ? l.height - 1 : j0 + 1);
-    const uint16_t* r0 = l.rgba.data() + static_cast<size_t>(y0) * static_cast<size_t>(l.width) * 4;
-    const uint16_t* r1 = l.rgba.data() + static_cast<size_t>(y1) * static_cast<size_t>(l.width) * 4;
-    auto texel = [](const uint16_t* p) {
-      return Eigen::Vector4f(static_cast<float>(p[0]), static_cast<float>(p[1]), static_cast<float>(p[2]),
-                             static_cast<float>(p[3]));
+    const float w = static_cast<float>(l.width), h = static_cast<float>(l.height);
+    // Clamping s to [-1, w] first keeps the integer conversion defined and changes nothing (every
+    // s <= 0, or >= w - 1, reads texel 0, or w - 1, alone); written as comparisons so that NaN
+    // becomes -1 and no libm call is made (floor below is the same reason: baseline x86-64 has
+    // no roundss).
+    float s = u * w - 0.5f, t = v * h - 0.5f;
+    s = s > -1.0f ? s : -1.0f;
+    s = s < w ? s : w;
+    t = t > -1.0f ? t : -1.0f;
+    t = t < h ? t : h;
+    int i0 = static_cast<int>(s), j0 = static_cast<int>(t);  // truncation, then floor:
+    i0 -= static_cast<float>(i0) > s ? 1 : 0;
+    j0 -= static_cast<float>(j0) > t ? 1 : 0;
+    const float a = s - static_cast<float>(i0), b = t - static_cast<float>(j0);
+    const int x0 = i0 < 0 ? 0 : (i0 < l.width ? i0 : l.width - 1), x1 = i0 + 1 < l.width ? i0 + 1 : l.width - 1;
+    const int y0 = j0 < 0 ? 0 : (j0 < l.height ? j0 : l.height - 1), y1 = j0 + 1 < l.height ? j0 + 1 : l.height - 1;
+    const size_t row = static_cast<size_t>(l.width) * 4;
+    const uint16_t* r0 = l.rgba.data() + static_cast<size_t>(y0) * row;
+    const uint16_t* r1 = l.rgba.data() + static_cast<size_t>(y1) * row;
+    const uint16_t* p00 = r0 + static_cast<size_t>(x0) * 4;
+    const uint16_t* p10 = r0 + static_cast<size_t>(x1) * 4;
+    const uint16_t* p01 = r1 + static_cast<size_t>(x0) * 4;
+    const uint16_t* p11 = r1 + static_cast<size_t>(x1) * 4;
+    // GL's weights: (1 - a)(1 - b), a(1 - b), (1 - a)b, ab; texel values are unorm16 / 65535. The
+    // SSE2 path performs the same float operations in the same order (no FMA), so both paths
+    // give identical results.
+    const float w00 = (1.0f - a) * (1.0f - b), w10 = a * (1.0f - b), w01 = (1.0f - a) * b, w11 = a * b;
+    Eigen::Vector4f out;
+#if defined(__SSE2__)
+    auto texel = [](const uint16_t* q) {
+      const __m128i v = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(q));
+      return _mm_cvtepi32_ps(_mm_unpacklo_epi16(v, _mm_setzero_si128()));
     };
-    const Eigen::Vector4f v00 = texel(r0 + x0 * 4), v10 = texel(r0 + x1 * 4);
-    const Eigen::Vector4f v01 = texel(r1 + x0 * 4), v11 = texel(r1 + x1 * 4);
-    // GL's weights: (1 - a)(1 - b), a(1 - b), (1 - a)b, ab; texel values are unorm16 / 65535.
-    const Eigen::Vector4f sum =
-        ((1.0f - a) * (1.0f - b)) * v00 + (a * (1.0f - b)) * v10 + ((1.0f - a) * b) * v01 + (a * b) * v11;
-    return sum * (1.0f / 65535.0f);
+    __m128 sum = _mm_mul_ps(_mm_set1_ps(w00), texel(p00));
+    sum = _mm_add_ps(sum, _mm_mul_ps(_mm_set1_ps(w10), texel(p10)));
+    sum = _mm_add_ps(sum, _mm_mul_ps(_mm_set1_ps(w01), texel(p01)));
+    sum = _mm_add_ps(sum, _mm_mul_ps(_mm_set1_ps(w11), texel(p11)));
+    _mm_storeu_ps(out.data(), _mm_mul_ps(sum, _mm_set1_ps(1.0f / 65535.0f)));
+#else
+    for (int c = 0; c < 4; ++c)
+      out[c] = (w00 * static_cast<float>(p00[c]) + w10 * static_cast<float>(p10[c]) + w01 * static_cast<float>(p01[c]) +
+                w11 * static_cast<float>(p11[c])) *
+               (1.0f / 65535.0f);
+#endif
+    return out;
   }
 
  private:
