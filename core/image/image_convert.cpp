@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <array>
-#include <bit>
 #include <cmath>
 #include <cstring>
 #include <string>
@@ -27,39 +26,15 @@ const std::array<float, 256>& srgb8ToLinearTable() {
   return table;
 }
 
-uint8_t encode8Exact(float c) { return quantize8(linearToSrgb(c)); }
-
-// thresholds[k - 1] = the smallest float c in [0, 1] with quantize8(linearToSrgb(c)) >= k, found by
-// bisection on the bit patterns of non-negative floats (ordered like their values). The encode is
-// monotone, so the code of c is the number of thresholds <= c (the test checks every 16-bit
-// value and a million random floats against the formula).
-const std::array<float, 255>& encodeThresholds() {
-  static const std::array<float, 255> thresholds = [] {
-    std::array<float, 255> t{};
-    const uint32_t one = std::bit_cast<uint32_t>(1.0f);
-    for (int k = 1; k <= 255; ++k) {
-      uint32_t lo = 0, hi = one;  // encode(lo) < k (for k >= 1, encode(0) = 0), encode(hi) = 255 >= k
-      while (hi - lo > 1) {
-        const uint32_t mid = lo + (hi - lo) / 2;
-        if (encode8Exact(std::bit_cast<float>(mid)) >= k)
-          hi = mid;
-        else
-          lo = mid;
-      }
-      t[static_cast<size_t>(k - 1)] = std::bit_cast<float>(hi);
-    }
+// The encode of every opaque pixel's colour C / 65535 (64 KiB, built once): opaque pixels, the
+// common case, then cost three lookups and no division.
+const std::array<uint8_t, 65536>& opaqueEncodeTable() {
+  static const std::array<uint8_t, 65536> table = [] {
+    std::array<uint8_t, 65536> t{};
+    for (int v = 0; v < 65536; ++v) t[static_cast<size_t>(v)] = encodeSrgb8(static_cast<float>(v) / 65535.0f);
     return t;
   }();
-  return thresholds;
-}
-
-// quantize8(linearToSrgb(c)) for c in [0, 1]: a branch-free binary search over the 255 thresholds.
-inline uint8_t encode8(const float* thresholds, float c) {
-  // Search the 256-entry array {-inf-like sentinel..., thresholds}: count thresholds <= c.
-  int n = 0;
-  for (int step = 128; step >= 1; step >>= 1)
-    if (n + step <= 255 && thresholds[n + step - 1] <= c) n += step;
-  return static_cast<uint8_t>(n);
+  return table;
 }
 
 struct Tap {
@@ -139,7 +114,7 @@ LinearImage toLinear(const Image8& image) {
 
 Image8 toImage8(const LinearImage& image) {
   checkImage(image.width, image.height, image.rgba.size(), "toImage8");
-  const float* thresholds = encodeThresholds().data();
+  const std::array<uint8_t, 65536>& opaque = opaqueEncodeTable();
   Image8 out;
   out.width = image.width;
   out.height = image.height;
@@ -148,12 +123,17 @@ Image8 toImage8(const LinearImage& image) {
   uint8_t* d = out.rgba.data();
   const size_t n = image.rgba.size() / 4;
   for (size_t p = 0; p < n; ++p, s += 4, d += 4) {
+    if (s[3] == 65535) {
+      for (int c = 0; c < 3; ++c) d[c] = opaque[s[c]];
+      d[3] = 255;
+      continue;
+    }
     if (s[3] == 0) {
       d[0] = d[1] = d[2] = d[3] = 0;
       continue;
     }
     const float a = static_cast<float>(s[3]);
-    for (int c = 0; c < 3; ++c) d[c] = encode8(thresholds, std::min(1.0f, static_cast<float>(s[c]) / a));
+    for (int c = 0; c < 3; ++c) d[c] = encodeSrgb8(std::min(1.0f, static_cast<float>(s[c]) / a));
     d[3] = quantize8(a / 65535.0f);
   }
   return out;

@@ -17,9 +17,9 @@ LinearImage toLinear(const Image8& image);
 
 /// Linear RGBA16 premultiplied → sRGB RGBA8 straight alpha: colour divided by alpha (clamped to
 /// 1), linearToSrgb, quantize8; alpha quantize8(a). A fully transparent pixel (alpha 0) becomes
-/// (0, 0, 0, 0). Exactly equal to evaluating those formulas in float for every pixel (the sRGB
-/// encode is a search in the 255 decision thresholds of quantize8(linearToSrgb(.)), not a
-/// pow per channel).
+/// (0, 0, 0, 0). Exactly equal to evaluating those formulas in float for every pixel, with the
+/// division done as C / A on the 16-bit values (no pow per channel: opaque pixels use a table of
+/// all 65536 values, others image.h's encodeSrgb8).
 Image8 toImage8(const LinearImage& image);
 
 /// `image` resampled to width x height, each axis on its own (separable), on premultiplied values

@@ -72,7 +72,7 @@ TEST(ImageConvert, ToImage8InvertsToLinearForOpaquePixels) {
 }
 
 TEST(ImageConvert, ToImage8EqualsTheFormulaEverywhere) {
-  // The threshold search must give quantize8(linearToSrgb(C / A)) exactly: every opaque 16-bit
+  // The opaque table and encodeSrgb8 must give quantize8(linearToSrgb(C / A)) exactly: every opaque 16-bit
   // value, then a million random (C, A).
   auto formula = [](uint16_t c, uint16_t a) {
     return quantize8(linearToSrgb(std::min(1.0f, static_cast<float>(c) / static_cast<float>(a))));
