@@ -763,6 +763,8 @@ Expected<std::vector<uint8_t>> encodeImage(const Image8& image, const ImageWrite
   if (!png && (image.width > 65535 || image.height > 65535))
     return invalidArgument("JPEG images are at most 65535 pixels on a side, this one is " +
                            std::to_string(image.width) + " x " + std::to_string(image.height));
+  if (png && (options.png_compression < 0 || options.png_compression > 9))
+    return invalidArgument("png_compression must be in 0..9, got " + std::to_string(options.png_compression));
   if (!png && (options.jpeg_quality < 1 || options.jpeg_quality > 100))
     return invalidArgument("jpeg_quality must be in 1..100, got " + std::to_string(options.jpeg_quality));
 
@@ -777,10 +779,12 @@ Expected<std::vector<uint8_t>> encodeImage(const Image8& image, const ImageWrite
     // JPEG has no alpha: a 3-channel spec, fed the RGBA pixels with a 4-byte stride.
     OIIO::ImageSpec spec(image.width, image.height, png ? 4 : 3, OIIO::TypeDesc::UINT8);
     spec.attribute("oiio:ColorSpace", "sRGB");
-    if (png)
+    if (png) {
       spec.attribute("oiio:UnassociatedAlpha", 1);  // store straight alpha as is (no un-premultiply)
-    else
+      spec.attribute("png:compressionLevel", options.png_compression);
+    } else {
       spec.attribute("Compression", "jpeg:" + std::to_string(options.jpeg_quality));
+    }
     out->set_ioproxy(&proxy);
     const bool ok = out->open(png ? "memory.png" : "memory.jpg", spec) &&
                     out->write_image(OIIO::TypeDesc::UINT8, image.rgba.data(), 4, OIIO::stride_t(image.width) * 4) &&

@@ -98,13 +98,14 @@ const char* toString(ImageFileFormat format);
 struct ImageWriteOptions {
   ImageFileFormat format = ImageFileFormat::kPng;  // PNG keeps alpha; JPEG drops it
   int jpeg_quality = 92;                           // JPEG quality, 1 (smallest) .. 100 (best)
+  int png_compression = 6;  // zlib level, 0 (fastest) .. 9 (smallest); 1 is ~3x faster than 6 for ~7% more bytes
 };
 
 /// Encodes `image` in memory. PNG: 8-bit RGBA with straight alpha exactly as stored, and an sRGB
 /// chunk. JPEG: the RGB channels as stored (alpha is discarded, colour is not composited over
 /// anything), baseline, 4:2:0 chroma subsampling, sRGB. Errors: kInvalidArgument for an empty
 /// image, a pixel vector of the wrong size, a JPEG larger than 65535 on a side or a quality
-/// outside 1..100; kIoError if the encoder fails.
+/// outside 1..100, a png_compression outside 0..9; kIoError if the encoder fails.
 Expected<std::vector<uint8_t>> encodeImage(const Image8& image, const ImageWriteOptions& options = {});
 
 /// Encodes `image` in the format named by the extension of `path` (imageFormatFromPath; JPEG at the

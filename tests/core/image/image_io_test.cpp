@@ -654,6 +654,16 @@ TEST(ImageIo, EncodeRejectsBadImagesAndOptions) {
   EXPECT_EQ(encodeImage(image_test::randomImage8(4, 4, 1), jpeg).status().code(), StatusCode::kInvalidArgument);
   jpeg.jpeg_quality = 101;
   EXPECT_EQ(encodeImage(image_test::randomImage8(4, 4, 1), jpeg).status().code(), StatusCode::kInvalidArgument);
+  ImageWriteOptions png;
+  png.png_compression = 10;
+  EXPECT_EQ(encodeImage(image_test::randomImage8(4, 4, 1), png).status().code(), StatusCode::kInvalidArgument);
+  // Level 0 stores, level 9 compresses: a smooth image shrinks a lot; both decode to the same.
+  png.png_compression = 0;
+  const std::vector<uint8_t> stored = encodeOk(image_test::smoothImage8(64, 64), png);
+  png.png_compression = 9;
+  const std::vector<uint8_t> packed = encodeOk(image_test::smoothImage8(64, 64), png);
+  EXPECT_LT(packed.size() * 2, stored.size());
+  EXPECT_TRUE(sameImage(readMemoryOk(stored, "s.png"), readMemoryOk(packed, "p.png")));
   // Quality matters: 20 is smaller than 95.
   const Image8 im = image_test::randomImage8(64, 64, 3, true);
   jpeg.jpeg_quality = 20;
