@@ -1,11 +1,14 @@
 #include "core/render/egl/egl_renderer.h"
 
+#include <sys/mman.h>
+
 #include <algorithm>
 #include <array>
 #include <bit>
 #include <climits>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <unordered_map>
 #include <unordered_set>
@@ -119,6 +122,40 @@ Region coverRegion(const std::vector<float>& xy, double sx, double sy, int w, in
   auto clampTo = [](double v, int n) { return static_cast<int>(std::clamp(v, 0.0, static_cast<double>(n))); };
   return {clampTo(std::floor(lo[0] * sx) - 1, w), clampTo(std::floor(lo[1] * sy) - 1, h),
           clampTo(std::ceil(hi[0] * sx) + 2, w), clampTo(std::ceil(hi[1] * sy) + 2, h)};
+}
+
+// Resizes `v` to n bytes. A large buffer is fresh memory every time (the allocator maps and
+// unmaps it), and faulting it in 4 KiB pages costs far more than reading the atlas back (300 ms
+// for 64 MiB on our VMs, 20 ms with 2 MiB pages): ask for transparent huge pages before touching.
+void allocateTouched(std::vector<uint8_t>& v, size_t n) {
+  v.clear();
+  v.reserve(n);
+  constexpr uintptr_t kHuge = uintptr_t{2} << 20;
+  const uintptr_t begin = (reinterpret_cast<uintptr_t>(v.data()) + kHuge - 1) & ~(kHuge - 1);
+  const uintptr_t end = (reinterpret_cast<uintptr_t>(v.data()) + n) & ~(kHuge - 1);
+  if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);  // a hint only
+  v.resize(n);
+}
+
+// Number of 1 bytes in 0/1 flags, eight at a time: the byte lanes of a word add up without carries
+// for 255 words, then fold (pairwise into 16-bit lanes, then one multiply) into the total.
+int64_t countOnes(const std::vector<uint8_t>& flags) {
+  int64_t total = 0;
+  size_t k = 0;
+  const size_t words = flags.size() / 8;
+  while (k < words) {
+    const size_t stop = std::min(words, k + 255);
+    uint64_t lanes = 0;
+    for (; k < stop; ++k) {
+      uint64_t w;
+      std::memcpy(&w, flags.data() + 8 * k, 8);
+      lanes += w;
+    }
+    const uint64_t pairs = (lanes & 0x00ff00ff00ff00ffull) + ((lanes >> 8) & 0x00ff00ff00ff00ffull);  // 4 x 16 bits
+    total += static_cast<int64_t>((pairs * 0x0001000100010001ull) >> 48);
+  }
+  for (size_t b = 8 * words; b < flags.size(); ++b) total += flags[b];
+  return total;
 }
 
 // One layer's GL state between buildDBuffers and paint.
@@ -662,7 +699,7 @@ Status EglRenderer::drawAtlas(const AtlasTarget& target, std::span<const Layer> 
 
   result.atlas.width = W;
   result.atlas.height = H;
-  result.atlas.rgba.resize(static_cast<size_t>(W) * H * 4);
+  allocateTouched(result.atlas.rgba, static_cast<size_t>(W) * H * 4);
   glBindFramebuffer(GL_READ_FRAMEBUFFER, g.out_fbo.get());
   glNamedFramebufferReadBuffer(g.out_fbo.get(), GL_COLOR_ATTACHMENT0);
   glReadnPixels(0, 0, W, H, GL_RGBA_INTEGER, GL_UNSIGNED_BYTE, static_cast<GLsizei>(result.atlas.rgba.size()),
@@ -674,9 +711,7 @@ Status EglRenderer::drawAtlas(const AtlasTarget& target, std::span<const Layer> 
   glReadnPixels(0, 0, W, H, GL_RED_INTEGER, GL_UNSIGNED_BYTE, static_cast<GLsizei>(g.painted_flags.size()),
                 g.painted_flags.data());
   glPixelStorei(GL_PACK_ALIGNMENT, 4);
-  int64_t painted = 0;
-  for (uint8_t flag : g.painted_flags) painted += flag;
-  result.painted_texels = painted;
+  result.painted_texels = countOnes(g.painted_flags);
 
   // Keep the photo textures this frame used; the others belong to pyramids that are gone or idle.
   std::unordered_set<uint64_t> used;
