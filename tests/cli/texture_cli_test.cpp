@@ -124,9 +124,13 @@ TEST_F(TextureCli, BadInputEndsWithOneLineAndExitCode1) {
     EXPECT_EQ(r.exit_code, 1) << args;
     EXPECT_NE(r.stderr_text.find("flexistickers: error: "), std::string::npos) << r.stderr_text;
     EXPECT_NE(r.stderr_text.find(needle), std::string::npos) << "expected '" << needle << "' in: " << r.stderr_text;
+    // Our message is the last line and the only one, except that OpenImageIO 2.4's PNG reader
+    // lets libpng print its own "libpng error: ..." line first for a truncated PNG.
     int lines = 0;
     for (char ch : r.stderr_text) lines += ch == '\n';
-    EXPECT_EQ(lines, 1) << r.stderr_text;
+    const size_t last = r.stderr_text.rfind("flexistickers: error: ");
+    EXPECT_EQ(r.stderr_text.find('\n', last), r.stderr_text.size() - 1) << r.stderr_text;
+    EXPECT_LE(lines, r.stderr_text.find("libpng error") != std::string::npos ? 2 : 1) << r.stderr_text;
   }
 }
 
