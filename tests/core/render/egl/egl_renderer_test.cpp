@@ -223,6 +223,25 @@ TEST_F(EglRendererTest, DBufferForgetsEarlierFrames) {
   }
 }
 
+// The pass-1 scratch is shared by the layers and sized for the largest: a smaller layer must not
+// see the larger one's slack past its own edge.
+TEST_F(EglRendererTest, LayersOfDifferentDBufferSizesStayApart) {
+  const MipPyramid big = MipPyramid::build(constantImage(64, 64, {1, 1, 1, 1}));
+  const MipPyramid small = MipPyramid::build(constantImage(16, 8, {1, 1, 1, 1}));
+  Layer a = layerOf(big), b = layerOf(small);
+  addQuad(a.geometry, {0, 0}, {1, 1}, {0, 0}, {64, 64}, 1.0f, /*slack=*/100.0f);
+  addQuad(b.geometry, {0, 0}, {1, 1}, {0, 0}, {16, 8}, 1.0f, /*slack=*/0.0f);
+  const Layer layers[2] = {a, b};
+  ASSERT_TRUE(r().buildDBuffers(layers).isOk());
+  const std::vector<float> xy = {15.5f, 4.5f, 0.5f, 7.5f};
+  auto v = r().visible(1, xy, std::vector<float>{50.0f, 50.0f});
+  ASSERT_TRUE(v.hasValue());
+  EXPECT_EQ(*v, (std::vector<uint8_t>{0, 0}));
+  v = r().visible(0, xy, std::vector<float>{50.0f, 50.0f});
+  ASSERT_TRUE(v.hasValue());
+  EXPECT_EQ(*v, (std::vector<uint8_t>{1, 1}));
+}
+
 TEST_F(EglRendererTest, VisibleAnswersManyPointsInOrder) {
   // More points than one work group and not a multiple of 4: every answer lands at its index.
   const MipPyramid image = MipPyramid::build(constantImage(64, 64, {1, 1, 1, 1}));
@@ -306,24 +325,27 @@ TEST_F(EglRendererTest, IdentityMappingReproducesTheImage) {
 }
 
 // textureLod on the uploaded pyramid follows MipPyramid::sample (fractional and clamped lods).
+// Also on odd sizes, whose levels GL and MipPyramid both round down (45x37 → 22x18 → 11x9 ...).
 TEST_F(EglRendererTest, SamplingFollowsTheMipPyramidAtFaceLod) {
-  const MipPyramid image = MipPyramid::build(gradientImage(64, 48));
-  for (float lod : {-1.0f, 0.0f, 0.5f, 1.0f, 2.3f, 9.0f}) {
-    Layer layer = layerOf(image, false);
-    addQuad(layer.geometry, {0, 0}, {16, 12}, {0, 0}, {64, 48}, 1.0f, 0.0f, lod);
-    auto result = paintOne(r(), AtlasTarget{16, 12}, layer);
-    ASSERT_TRUE(result.hasValue()) << result.status().toString();
-    double diff = 0;
-    for (int j = 0; j < 12; ++j)
-      for (int i = 0; i < 16; ++i) {
-        const Eigen::Vector4f p = image.sample((i + 0.5f) * 4, (j + 0.5f) * 4, lod);
-        for (int c = 0; c < 3; ++c) {
-          const int d = std::abs(int(result->atlas.pixel(i, j)[c]) - int(srgb8(p[c])));
-          ASSERT_LE(d, 1) << "lod " << lod << " texel " << i << "," << j;
-          diff += d;
+  for (const auto [w, h] : {std::pair{64, 48}, std::pair{45, 37}}) {
+    const MipPyramid image = MipPyramid::build(gradientImage(w, h));
+    for (float lod : {-1.0f, 0.0f, 0.5f, 1.0f, 2.3f, 9.0f}) {
+      Layer layer = layerOf(image, false);
+      addQuad(layer.geometry, {0, 0}, {16, 12}, {0, 0}, {float(w), float(h)}, 1.0f, 0.0f, lod);
+      auto result = paintOne(r(), AtlasTarget{16, 12}, layer);
+      ASSERT_TRUE(result.hasValue()) << result.status().toString();
+      double diff = 0;
+      for (int j = 0; j < 12; ++j)
+        for (int i = 0; i < 16; ++i) {
+          const Eigen::Vector4f p = image.sample((i + 0.5f) * w / 16, (j + 0.5f) * h / 12, lod);
+          for (int c = 0; c < 3; ++c) {
+            const int d = std::abs(int(result->atlas.pixel(i, j)[c]) - int(srgb8(p[c])));
+            ASSERT_LE(d, 1) << w << "x" << h << " lod " << lod << " texel " << i << "," << j;
+            diff += d;
+          }
         }
-      }
-    EXPECT_LT(diff / (16 * 12 * 3), 0.1) << "lod " << lod;
+      EXPECT_LT(diff / (16 * 12 * 3), 0.1) << w << "x" << h << " lod " << lod;
+    }
   }
 }
 
