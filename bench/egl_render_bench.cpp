@@ -126,13 +126,20 @@ std::unique_ptr<render::Renderer> rendererOrSkip(benchmark::State& state) {
   return std::move(r).value();
 }
 
-// Both passes, painting, composite, dilation, readback.
+// Both passes, painting, composite, dilation, readback; range(1) = 1 composites over a base image
+// (uploaded every frame) instead of the base colour.
 void BM_EglRepaint(benchmark::State& state) {
   const int size = static_cast<int>(state.range(0));
   const Layer layer = makeLayer(scene().photo, size);
   const std::vector<int32_t> dilation = makeDilation(size);
   render::AtlasTarget target{size, size};
   target.dilation = &dilation;
+  LinearImage base;
+  if (state.range(1) != 0) {
+    base.width = base.height = size;
+    base.rgba.assign(static_cast<size_t>(size) * size * 4, 40000);
+    target.base = &base;
+  }
   auto r = rendererOrSkip(state);
   if (!r) return;
   int64_t painted = 0;
@@ -152,7 +159,7 @@ void BM_EglRepaint(benchmark::State& state) {
   state.counters["painted_texels"] = static_cast<double>(painted);
 }
 
-// Pass 1 only (plus the threshold pass); no readback, so glFinish bounds the GPU work.
+// Pass 1 and the threshold pass; a one-point visibility query waits for them to finish.
 void BM_EglDBuffers(benchmark::State& state) {
   const Layer layer = makeLayer(scene().photo, 1024);
   auto r = rendererOrSkip(state);
@@ -181,10 +188,7 @@ void BM_EglVisible(benchmark::State& state) {
 }
 
 BENCHMARK(BM_EglRepaint)
-    ->Arg(512)
-    ->Arg(1024)
-    ->Arg(2048)
-    ->Arg(4096)
+    ->ArgsProduct({{512, 1024, 2048, 4096}, {0, 1}})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->MeasureProcessCPUTime();

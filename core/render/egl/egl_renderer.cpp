@@ -102,8 +102,8 @@ std::pair<float, float> finiteRange(const std::vector<float>& v) {
   return lo <= hi ? std::pair{lo, hi} : std::pair{0.0f, 0.0f};
 }
 
-// The pixels of a w x h buffer that faces at positions `xy` (pairs, scaled by `scale`) can
-// cover, with a one-pixel margin: [x0, x1) x [y0, y1), empty when nothing is finite.
+// The pixels of a w x h buffer that faces with corners at `xy` (x, y pairs, scaled by sx, sy into
+// the buffer) can cover, with a one-pixel margin: [x0, x1) x [y0, y1); empty when nothing is finite.
 struct Region {
   int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
   bool empty() const { return x0 >= x1 || y0 >= y1; }
@@ -158,6 +158,33 @@ int64_t countOnes(const std::vector<uint8_t>& flags) {
   return total;
 }
 
+// Identifies a caller's base image or dilation map between frames without reading all of it:
+// the object's and its buffer's addresses, the size, and a fingerprint of 4097 words spread over
+// the content. A replaced image differs in one of these (a new object or buffer, or other content
+// at the same addresses); an in-place edit of a few texels may not (see egl_renderer.h).
+struct HostKey {
+  const void* object = nullptr;
+  const void* data = nullptr;
+  size_t bytes = 0;
+  uint64_t fingerprint = 0;
+  bool operator==(const HostKey&) const = default;
+};
+HostKey hostKey(const void* object, const void* data, size_t bytes) {
+  HostKey key{object, data, bytes, 0};
+  const size_t words = bytes / 8;
+  const auto* p = static_cast<const unsigned char*>(data);
+  uint64_t h = 0x9e3779b97f4a7c15ull ^ bytes;
+  constexpr size_t kSamples = 4096;
+  for (size_t s = 0; s <= kSamples && words > 0; ++s) {
+    uint64_t w;
+    std::memcpy(&w, p + 8 * (s * (words - 1) / kSamples), 8);
+    h = (h ^ w) * 0xff51afd7ed558ccdull;
+    h ^= h >> 32;
+  }
+  key.fingerprint = h;
+  return key;
+}
+
 // One layer's GL state between buildDBuffers and paint.
 struct LayerSlot {
   Buffer atlas_xy, image_xy, depth, weight, face_lod, face_slack;
@@ -195,6 +222,7 @@ struct GlState {
   int atlas_w = 0, atlas_h = 0;
   Texture base, dilation;  // RGBA16UI, R32I; atlas size
   int base_w = 0, base_h = 0, dilation_w = 0, dilation_h = 0;
+  HostKey base_key, dilation_key;                // what `base` and `dilation` hold (dilation_key: validated too)
   std::unordered_map<uint64_t, Texture> photos;  // by MipPyramid::id()
   std::vector<LayerSlot> slots;
   bool built = false;
@@ -217,6 +245,7 @@ struct GlState {
     base.reset();
     dilation.reset();
     base_w = base_h = dilation_w = dilation_h = 0;
+    base_key = dilation_key = {};
     photos.clear();
     slots.clear();
     built = false;
@@ -231,6 +260,7 @@ class EglRenderer final : public Renderer {
   explicit EglRenderer(std::unique_ptr<EglContext> context) : context_(std::move(context)) {}
   ~EglRenderer() override {
     EglContext::ScopedCurrent current(*context_);
+    if (gl_ && current.status().isOk()) glDebugMessageCallback(nullptr, nullptr);  // the log dies first
     gl_.reset();
   }
 
@@ -245,7 +275,8 @@ class EglRenderer final : public Renderer {
   Status drawDBuffers(std::span<const Layer> layers);
   Status queryVisible(const LayerSlot& slot, std::span<const float> image_xy, std::span<const float> depth,
                       std::vector<uint8_t>& out);
-  Status drawAtlas(const AtlasTarget& target, std::span<const Layer> layers, PaintResult& result);
+  Status drawAtlas(const AtlasTarget& target, std::span<const Layer> layers, const HostKey& base_key,
+                   const HostKey& dilation_key, PaintResult& result);
   Expected<GLuint> photoTexture(const MipPyramid& image);
   Status ensureScratch(int w, int h);
   Status ensureAtlas(int w, int h);
@@ -565,16 +596,20 @@ Expected<PaintResult> EglRenderer::paint(const AtlasTarget& target, std::span<co
   if (target.base && (target.base->width != W || target.base->height != H || target.base->rgba.size() != 4 * n))
     return invalidArgument("base image is " + sizeText(target.base->width, target.base->height) + ", the atlas " +
                            sizeText(W, H));
+  HostKey base_key, dilation_key;
+  if (target.base) base_key = hostKey(target.base, target.base->rgba.data(), target.base->rgba.size() * 2);
   if (target.dilation && !target.dilation->empty()) {
-    if (target.dilation->size() != n)
-      return invalidArgument("dilation map has " + std::to_string(target.dilation->size()) + " entries, the atlas " +
+    const std::vector<int32_t>& d = *target.dilation;
+    if (d.size() != n)
+      return invalidArgument("dilation map has " + std::to_string(d.size()) + " entries, the atlas " +
                              std::to_string(n) + " texels");
-    const int32_t texels = static_cast<int32_t>(std::min<size_t>(n, INT32_MAX));
-    for (size_t k = 0; k < n; ++k) {
-      const int32_t s = (*target.dilation)[k];
-      if (s < -1 || s >= texels)
-        return invalidArgument("dilation entry " + std::to_string(k) + " is " + std::to_string(s) +
-                               ", not -1 or a texel index");
+    dilation_key = hostKey(&d, d.data(), d.size() * 4);
+    if (!(dilation_key == gl_->dilation_key)) {  // a map already uploaded was valid
+      const int32_t texels = static_cast<int32_t>(std::min<size_t>(n, INT32_MAX));
+      for (size_t k = 0; k < n; ++k)
+        if (d[k] < -1 || d[k] >= texels)
+          return invalidArgument("dilation entry " + std::to_string(k) + " is " + std::to_string(d[k]) +
+                                 ", not -1 or a texel index");
     }
   }
   GlState& g = *gl_;
@@ -594,11 +629,12 @@ Expected<PaintResult> EglRenderer::paint(const AtlasTarget& target, std::span<co
   EglContext::ScopedCurrent current(*context_);
   FLEXI_RETURN_IF_ERROR(current.status());
   PaintResult result;
-  FLEXI_RETURN_IF_ERROR(finish(drawAtlas(target, layers, result), "painting the atlas"));
+  FLEXI_RETURN_IF_ERROR(finish(drawAtlas(target, layers, base_key, dilation_key, result), "painting the atlas"));
   return result;
 }
 
-Status EglRenderer::drawAtlas(const AtlasTarget& target, std::span<const Layer> layers, PaintResult& result) {
+Status EglRenderer::drawAtlas(const AtlasTarget& target, std::span<const Layer> layers, const HostKey& base_key,
+                              const HostKey& dilation_key, PaintResult& result) {
   GlState& g = *gl_;
   const int W = target.width, H = target.height;
   std::vector<GLuint> photos(layers.size());
@@ -663,25 +699,29 @@ Status EglRenderer::drawAtlas(const AtlasTarget& target, std::span<const Layer> 
   }
   glDisable(GL_BLEND);
 
-  // Composite + dilation + encoding into RGBA8UI. The base and the dilation map are uploaded each
-  // frame (into kept storage): the caller may have changed them in place.
+  // Composite + dilation + encoding into RGBA8UI. The base and the dilation map are uploaded when
+  // they are not the ones uploaded last (HostKey).
   const bool has_base = target.base != nullptr;
   const bool has_dilation = target.dilation != nullptr && !target.dilation->empty();
-  if (has_base) {
+  if (has_base && !(base_key == g.base_key && g.base_w == W && g.base_h == H)) {
+    g.base_key = {};
     if (g.base_w != W || g.base_h != H) {
       g.base = egl::createTexture2D(GL_RGBA16UI, W, H);
       g.base_w = W;
       g.base_h = H;
     }
     glTextureSubImage2D(g.base.get(), 0, 0, 0, W, H, GL_RGBA_INTEGER, GL_UNSIGNED_SHORT, target.base->rgba.data());
+    g.base_key = base_key;
   }
-  if (has_dilation) {
+  if (has_dilation && !(dilation_key == g.dilation_key && g.dilation_w == W && g.dilation_h == H)) {
+    g.dilation_key = {};
     if (g.dilation_w != W || g.dilation_h != H) {
       g.dilation = egl::createTexture2D(GL_R32I, W, H);
       g.dilation_w = W;
       g.dilation_h = H;
     }
     glTextureSubImage2D(g.dilation.get(), 0, 0, 0, W, H, GL_RED_INTEGER, GL_INT, target.dilation->data());
+    g.dilation_key = dilation_key;
   }
   const GLuint composite = g.composite.get();
   glBindFramebuffer(GL_DRAW_FRAMEBUFFER, g.out_fbo.get());

@@ -26,10 +26,13 @@
 // fill rule is implementation-defined); such ties and float rounding are the only differences.
 //
 // Caching across frames: shader programs, framebuffers (reallocated only when a size changes),
-// the per-layer D-Buffer textures and stream buffers, and photo textures keyed by
-// MipPyramid::id() (a textures is kept while the layers of the latest paint() use its pyramid).
-// The base image and the dilation map are uploaded on every paint() (into storage that is kept),
-// so the caller may change them in place between frames.
+// the per-layer D-Buffer textures and stream buffers (the streams are re-uploaded every call),
+// photo textures keyed by MipPyramid::id() (kept while the layers of the latest paint() use the
+// pyramid), and the base image and dilation map, re-uploaded (and the map re-validated) when the
+// object, its pixel buffer, its size or a fingerprint of 4097 words spread over its content
+// changes. Replacing them, or rebuilding them at the same addresses, is always seen; an edit of a
+// few texels in place may not be: pass a new object then. (A revision counter in AtlasTarget
+// would make this exact.)
 //
 // Thread-safety: a renderer is not thread-safe: its calls must not overlap. It may be used from
 // different threads one at a time: each call makes the renderer's own EGL context current on the

@@ -425,6 +425,44 @@ TEST_F(EglRendererTest, DilationCopiesTheCompositeOfTheSourceTexel) {
         ASSERT_EQ(dilated->atlas.pixel(i, j)[c], plain->atlas.pixel(i < 8 ? i : 15 - i, j)[c]) << i << "," << j;
 }
 
+// The base image and the dilation map are cached between frames; changing them, even in place at
+// the same addresses, is seen by the next paint.
+TEST_F(EglRendererTest, ChangedBaseAndDilationAreSeen) {
+  const MipPyramid image = MipPyramid::build(constantImage(8, 8, {1, 0, 0, 1}));
+  Layer layer = layerOf(image);
+  addQuad(layer.geometry, {0, 0}, {4, 8}, {0, 0}, {8, 8}, 1.0f);  // paints the left half red
+  LinearImage base = constantImage(8, 8, {0, 0.5f, 0, 1});
+  std::vector<int32_t> dilation(64, -1);
+  AtlasTarget target{8, 8};
+  target.base = &base;
+  target.dilation = &dilation;
+  ASSERT_TRUE(r().buildDBuffers({&layer, 1}).isOk());
+  auto green = [&](const PaintResult& p) { return p.atlas.pixel(6, 3)[1]; };
+  auto first = r().paint(target, {&layer, 1});
+  ASSERT_TRUE(first.hasValue());
+  EXPECT_EQ(green(*first), srgb8(unit16(base.rgba[1])));
+  // In place: same object, same buffer, other content.
+  std::fill(base.rgba.begin(), base.rgba.end(), uint16_t{65535});
+  auto second = r().paint(target, {&layer, 1});
+  ASSERT_TRUE(second.hasValue());
+  EXPECT_EQ(green(*second), 255);
+  // Rebuilt at the same address.
+  base = constantImage(8, 8, {0, 0.25f, 0, 1});
+  auto third = r().paint(target, {&layer, 1});
+  ASSERT_TRUE(third.hasValue());
+  EXPECT_EQ(green(*third), srgb8(unit16(base.rgba[1])));
+  // The dilation map edited in place: the right half now copies the red left half.
+  for (int j = 0; j < 8; ++j)
+    for (int i = 4; i < 8; ++i) dilation[j * 8 + i] = j * 8 + 0;
+  auto fourth = r().paint(target, {&layer, 1});
+  ASSERT_TRUE(fourth.hasValue());
+  EXPECT_EQ(fourth->atlas.pixel(6, 3)[0], 255);
+  EXPECT_EQ(green(*fourth), 0);
+  // An invalid entry written in place is still refused.
+  dilation[63] = 1000;
+  EXPECT_EQ(r().paint(target, {&layer, 1}).status().code(), StatusCode::kInvalidArgument);
+}
+
 TEST_F(EglRendererTest, TwoLayersBlendByWeightAndTakeTheLargerAlpha) {
   const LinearImage red = constantImage(8, 8, {1.0f, 0.0f, 0.0f, 1.0f});
   const LinearImage green = constantImage(8, 8, {0.0f, 1.0f, 0.0f, 0.5f});
