@@ -84,6 +84,52 @@ Eigen::Matrix2d packingRotation(const std::vector<Eigen::Vector2d>& pts) {
   return best;
 }
 
+int64_t floorDiv(int64_t a, int64_t b) {  // b > 0
+  return a >= 0 ? a / b : -((-a + b - 1) / b);
+}
+int64_t ceilDiv(int64_t a, int64_t b) { return -floorDiv(-a, b); }
+
+// For every column i of a w x h target, calls span(i, j0, j1) with the rows j0..j1 whose pixel
+// centres lie in the closed triangle (a, b, c) after the rasterizer's snapping
+// (core/render/cpu/raster.h): a superset of what rasterizeTriangle produces (which may leave
+// out centres exactly on an edge), computed per column instead of per pixel.
+template <class Span>
+void columnSpans(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c, int w, int h,
+                 Span&& span) {
+  constexpr int64_t S = render::kSubpixel;
+  auto snap = [](double v) { return static_cast<int64_t>(std::llround(v * render::kSubpixel)); };
+  const int64_t X[3] = {snap(a.x()), snap(b.x()), snap(c.x())};
+  const int64_t Y[3] = {snap(a.y()), snap(b.y()), snap(c.y())};
+  const int64_t lo = std::min({X[0], X[1], X[2]}), hi = std::max({X[0], X[1], X[2]});
+  const int i0 = std::max<int64_t>(0, ceilDiv(lo - S / 2, S)), i1 = std::min<int64_t>(w - 1, floorDiv(hi - S / 2, S));
+  for (int i = i0; i <= i1; ++i) {
+    const int64_t px = int64_t{i} * S + S / 2;
+    // The triangle's vertical extent at px: [ylo_n / ylo_d, yhi_n / yhi_d] over the edges that
+    // reach px (exact rationals, denominators > 0).
+    int64_t ylo_n = 0, ylo_d = 0, yhi_n = 0, yhi_d = 0;
+    for (int k = 0; k < 3; ++k) {
+      const int64_t x0 = X[k], y0 = Y[k], x1 = X[(k + 1) % 3], y1 = Y[(k + 1) % 3];
+      if (px < std::min(x0, x1) || px > std::max(x0, x1)) continue;
+      int64_t n_lo, d_lo, n_hi, d_hi;
+      if (x0 == x1) {
+        n_lo = std::min(y0, y1), n_hi = std::max(y0, y1), d_lo = d_hi = 1;
+      } else {
+        const int64_t d = x1 - x0;
+        n_lo = n_hi = y0 * d + (px - x0) * (y1 - y0);
+        d_lo = d_hi = d;
+        if (d < 0) n_lo = n_hi = -n_lo, d_lo = d_hi = -d;
+      }
+      if (ylo_d == 0 || n_lo * ylo_d < ylo_n * d_lo) ylo_n = n_lo, ylo_d = d_lo;
+      if (yhi_d == 0 || n_hi * yhi_d > yhi_n * d_hi) yhi_n = n_hi, yhi_d = d_hi;
+    }
+    if (ylo_d == 0) continue;
+    // Rows with j·S + S/2 in [ylo, yhi].
+    const int64_t j0 = std::max<int64_t>(0, ceilDiv(ylo_n - (S / 2) * ylo_d, S * ylo_d));
+    const int64_t j1 = std::min<int64_t>(h - 1, floorDiv(yhi_n - (S / 2) * yhi_d, S * yhi_d));
+    if (j0 <= j1) span(i, static_cast<int>(j0), static_cast<int>(j1));
+  }
+}
+
 // The texels a chart reserves at one scale, per column of its frame: the rows of the texels its
 // faces cover (centres) or its vertices lie in, and the bottom of that set dilated by the gutter.
 struct Footprint {
@@ -187,8 +233,10 @@ class Packer {
     auto frame = [&](int32_t v) { return Eigen::Vector2d(s * ch.p[v].x() + pad_, s * ch.p[v].y() + pad_); };
     const Triangles& faces = *ch.faces;
     for (Eigen::Index f = 0; f < faces.rows(); ++f)
-      render::rasterizeTriangle(frame(faces(f, 0)), frame(faces(f, 1)), frame(faces(f, 2)), fp.w, fp.h,
-                                [&](int i, int j, const Eigen::Vector3d&) { mark(i, j); });
+      columnSpans(frame(faces(f, 0)), frame(faces(f, 1)), frame(faces(f, 2)), fp.w, fp.h, [&](int i, int j0, int j1) {
+        fp.top[i] = std::min(fp.top[i], j0);
+        fp.bottom[i] = std::max(fp.bottom[i], j1);
+      });
     // A chart too small to cover any texel centre still reserves the texel of its first vertex,
     // so that it has texels of its own to be painted and sampled.
     if (std::all_of(fp.bottom.begin(), fp.bottom.end(), [](int32_t b) { return b < 0; })) {
@@ -226,9 +274,12 @@ class Packer {
     const int oy_hi = std::min(H_ - 1 - margin_ - fp.max_row, static_cast<int>(std::floor(H_ - pad_ - s * ch.ey)));
     if (ox_lo > ox_hi || oy_lo > oy_hi) return false;
     int best_ox = 0, best_oy = INT32_MAX;
+    const int limit = oy_hi + 1;
     for (int ox = ox_lo; ox <= ox_hi; ++ox) {
+      // The resting height at ox; stops as soon as it cannot beat the best one.
+      const int bound = std::min(best_oy, limit);
       int oy = oy_lo;
-      for (int k = fp.min_col; k <= fp.max_col; ++k)
+      for (int k = fp.min_col; k <= fp.max_col && oy < bound; ++k)
         if (fp.bottom[k] >= 0) oy = std::max(oy, sky_[ox + k] - fp.top[k]);
       // Bottom-left: the highest resting place, the leftmost among equals. (Preferring the
       // place with the least area between the chart and the skyline instead made no
@@ -236,6 +287,7 @@ class Packer {
       if (oy < best_oy && oy <= oy_hi) {
         best_oy = oy;
         best_ox = ox;
+        if (oy == oy_lo) break;  // nothing rests higher
       }
     }
     if (best_oy == INT32_MAX) return false;
