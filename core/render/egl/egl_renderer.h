@@ -15,7 +15,8 @@
 //     the threshold and samples the photo with textureLod on a GL_RGBA16 texture holding exactly
 //     the MipPyramid's levels (magnified faces, lod <= 0, are drawn apart with a constant lod 0).
 //   - composite, dilation, sRGB encoding and quantization in one full-screen pass into RGBA8UI
-//     (the encoding is bit-exact with linearToSrgb + quantize8: see egl_shaders.cpp), with an R8UI
+//     (bit-exact with linearToSrgb + quantize8 on any driver whose pow is within 2e-5: see
+//     egl_shaders.cpp), with an R8UI
 //     flag of A > 0 before dilation beside it; glReadPixels reads both (painted_texels counts the
 //     flags).
 //   - visible(): a compute shader running the same GLSL visibility function as pass 2 on the
@@ -23,7 +24,9 @@
 //
 // Rasterization follows GL: pixel centres at i + 0.5, 8 sub-pixel bits on common drivers. A pixel
 // centre exactly on a horizontal edge may go to the other triangle than on the CPU backend (GL's
-// fill rule is implementation-defined); such ties and float rounding are the only differences.
+// fill rule is implementation-defined), and llvmpipe takes an explicit lod once per 2x2 quad, so
+// a texel at the edge of a minified face may be sampled with its neighbour's lod; these and float
+// rounding are the only differences from the CPU backend.
 //
 // Caching across frames: shader programs, framebuffers (reallocated only when a size changes),
 // the per-layer D-Buffer textures and stream buffers (the streams are re-uploaded every call),
@@ -42,9 +45,10 @@
 // Errors: bad sizes (non-positive, or above the GL limits reported by the driver), stream lengths
 // that do not match numFaces, a null or empty image, bad dilation entries → invalidArgument; calls
 // out of order (paint() without a matching buildDBuffers()) → failedPrecondition; GL out of memory
-// → resourceExhausted; any other GL error (a driver not doing what 4.5 core promises) →
-// failedPrecondition with the KHR_debug messages. After a GL error every cached GL object is
-// dropped and rebuilt by the next call.
+// or more faces than one GL storage buffer holds → resourceExhausted; any other GL error (a driver
+// not doing what 4.5 core promises), or the context being current on another thread →
+// failedPrecondition, with the KHR_debug messages. After a failure inside GL every cached texture,
+// buffer and framebuffer is dropped (the programs stay) and rebuilt by the next call.
 
 #include <memory>
 #include <string>
@@ -65,8 +69,9 @@ struct EglRendererOptions {
   bool debug_context = false;                 // request a KHR_debug debug context (slower; more messages)
 };
 
-/// Creates an EGL context (no window, no display server) and the GL resources. Fails with a
-/// message saying what was missing (no EGL display, no GL 4.5 core context, ...).
+/// Creates an EGL context (no window, no display server) and the GL resources. Fails with
+/// unimplemented and a message saying what was missing (no EGL display, no GL 4.5 core context,
+/// ...) for each display tried; with failedPrecondition if the driver rejects the shaders.
 Expected<std::unique_ptr<Renderer>> createEglRenderer(const EglRendererOptions& options = {});
 
 }  // namespace flexi::render
