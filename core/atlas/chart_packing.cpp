@@ -151,7 +151,9 @@ class Packer {
     });
   }
 
-  // Tries to place every chart at scale s with the given dilation; fills ox_, oy_.
+  // Tries to place every chart at scale s with the given dilation; fills ox_, oy_, turn_.
+  // Each chart is tried in its four quarter turns (with options.rotate) and takes the one whose
+  // bottom comes to rest highest.
   bool place(double s, int dilation) {
     dilation_ = dilation;
     pad_ = dilation + 1;
@@ -159,10 +161,25 @@ class Packer {
     sky_.assign(static_cast<size_t>(W_), margin_);
     ox_.assign(charts_.size(), 0);
     oy_.assign(charts_.size(), 0);
-    Footprint fp;
+    turn_.assign(charts_.size(), 0);
+    const int turns = options_.rotate ? 4 : 1;
+    Footprint fp, best_fp;
     for (int32_t c : order_) {
-      footprint(c, s, fp);
-      if (!placeOne(c, s, fp)) return false;
+      int best_bottom = INT32_MAX, best_ox = 0, best_oy = 0, best_turn = -1;
+      for (int t = 0; t < turns; ++t) {
+        footprint(c, t, s, fp);
+        int ox, oy;
+        if (!restingPlace(c, t, s, fp, ox, oy)) continue;
+        if (oy + fp.max_row < best_bottom) {
+          best_bottom = oy + fp.max_row;
+          best_ox = ox;
+          best_oy = oy;
+          best_turn = t;
+          std::swap(fp, best_fp);
+        }
+      }
+      if (best_turn < 0) return false;
+      commit(c, best_turn, best_ox, best_oy, best_fp);
     }
     return true;
   }
@@ -182,11 +199,12 @@ class Packer {
       TexCoords& uv = out.uv[c];
       uv.resize(static_cast<Eigen::Index>(ch.p.size()), 2);
       for (size_t v = 0; v < ch.p.size(); ++v) {
-        const double x = s * ch.p[v].x() + pad_ + ox_[c], y = s * ch.p[v].y() + pad_ + oy_[c];
+        const Eigen::Vector2d q = turned(ch, turn_[c], v);
+        const double x = s * q.x() + pad_ + ox_[c], y = s * q.y() + pad_ + oy_[c];
         uv(static_cast<Eigen::Index>(v), 0) = std::clamp(x / W_, 0.0, 1.0);
         uv(static_cast<Eigen::Index>(v), 1) = std::clamp(y / H_, 0.0, 1.0);
       }
-      footprint(static_cast<int32_t>(c), s, fp);
+      footprint(static_cast<int32_t>(c), turn_[c], s, fp);
       seen.assign(static_cast<size_t>(fp.w) * fp.h, 0);
       bool inside = true, overlap = false;
       const Triangles& faces = *ch.faces;
@@ -220,17 +238,38 @@ class Packer {
   }
 
  private:
-  void footprint(int32_t c, double s, Footprint& fp) const {
+  // Vertex v of a chart turned by t quarter turns counter-clockwise (on the image, y down: the
+  // turns are proper rotations, no mirroring), its bounding box again starting at 0.
+  static Eigen::Vector2d turned(const Prepared& ch, int t, size_t v) {
+    const Eigen::Vector2d& p = ch.p[v];
+    switch (t) {
+      case 1:
+        return {p.y(), ch.ex - p.x()};
+      case 2:
+        return {ch.ex - p.x(), ch.ey - p.y()};
+      case 3:
+        return {ch.ey - p.y(), p.x()};
+      default:
+        return p;
+    }
+  }
+  static double extentX(const Prepared& ch, int t) { return t % 2 == 0 ? ch.ex : ch.ey; }
+  static double extentY(const Prepared& ch, int t) { return t % 2 == 0 ? ch.ey : ch.ex; }
+
+  void footprint(int32_t c, int t, double s, Footprint& fp) const {
     const Prepared& ch = charts_[c];
-    fp.w = static_cast<int>(std::ceil(s * ch.ex)) + 2 * pad_ + 1;
-    fp.h = static_cast<int>(std::ceil(s * ch.ey)) + 2 * pad_ + 1;
+    fp.w = static_cast<int>(std::ceil(s * extentX(ch, t))) + 2 * pad_ + 1;
+    fp.h = static_cast<int>(std::ceil(s * extentY(ch, t))) + 2 * pad_ + 1;
     fp.top.assign(static_cast<size_t>(fp.w), kEmpty);
     fp.bottom.assign(static_cast<size_t>(fp.w), -1);
     auto mark = [&](int i, int j) {
       fp.top[i] = std::min(fp.top[i], j);
       fp.bottom[i] = std::max(fp.bottom[i], j);
     };
-    auto frame = [&](int32_t v) { return Eigen::Vector2d(s * ch.p[v].x() + pad_, s * ch.p[v].y() + pad_); };
+    auto frame = [&](int32_t v) {
+      const Eigen::Vector2d q = turned(ch, t, static_cast<size_t>(v));
+      return Eigen::Vector2d(s * q.x() + pad_, s * q.y() + pad_);
+    };
     const Triangles& faces = *ch.faces;
     for (Eigen::Index f = 0; f < faces.rows(); ++f)
       columnSpans(frame(faces(f, 0)), frame(faces(f, 1)), frame(faces(f, 2)), fp.w, fp.h, [&](int i, int j0, int j1) {
@@ -265,13 +304,17 @@ class Packer {
     }
   }
 
-  bool placeOne(int32_t c, double s, const Footprint& fp) {
+  // Where chart c, turned by t, comes to rest on the skyline: the highest place, the leftmost
+  // among equals. False when it does not fit.
+  bool restingPlace(int32_t c, int t, double s, const Footprint& fp, int& best_ox_out, int& best_oy_out) const {
     const Prepared& ch = charts_[c];
     // Reserved texels inside [margin, size - margin), the geometry inside [0, size].
     const int ox_lo = std::max(margin_ - fp.min_col, -pad_);
-    const int ox_hi = std::min(W_ - 1 - margin_ - fp.max_col, static_cast<int>(std::floor(W_ - pad_ - s * ch.ex)));
+    const int ox_hi =
+        std::min(W_ - 1 - margin_ - fp.max_col, static_cast<int>(std::floor(W_ - pad_ - s * extentX(ch, t))));
     const int oy_lo = std::max(margin_ - fp.min_row, -pad_);
-    const int oy_hi = std::min(H_ - 1 - margin_ - fp.max_row, static_cast<int>(std::floor(H_ - pad_ - s * ch.ey)));
+    const int oy_hi =
+        std::min(H_ - 1 - margin_ - fp.max_row, static_cast<int>(std::floor(H_ - pad_ - s * extentY(ch, t))));
     if (ox_lo > ox_hi || oy_lo > oy_hi) return false;
     int best_ox = 0, best_oy = INT32_MAX;
     const int limit = oy_hi + 1;
@@ -291,14 +334,20 @@ class Packer {
       }
     }
     if (best_oy == INT32_MAX) return false;
+    best_ox_out = best_ox;
+    best_oy_out = best_oy;
+    return true;
+  }
+
+  void commit(int32_t c, int t, int best_ox, int best_oy, const Footprint& fp) {
     ox_[c] = best_ox;
     oy_[c] = best_oy;
+    turn_[c] = t;
     for (int k = 0; k < fp.w; ++k) {
       const int x = best_ox + k;
       if (fp.dilated_bottom[k] >= 0 && x >= 0 && x < W_)
         sky_[x] = std::max(sky_[x], best_oy + fp.dilated_bottom[k] + 1);
     }
-    return true;
   }
 
   std::vector<Prepared> charts_;
@@ -307,7 +356,7 @@ class Packer {
   std::vector<int32_t> order_;
   int dilation_ = 0, pad_ = 1, margin_ = 0;
   std::vector<int> sky_;
-  std::vector<int> ox_, oy_;
+  std::vector<int> ox_, oy_, turn_;
 };
 
 }  // namespace

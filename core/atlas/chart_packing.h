@@ -2,9 +2,10 @@
 // Packing of parametrized charts into a square or rectangular texture atlas. Each chart is
 // rotated to its minimum-area bounding rectangle (long side horizontal), rasterized at the
 // candidate scale by the renderer's own rule (core/render/cpu/raster.h: texels whose centre a
-// triangle covers) and placed by a skyline ("Tetris", as in Lévy et al. 2002) packer: charts in
-// order of decreasing height drop from the top onto the lower envelope of the charts already
-// placed, each at the column where it comes to rest highest. One global scale (texels per chart
+// triangle covers; per column, the rows between the first and the last covered one) and placed
+// by a skyline ("Tetris", as in Lévy et al. 2002) packer: charts in order of decreasing height
+// drop from the top onto the lower envelope of the charts already placed, in the quarter turn and
+// at the column where their bottom comes to rest highest. One global scale (texels per chart
 // unit), so every chart gets the same texel density, is searched by bisection for the largest
 // that fits.
 //
@@ -36,7 +37,8 @@ struct ChartPackingOptions {
   int width = 1024;   // atlas width in texels, 1 … 16384
   int height = 1024;  // atlas height in texels, 1 … 16384
   int gutter = 4;     // empty texels between any two charts, >= 0
-  // Rotate charts to their minimum-area bounding rectangle (else they keep their orientation).
+  // Rotate charts to their minimum-area bounding rectangle and try its four quarter turns (else
+  // they keep their orientation).
   bool rotate = true;
   // Bisection stops when the scale is known within this relative tolerance, in (0, 1).
   double scale_tolerance = 0.005;

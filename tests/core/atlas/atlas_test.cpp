@@ -103,7 +103,7 @@ TEST(Atlas, IcosphereLayoutKeepsEveryGuarantee) {
   // LSCM stretches a cap's rim against its centre by 1 / cos²(20°) = 1.13 in area, i.e. a normalized
   // L∞ near sqrt(1.13) = 1.06 for the largest caps (lscm_test), and L2, which sees only the
   // variance of the scale, barely above 1. Measured: 19 charts, L2 1.0005, L∞ 1.035,
-  // utilization 0.607 (skyline packing of round charts, 4-texel gutters). The floors leave
+  // utilization 0.642 (skyline packing of round charts, 4-texel gutters). The floors leave
   // room for tie changes but fail if the cone, the common density or the packer regress.
   const Mesh m = makeIcosphere(1.0, 5);
   const Atlas a = generate(m);
@@ -112,7 +112,7 @@ TEST(Atlas, IcosphereLayoutKeepsEveryGuarantee) {
   EXPECT_LE(a.stats.charts, 40);
   EXPECT_LT(a.stats.stretch_l2, 1.01);
   EXPECT_LT(a.stats.stretch_linf, 1.1);
-  EXPECT_GE(a.stats.utilization, 0.55);
+  EXPECT_GE(a.stats.utilization, 0.58);
   EXPECT_EQ(a.stats.degenerate_faces, 0);
   EXPECT_GT(a.stats.seconds, 0.0);
   EXPECT_EQ(a.width, 1024);
@@ -359,7 +359,7 @@ TEST(Atlas, StanfordBunnyFromSharedData) {
   Expected<Atlas> a = makeAtlas(*m, o);
   ASSERT_TRUE(a.hasValue()) << a.status().toString();
   expectGuarantees(*m, *a, 4);
-  // Measured: 145 charts, utilization 0.53, L2 1.001 (70K faces with holes, 1,114 components
+  // Measured: 145 charts, utilization 0.55, L2 1.001 (70K faces with holes, 1,114 components
   // counting unreferenced vertices).
   EXPECT_GT(a->stats.utilization, 0.45);
   EXPECT_LT(a->stats.stretch_l2, 1.02);
