@@ -9,7 +9,9 @@
 #include <thread>
 #include <vector>
 
+#include "core/render/egl/egl_context.h"
 #include "core/render/egl/egl_renderer.h"
+#include "core/render/egl/gl_util.h"
 #include "tests/core/render/render_test_util.h"
 
 namespace flexi::render {
@@ -608,6 +610,24 @@ TEST_F(EglRendererTest, BadInputGivesErrorsAndTheRendererStaysUsable) {
   auto result = r().paint(AtlasTarget{8, 8}, {&good, 1});
   ASSERT_TRUE(result.hasValue()) << result.status().toString();
   EXPECT_EQ(result->painted_texels, 64);
+}
+
+// A GL error becomes a Status carrying the error name and the driver's KHR_debug message.
+TEST(EglGlErrorLog, GlErrorsBecomeStatusWithDebugMessages) {
+  auto context = egl::EglContext::create(EglPlatform::kAuto, /*debug=*/false);
+  if (!context.hasValue()) SKIP_OR_FAIL_WITHOUT(context.status());
+  egl::EglContext::ScopedCurrent current(**context);
+  ASSERT_TRUE(current.status().isOk()) << current.status().toString();
+  egl::GlErrorLog log;
+  log.install();
+  EXPECT_TRUE(log.check("nothing yet").isOk());
+  glBindTexture(GL_TEXTURE_2D, 0x7fffffff);  // not a texture name: GL_INVALID_OPERATION in core
+  const Status s = log.check("binding");
+  EXPECT_EQ(s.code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(s.message().find("binding: GL_INVALID_OPERATION"), std::string::npos) << s.message();
+  EXPECT_GT(s.message().size(), std::string("binding: GL_INVALID_OPERATION").size()) << "no debug message";
+  EXPECT_TRUE(log.check("after").isOk());  // reported once
+  glDebugMessageCallback(nullptr, nullptr);
 }
 
 // ---------------------------------------------------------------------------------------------
