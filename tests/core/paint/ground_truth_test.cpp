@@ -28,6 +28,7 @@
 #include <optional>
 #include <string>
 
+#include "core/atlas/atlas.h"
 #include "core/image/mip_pyramid.h"
 #include "core/mapping/mapping_solver.h"
 #include "core/paint/atlas_painter.h"
@@ -57,8 +58,13 @@ std::vector<uint8_t> toSrgb8(const LinearImage& t) {
 // Everything one scene's measurements need, built once per test.
 struct Bench {
   PhotoScene scene;
-  LinearImage texture;
+  LinearImage texture;            // in the model's own UV layout, kAtlasW x kAtlasH
   std::vector<uint8_t> texture8;  // sRGB8 RGB of the texture
+  // The atlas painted: the model's own layout (then reference8 = texture8) or a generated one.
+  int atlas_w = 0, atlas_h = 0;
+  TexCoords atlas_uvs;
+  Triangles atlas_face_uvs;
+  std::vector<uint8_t> reference8;  // per atlas texel: sRGB8 RGB the painting should produce
   std::optional<SyntheticPhoto> photo;
   MipPyramid pyramid;  // of the photo: the sticker's image
   TexelSurfacePoints texels;
@@ -67,29 +73,51 @@ struct Bench {
   std::optional<MappingSolver> solver;
 };
 
-Bench makeBench(const PhotoSceneOptions& options) {
+/// `generated`: paint into this atlas (from core/atlas) instead of the model's own layout.
+Bench makeBench(const PhotoSceneOptions& options, const Atlas* generated = nullptr) {
   Bench b;
   b.scene = makePhotoScene(options);
+  const Mesh& m = b.scene.model;
   b.texture = makeProceduralTexture({.width = kAtlasW, .height = kAtlasH});
   b.texture8 = toSrgb8(b.texture);
-  auto photo =
-      SyntheticPhoto::render(b.scene.object, b.scene.model.uvs, b.scene.model.face_uvs, MipPyramid::build(b.texture),
-                             b.scene.camera, {b.scene.image_width, b.scene.image_height, 2});
+  const MipPyramid texture = MipPyramid::build(b.texture);
+  auto photo = SyntheticPhoto::render(b.scene.object, m.uvs, m.face_uvs, texture, b.scene.camera,
+                                      {b.scene.image_width, b.scene.image_height, 2});
   EXPECT_TRUE(photo.hasValue()) << photo.status().toString();
   b.photo.emplace(std::move(*photo));
   b.pyramid = MipPyramid::build(b.photo->image());
-  b.texels = texelSurfacePoints(kAtlasW, kAtlasH, b.scene.model.uvs, b.scene.model.face_uvs);
+  b.atlas_w = generated ? generated->width : kAtlasW;
+  b.atlas_h = generated ? generated->height : kAtlasH;
+  b.atlas_uvs = generated ? generated->uvs : m.uvs;
+  b.atlas_face_uvs = generated ? generated->face_uvs : m.face_uvs;
+  b.texels = texelSurfacePoints(b.atlas_w, b.atlas_h, b.atlas_uvs, b.atlas_face_uvs);
+  if (!generated) {
+    b.reference8 = b.texture8;
+  } else {
+    // The texture at each texel's surface point, through the model's own UVs (bilinear: the
+    // reference itself is resampled once, a small part of the error measured).
+    b.reference8.assign(b.texels.face.size() * 3, 0);
+    for (size_t k = 0; k < b.texels.face.size(); ++k) {
+      const int32_t f = b.texels.face[k];
+      if (f < 0) continue;
+      Eigen::Vector2d uv = Eigen::Vector2d::Zero();
+      for (int c = 0; c < 3; ++c) uv += double(b.texels.bary[k][c]) * m.uvs.row(m.face_uvs(f, c)).transpose();
+      const Eigen::Vector4f t = texture.sample(float(uv.x() * kAtlasW), float(uv.y() * kAtlasH), 0.0f);
+      for (int c = 0; c < 3; ++c) b.reference8[3 * k + c] = quantize8(linearToSrgb(t[c]));
+    }
+  }
   // Per face, the true atlas → photo Jacobian (atlas corners vs the true projections).
-  const Mesh& m = b.scene.model;
   std::vector<uint8_t> face_resolved(static_cast<size_t>(m.numFaces()), 0);
-  const Eigen::Vector2d size(kAtlasW, kAtlasH);
+  const Eigen::Vector2d size(b.atlas_w, b.atlas_h);
   for (int32_t f = 0; f < m.numFaces(); ++f) {
-    auto a = [&](int k) { return Eigen::Vector2d(m.uvs.row(m.face_uvs(f, k)).transpose().cwiseProduct(size)); };
+    auto a = [&](int k) {
+      return Eigen::Vector2d(b.atlas_uvs.row(b.atlas_face_uvs(f, k)).transpose().cwiseProduct(size));
+    };
     auto t = [&](int k) { return Eigen::Vector2d(b.scene.truth.row(m.faces(f, k)).transpose()); };
     Eigen::Matrix2d A, T;
     A << a(1) - a(0), a(2) - a(0);
     T << t(1) - t(0), t(2) - t(0);
-    if (std::abs(A.determinant()) < 1e-12) continue;  // cap faces: no atlas area
+    if (std::abs(A.determinant()) < 1e-12) continue;  // no atlas area (the own layout's caps)
     face_resolved[f] = Eigen::JacobiSVD<Eigen::Matrix2d>(T * A.inverse()).singularValues()[1] >= 1.0;
   }
   b.truly_visible.assign(b.texels.face.size(), 0);
@@ -122,13 +150,13 @@ Score score(const Bench& b, const Image8& atlas) {
   double sse = 0, sse_visible = 0, sse_resolved = 0;
   int64_t painted = 0, both = 0, visible = 0, resolved = 0;
   for (size_t k = 0; k < b.texels.face.size(); ++k) {
-    if (b.texels.face[k] < 0) continue;  // outside every chart (none in this layout)
+    if (b.texels.face[k] < 0) continue;  // outside every chart (gutter)
     const bool p = atlas.rgba[4 * k + 3] > 0, v = b.truly_visible[k];
     visible += v;
     if (!p) continue;
     double e = 0;
     for (int c = 0; c < 3; ++c) {
-      const double d = double(atlas.rgba[4 * k + c]) - double(b.texture8[3 * k + c]);
+      const double d = double(atlas.rgba[4 * k + c]) - double(b.reference8[3 * k + c]);
       e += d * d;
     }
     ++painted;
@@ -147,7 +175,7 @@ Score score(const Bench& b, const Image8& atlas) {
 
 Score paintAndScore(const Bench& b, const MipPyramid& photo, const Mapping& mapping, bool use_dbuffer) {
   auto renderer = render::createCpuRenderer();
-  const AtlasLayout layout{kAtlasW, kAtlasH, &b.scene.model.uvs, &b.scene.model.face_uvs};
+  const AtlasLayout layout{b.atlas_w, b.atlas_h, &b.atlas_uvs, &b.atlas_face_uvs};
   const StickerLayerInput sticker{&photo, &mapping, use_dbuffer};
   auto result = paintAtlas(*renderer, b.scene.model, layout, {&sticker, 1});
   EXPECT_TRUE(result.hasValue()) << result.status().toString();
@@ -241,6 +269,71 @@ TEST(PaintGroundTruth, RecoveredMappingsRepaintTheKnownTextureOfAWarpedObject) {
     EXPECT_GT(off[m].recall, 0.99) << toString(modes[m]);
     EXPECT_GT(on[m].psnr, off[m].psnr) << toString(modes[m]);
   }
+}
+
+TEST(PaintGroundTruth, AGeneratedAtlasIsPaintedAsWellAsTheModelsOwnLayout) {
+  // The same scene painted into an atlas from core/atlas (charts, LSCM, packing; 1024 x 1024, 4
+  // texel gutter) instead of the model's own UVs: the painting must not care which layout it
+  // fills. The reference colour of a texel is the texture at its surface point.
+  const auto t0 = std::chrono::steady_clock::now();
+  AtlasOptions ao;
+  ao.size = 1024;
+  auto atlas = generateAtlas(makePhotoScene().model, ao);
+  ASSERT_TRUE(atlas.hasValue()) << atlas.status().toString();
+  Bench b = makeBench({}, &*atlas);
+  auto mapping = b.solver->solve(MappingMode::kAffine);
+  ASSERT_TRUE(mapping.hasValue()) << mapping.status().toString();
+  const Score on = paintAndScore(b, **mapping, true), off = paintAndScore(b, **mapping, false);
+  std::printf("generated atlas: %d charts, utilization %.3f\n", atlas->stats.charts, atlas->stats.utilization);
+  print("generated atlas, affine, D-Buffer", on);
+  print("generated atlas, affine, no D-Buffer", off);
+  record("generated_affine", on);
+  record("generated_affine_no_dbuffer", off);
+  // Unlike the own layout, this atlas has the caps (the own layout gives them no area). Neither is
+  // visible in the photo (the camera is below the top plane, above the bottom one), but the local
+  // cameras, fitted to constraints on the side of a tapered object, look at the top cap slightly
+  // from above: T shows it, and the D-Buffer (which knows only T and F) paints it. So precision
+  // is measured on the side, and the caps apart.
+  const PhotoSceneOptions defaults;
+  const int32_t bottom = (defaults.segments + 1) * (defaults.stacks + 1), top = bottom + 1;  // cap centres
+  int64_t side_painted = 0, side_false = 0, top_cap = 0, top_painted = 0, bottom_cap = 0, bottom_painted = 0;
+  {
+    auto renderer = render::createCpuRenderer();
+    const AtlasLayout layout{b.atlas_w, b.atlas_h, &b.atlas_uvs, &b.atlas_face_uvs};
+    const StickerLayerInput sticker{&b.pyramid, *mapping, true};
+    auto r = paintAtlas(*renderer, b.scene.model, layout, {&sticker, 1});
+    ASSERT_TRUE(r.hasValue()) << r.status().toString();
+    for (size_t k = 0; k < b.texels.face.size(); ++k) {
+      const int32_t f = b.texels.face[k];
+      if (f < 0) continue;
+      const bool p = r->atlas.rgba[4 * k + 3] > 0;
+      const int32_t highest = b.scene.model.faces.row(f).maxCoeff();
+      if (highest == top) {
+        ++top_cap;
+        top_painted += p;
+      } else if (highest == bottom) {
+        ++bottom_cap;
+        bottom_painted += p;
+      } else {
+        side_painted += p;
+        side_false += p && !b.truly_visible[k];
+      }
+    }
+  }
+  const double side_precision = 1.0 - double(side_false) / side_painted;
+  std::printf(
+      "generated atlas: side precision %.4f; painted: top cap %.4f, bottom cap %.4f (neither visible); %.2f s\n",
+      side_precision, double(top_painted) / top_cap, double(bottom_painted) / bottom_cap, secondsSince(t0));
+  RecordProperty("generated_affine_side_precision", std::to_string(side_precision));
+  RecordProperty("generated_affine_top_cap_painted", std::to_string(double(top_painted) / top_cap));
+  // Measured: resolved PSNR 18.3 dB (own layout 18.0), side precision 0.90 (as the own layout),
+  // recall 0.999; top cap 0.62, bottom cap 0.003 painted; overall precision 0.75.
+  EXPECT_GT(on.psnr_resolved, 17.0);
+  EXPECT_GT(side_precision, 0.88);
+  EXPECT_GT(on.recall, 0.99);
+  EXPECT_LT(double(bottom_painted) / bottom_cap, 0.01);
+  EXPECT_GT(on.precision, 0.70);
+  EXPECT_LT(off.precision, 0.5);
 }
 
 TEST(PaintGroundTruth, IdentityUnderAWeakPerspectiveCameraIsNearlyLossless) {
