@@ -1,5 +1,7 @@
 #include "core/atlas/atlas.h"
 
+#include <tbb/parallel_for.h>
+
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <chrono>
@@ -306,9 +308,8 @@ FlatChart flatten(LocalChart chart, TexCoords uv) {
   return out;
 }
 
-// One face on its own plane: always an embedding.
-FlatChart singleFace(ChartBuilder& builder, int32_t face) {
-  LocalChart chart = builder.build({face});
+// One face on its own plane (v up, counter-clockwise): always an embedding.
+TexCoords singleFaceUV(const LocalChart& chart) {
   const Eigen::Vector3d p0 = chart.positions.row(chart.tris(0, 0)).transpose();
   const Eigen::Vector3d e1 = chart.positions.row(chart.tris(0, 1)).transpose() - p0;
   const Eigen::Vector3d e2 = chart.positions.row(chart.tris(0, 2)).transpose() - p0;
@@ -318,39 +319,58 @@ FlatChart singleFace(ChartBuilder& builder, int32_t face) {
   uv.row(chart.tris(0, 0)) << 0.0, 0.0;
   uv.row(chart.tris(0, 1)) << e1.norm(), 0.0;
   uv.row(chart.tris(0, 2)) << e2.dot(ex), e2.dot(ey);
+  return uv;
+}
+
+FlatChart singleFace(ChartBuilder& builder, int32_t face) {
+  LocalChart chart = builder.build({face});
+  TexCoords uv = singleFaceUV(chart);
   return flatten(std::move(chart), std::move(uv));
 }
 
 // Parametrizes every segmented chart, bisecting charts whose parametrization is not an
-// embedding until each part is (a single face always is).
+// embedding until each part is (a single face always is). Charts are independent: they are
+// parametrized in parallel, in batches between which progress is reported (the callback is only
+// ever called from this thread). The charts come out in the same order however the work is
+// scheduled.
 Expected<std::vector<FlatChart>> flattenCharts(ChartBuilder& builder, const Eigen::VectorXi& chart, int32_t num_charts,
                                                const ProgressRange& progress) {
   std::vector<std::vector<int32_t>> work(static_cast<size_t>(num_charts));
   for (Eigen::Index f = 0; f < chart.size(); ++f)
     if (chart[f] >= 0) work[chart[f]].push_back(static_cast<int32_t>(f));
-  std::reverse(work.begin(), work.end());  // popped from the back: chart 0 first
   int64_t total = 0, done = 0;
   for (const auto& w : work) total += static_cast<int64_t>(w.size());
+  // A batch holds about this many faces (a few seconds of LSCM at most between two reports).
+  constexpr int64_t kBatchFaces = 200'000;
   std::vector<FlatChart> out;
   while (!work.empty()) {
-    std::vector<int32_t> faces = std::move(work.back());
-    work.pop_back();
-    if (faces.size() == 1) {
-      out.push_back(singleFace(builder, faces[0]));
-      ++done;
-    } else {
-      LocalChart local = builder.build(faces);
-      TexCoords uv = parametrize(local);
-      if (uv.rows() > 0) {
-        done += static_cast<int64_t>(local.faces.size());
-        out.push_back(flatten(std::move(local), std::move(uv)));
-      } else {
-        auto halves = builder.bisect(local.faces);
-        work.push_back(std::move(halves.second));
-        work.push_back(std::move(halves.first));
+    std::vector<std::vector<int32_t>> next;
+    for (size_t begin = 0; begin < work.size();) {
+      size_t end = begin;
+      int64_t faces = 0;
+      while (end < work.size() && (end == begin || faces + static_cast<int64_t>(work[end].size()) <= kBatchFaces))
+        faces += static_cast<int64_t>(work[end++].size());
+      std::vector<LocalChart> locals;
+      locals.reserve(end - begin);
+      for (size_t i = begin; i < end; ++i) locals.push_back(builder.build(std::move(work[i])));
+      std::vector<TexCoords> uvs(locals.size());
+      tbb::parallel_for(size_t{0}, locals.size(), [&](size_t i) {
+        uvs[i] = locals[i].faces.size() == 1 ? singleFaceUV(locals[i]) : parametrize(locals[i]);
+      });
+      for (size_t i = 0; i < locals.size(); ++i) {
+        if (uvs[i].rows() > 0) {
+          done += static_cast<int64_t>(locals[i].faces.size());
+          out.push_back(flatten(std::move(locals[i]), std::move(uvs[i])));
+        } else {
+          auto halves = builder.bisect(locals[i].faces);
+          next.push_back(std::move(halves.first));
+          next.push_back(std::move(halves.second));
+        }
       }
+      FLEXI_RETURN_IF_ERROR(progress.check(total > 0 ? static_cast<float>(done) / static_cast<float>(total) : 1.0f));
+      begin = end;
     }
-    FLEXI_RETURN_IF_ERROR(progress.check(total > 0 ? static_cast<float>(done) / static_cast<float>(total) : 1.0f));
+    work = std::move(next);
   }
   return out;
 }
