@@ -94,20 +94,34 @@ Expected<EGLContext> createContext(EGLDisplay display, bool debug) {
   return context;
 }
 
+// Mesa names its software rasterizers' driver "swrast" (llvmpipe, softpipe) or "kms_swrast".
+bool softwareDriver(EGLDisplay display) {
+  if (!hasExtension(eglQueryString(display, EGL_EXTENSIONS), "EGL_MESA_query_driver")) return false;
+  auto driverName = reinterpret_cast<PFNEGLGETDISPLAYDRIVERNAMEPROC>(eglGetProcAddress("eglGetDisplayDriverName"));
+  const char* name = driverName ? driverName(display) : nullptr;
+  return name != nullptr && (std::string_view(name) == "swrast" || std::string_view(name) == "kms_swrast");
+}
+
 }  // namespace
 
-Expected<std::unique_ptr<EglContext>> EglContext::create(EglPlatform platform, bool debug) {
+Expected<std::unique_ptr<EglContext>> EglContext::create(EglPlatform platform, bool debug, bool allow_software) {
   const char* client = eglQueryString(EGL_NO_DISPLAY, EGL_EXTENSIONS);
   std::vector<std::string> tried;  // why each candidate failed, for the error message
   std::unique_ptr<EglContext> result(new EglContext());
 
-  auto tryDisplay = [&](EGLDisplay display, const std::string& name) {
+  auto tryDisplay = [&](EGLDisplay display, const std::string& name, bool software) {
     if (display == EGL_NO_DISPLAY) {
       tried.push_back(name + ": no display (" + eglErrorText() + ")");
       return false;
     }
     if (Status s = initializeDisplay(display); !s) {
       tried.push_back(name + ": " + s.message());
+      return false;
+    }
+    software = software || softwareDriver(display);
+    if (software && !allow_software) {
+      tried.push_back(name + ": a software rasterizer, and software was not allowed");
+      releaseDisplay(display);
       return false;
     }
     Expected<EGLContext> context = createContext(display, debug);
@@ -119,6 +133,7 @@ Expected<std::unique_ptr<EglContext>> EglContext::create(EglPlatform platform, b
     result->display_ = display;
     result->context_ = *context;
     result->display_name_ = name;
+    result->software_ = software;
     return true;
   };
 
@@ -139,9 +154,10 @@ Expected<std::unique_ptr<EglContext>> EglContext::create(EglPlatform platform, b
             const char* dev_ext = queryDeviceString ? queryDeviceString(devices[d], EGL_EXTENSIONS) : nullptr;
             const bool software = hasExtension(dev_ext, "EGL_MESA_device_software");
             if (software != (pass == 1)) continue;
-            if (software && platform == EglPlatform::kAuto) continue;
+            if (software && (platform == EglPlatform::kAuto || !allow_software)) continue;
             EGLDisplay display = eglGetPlatformDisplay(EGL_PLATFORM_DEVICE_EXT, devices[d], nullptr);
-            if (tryDisplay(display, "EGL device " + std::to_string(d) + (software ? " (software)" : ""))) return result;
+            if (tryDisplay(display, "EGL device " + std::to_string(d) + (software ? " (software)" : ""), software))
+              return result;
           }
         }
       } else {
@@ -154,7 +170,7 @@ Expected<std::unique_ptr<EglContext>> EglContext::create(EglPlatform platform, b
   if (platform != EglPlatform::kDevice) {
     if (hasExtension(client, "EGL_MESA_platform_surfaceless")) {
       EGLDisplay display = eglGetPlatformDisplay(EGL_PLATFORM_SURFACELESS_MESA, EGL_DEFAULT_DISPLAY, nullptr);
-      if (tryDisplay(display, "surfaceless Mesa")) return result;
+      if (tryDisplay(display, "surfaceless Mesa", false)) return result;
     } else {
       tried.push_back("EGL_MESA_platform_surfaceless: not supported by this libEGL");
     }

@@ -26,13 +26,17 @@ class EglContext {
  public:
   /// Picks a display as `platform` says and creates a 4.5 core context on it. `debug`: ask for a
   /// debug context (KHR_debug messages for more than errors; slower on some drivers).
-  static Expected<std::unique_ptr<EglContext>> create(EglPlatform platform, bool debug);
+  /// `allow_software`: false skips displays whose driver is a software rasterizer (Mesa's swrast).
+  static Expected<std::unique_ptr<EglContext>> create(EglPlatform platform, bool debug, bool allow_software = true);
   ~EglContext();
   EglContext(const EglContext&) = delete;
   EglContext& operator=(const EglContext&) = delete;
 
   /// Which display the context lives on, e.g. "EGL device 0" or "surfaceless Mesa".
   const std::string& displayName() const { return display_name_; }
+  /// Whether EGL says the display's driver is a software rasterizer (a software device, or Mesa's
+  /// swrast driver); false when it cannot tell.
+  bool software() const { return software_; }
 
   /// Makes the context current on this thread until destruction, then restores the previous one.
   class ScopedCurrent {
@@ -59,6 +63,7 @@ class EglContext {
   EGLDisplay display_ = EGL_NO_DISPLAY;
   EGLContext context_ = EGL_NO_CONTEXT;
   std::string display_name_;
+  bool software_ = false;
 };
 
 }  // namespace flexi::render::egl

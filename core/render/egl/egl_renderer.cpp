@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <cstring>
 #include <limits>
+#include <string_view>
 #include <unordered_map>
 #include <unordered_set>
 #include <vector>
@@ -257,7 +258,8 @@ struct GlState {
 
 class EglRenderer final : public Renderer {
  public:
-  explicit EglRenderer(std::unique_ptr<EglContext> context) : context_(std::move(context)) {}
+  EglRenderer(std::unique_ptr<EglContext> context, bool allow_software)
+      : context_(std::move(context)), allow_software_(allow_software) {}
   ~EglRenderer() override {
     EglContext::ScopedCurrent current(*context_);
     if (gl_ && current.status().isOk()) glDebugMessageCallback(nullptr, nullptr);  // the log dies first
@@ -285,6 +287,7 @@ class EglRenderer final : public Renderer {
   Status finish(Status status, const std::string& what);
 
   std::unique_ptr<EglContext> context_;
+  bool allow_software_ = true;
   std::unique_ptr<GlState> gl_;
   std::string name_;
   Limits limits_;
@@ -302,6 +305,12 @@ Status EglRenderer::init() {
                          ", not 4.5 core");
   const auto* renderer = reinterpret_cast<const char*>(glGetString(GL_RENDERER));
   name_ = std::string("egl (") + (renderer ? renderer : "unknown") + ")";
+  if (!allow_software_) {
+    // EGL could not tell (no EGL_MESA_query_driver): Mesa's software renderers say so here.
+    const std::string_view r(renderer ? renderer : "");
+    if (r.starts_with("llvmpipe") || r.starts_with("softpipe") || r.find("software") != std::string_view::npos)
+      return unimplemented("the EGL context renders with " + std::string(r) + ", a software rasterizer");
+  }
 
   GLint tex = 0, rb = 0, fbw = 0, fbh = 0, viewport[2] = {0, 0}, groups = 0;
   GLint64 ssbo = 0;
@@ -764,8 +773,8 @@ Status EglRenderer::drawAtlas(const AtlasTarget& target, std::span<const Layer> 
 
 Expected<std::unique_ptr<Renderer>> createEglRenderer(const EglRendererOptions& options) {
   FLEXI_ASSIGN_OR_RETURN(std::unique_ptr<EglContext> context,
-                         EglContext::create(options.platform, options.debug_context));
-  auto renderer = std::make_unique<EglRenderer>(std::move(context));
+                         EglContext::create(options.platform, options.debug_context, options.allow_software));
+  auto renderer = std::make_unique<EglRenderer>(std::move(context), options.allow_software);
   FLEXI_RETURN_IF_ERROR(renderer->init());
   return std::unique_ptr<Renderer>(std::move(renderer));
 }

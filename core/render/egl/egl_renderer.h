@@ -67,6 +67,7 @@ enum class EglPlatform {
 struct EglRendererOptions {
   EglPlatform platform = EglPlatform::kAuto;  // which EGL display to create the context on
   bool debug_context = false;                 // request a KHR_debug debug context (slower; more messages)
+  bool allow_software = true;                 // false: only a GPU (llvmpipe is slower than the CPU backend)
 };
 
 /// Creates an EGL context (no window, no display server) and the GL resources. Fails with

@@ -124,6 +124,24 @@ TEST(EglRendererCreate, EachPlatformGivesAContextOrSaysWhy) {
   if (!any.hasValue()) SKIP_OR_FAIL_WITHOUT(any.status());
 }
 
+// allow_software = false gives a GPU renderer or says that only software rasterizers are there.
+TEST(EglRendererCreate, SoftwareCanBeRefused) {
+  auto any = createEglRenderer();
+  if (!any.hasValue()) SKIP_OR_FAIL_WITHOUT(any.status());
+  for (EglPlatform p : {EglPlatform::kAuto, EglPlatform::kDevice, EglPlatform::kSurfaceless}) {
+    auto gpu = createEglRenderer({.platform = p, .allow_software = false});
+    if (gpu.hasValue()) {
+      EXPECT_EQ((*gpu)->name().find("llvmpipe"), std::string::npos) << (*gpu)->name();
+    } else {
+      EXPECT_EQ(gpu.status().code(), StatusCode::kUnimplemented) << gpu.status().toString();
+    }
+    if ((*any)->name().find("llvmpipe") != std::string::npos && p == EglPlatform::kSurfaceless) {
+      ASSERT_FALSE(gpu.hasValue()) << "surfaceless Mesa here is llvmpipe";
+      EXPECT_NE(gpu.status().message().find("software"), std::string::npos) << gpu.status().message();
+    }
+  }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Pass 1 and visible()
 
