@@ -15,10 +15,10 @@
 #include <vector>
 
 #include "core/atlas/chart_adjacency.h"
-#include "core/atlas/chart_embedding.h"
+#include "core/atlas/chart_mesh.h"
 #include "core/atlas/chart_packing.h"
+#include "core/atlas/chart_parametrization.h"
 #include "core/atlas/chart_segmentation.h"
-#include "core/atlas/lscm.h"
 #include "core/atlas/stretch.h"
 #include "core/mesh/weld.h"
 #include "core/render/cpu/raster.h"
@@ -71,226 +71,14 @@ double twiceUvArea(const TexCoords& uvs, const Triangles& face_uvs, Eigen::Index
   return (b.x() - a.x()) * (c.y() - a.y()) - (b.y() - a.y()) * (c.x() - a.x());
 }
 
-// ---------------------------------------------------------------------------------------------
-// Charts as local meshes.
-
-// A set of mesh faces with its own vertices: corners of two faces are one chart vertex when an
-// edge inside the chart joins them, so vertices are split at chart boundaries and at
-// non-manifold points (each chart vertex has one contiguous fan of chart faces).
-struct LocalChart {
-  std::vector<int32_t> faces;  // mesh face of each chart face
-  Positions positions;         // chart vertex positions
-  Triangles tris;              // #faces by 3 chart vertices, corner k of tris row i = corner k of faces[i]
-};
-
-class ChartBuilder {
- public:
-  ChartBuilder(const WeldedMesh& mesh, const ChartAdjacency& adjacency)
-      : mesh_(mesh),
-        adj_(adjacency),
-        stamp_(static_cast<size_t>(mesh.numFaces()), 0),
-        parent_(static_cast<size_t>(3 * mesh.numFaces()), 0),
-        root_stamp_(static_cast<size_t>(3 * mesh.numFaces()), 0),
-        root_id_(static_cast<size_t>(3 * mesh.numFaces()), 0) {}
-
-  // Marks `faces` as the current set; returns the stamp.
-  int32_t mark(const std::vector<int32_t>& faces) {
-    ++current_;
-    for (int32_t f : faces) stamp_[f] = current_;
-    return current_;
-  }
-  bool inSet(int32_t f, int32_t stamp) const { return f >= 0 && stamp_[f] == stamp; }
-
-  LocalChart build(std::vector<int32_t> faces) {
-    const int32_t stamp = mark(faces);
-    for (int32_t f : faces)
-      for (int k = 0; k < 3; ++k) parent_[3 * f + k] = 3 * f + k;
-    for (int32_t f : faces)
-      for (int k = 0; k < 3; ++k) {
-        const int32_t g = adj_.neighbor(f, k);
-        if (!inSet(g, stamp)) continue;
-        const int32_t a = mesh_.faces(f, k), b = mesh_.faces(f, (k + 1) % 3);
-        for (int kk = 0; kk < 3; ++kk) {
-          if (mesh_.faces(g, kk) == a) unite(3 * f + k, 3 * g + kk);
-          if (mesh_.faces(g, kk) == b) unite(3 * f + (k + 1) % 3, 3 * g + kk);
-        }
-      }
-    LocalChart out;
-    out.tris.resize(static_cast<Eigen::Index>(faces.size()), 3);
-    std::vector<int32_t> vertex_of;  // chart vertex -> welded vertex
-    for (size_t i = 0; i < faces.size(); ++i)
-      for (int k = 0; k < 3; ++k) {
-        const int32_t r = findRoot(parent_, 3 * faces[i] + k);
-        if (root_stamp_[r] != stamp) {
-          root_stamp_[r] = stamp;
-          root_id_[r] = static_cast<int32_t>(vertex_of.size());
-          vertex_of.push_back(mesh_.faces(faces[i], k));
-        }
-        out.tris(static_cast<Eigen::Index>(i), k) = root_id_[r];
-      }
-    out.positions.resize(static_cast<Eigen::Index>(vertex_of.size()), 3);
-    for (size_t v = 0; v < vertex_of.size(); ++v) out.positions.row(v) = mesh_.positions.row(vertex_of[v]);
-    out.faces = std::move(faces);
-    return out;
-  }
-
-  // Splits a chart of two or more faces into two connected halves: the faces nearer (along
-  // centroid-to-centroid paths inside the chart) to one or the other of two far-apart faces.
-  std::pair<std::vector<int32_t>, std::vector<int32_t>> bisect(const std::vector<int32_t>& faces) {
-    const int32_t stamp = mark(faces);
-    const size_t n = faces.size();
-    // Map mesh face -> position in `faces` through root_id_ (free here: indexed by 3f).
-    for (size_t i = 0; i < n; ++i) root_id_[3 * faces[i]] = static_cast<int32_t>(i);
-    auto centroid = [&](int32_t f) {
-      return ((mesh_.positions.row(mesh_.faces(f, 0)) + mesh_.positions.row(mesh_.faces(f, 1)) +
-               mesh_.positions.row(mesh_.faces(f, 2))) /
-              3.0)
-          .eval();
-    };
-    std::vector<double> dist(n);
-    std::vector<int32_t> label(n);
-    auto dijkstra = [&](const std::vector<int32_t>& seeds) {
-      std::fill(dist.begin(), dist.end(), std::numeric_limits<double>::infinity());
-      using Item = std::pair<double, int32_t>;
-      std::priority_queue<Item, std::vector<Item>, std::greater<>> queue;
-      for (size_t s = 0; s < seeds.size(); ++s) {
-        dist[seeds[s]] = 0.0;
-        label[seeds[s]] = static_cast<int32_t>(s);
-        queue.emplace(0.0, seeds[s]);
-      }
-      while (!queue.empty()) {
-        const auto [d, i] = queue.top();
-        queue.pop();
-        if (d > dist[i]) continue;
-        const int32_t f = faces[i];
-        for (int k = 0; k < 3; ++k) {
-          const int32_t g = adj_.neighbor(f, k);
-          if (!inSet(g, stamp)) continue;
-          const int32_t j = root_id_[3 * g];
-          const double nd = d + (centroid(f) - centroid(g)).norm();
-          if (nd < dist[j]) {
-            dist[j] = nd;
-            label[j] = label[i];
-            queue.emplace(nd, j);
-          }
-        }
-      }
-    };
-    auto farthest = [&]() {
-      int32_t best = 0;
-      for (size_t i = 0; i < n; ++i)
-        if (dist[i] > dist[best] && std::isfinite(dist[i])) best = static_cast<int32_t>(i);
-      return best;
-    };
-    dijkstra({0});
-    const int32_t a = farthest();
-    dijkstra({a});
-    int32_t b = farthest();
-    if (b == a) b = a == 0 ? 1 : 0;
-    dijkstra({a, b});
-    std::pair<std::vector<int32_t>, std::vector<int32_t>> halves;
-    for (size_t i = 0; i < n; ++i) (label[i] == 0 ? halves.first : halves.second).push_back(faces[i]);
-    return halves;
-  }
-
- private:
-  void unite(int32_t x, int32_t y) {
-    x = findRoot(parent_, x);
-    y = findRoot(parent_, y);
-    if (x != y) parent_[std::max(x, y)] = std::min(x, y);
-  }
-
-  const WeldedMesh& mesh_;
-  const ChartAdjacency& adj_;
-  std::vector<int32_t> stamp_;
-  int32_t current_ = 0;
-  std::vector<int32_t> parent_, root_stamp_, root_id_;
-};
-
-// Any orthonormal (ex, ey) with (ex, ey, n) right-handed, which keeps faces counter-clockwise.
-void frameAround(const Eigen::Vector3d& n, Eigen::Vector3d& ex, Eigen::Vector3d& ey) {
-  const Eigen::Vector3d helper = std::abs(n.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-  ex = n.cross(helper).normalized();
-  ey = n.cross(ex);
-}
-
-// The chart's orthonormal plane when all its faces are coplanar (normals within ~1.4e-6 rad of
-// their mean): then the orthogonal projection is an exact isometry and LSCM is not needed.
-bool planarFrame(const LocalChart& chart, Eigen::Vector3d& ex, Eigen::Vector3d& ey) {
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-  std::vector<Eigen::Vector3d> normals(chart.faces.size());
-  for (Eigen::Index i = 0; i < chart.tris.rows(); ++i) {
-    const Eigen::Vector3d p0 = chart.positions.row(chart.tris(i, 0)).transpose();
-    const Eigen::Vector3d c = (chart.positions.row(chart.tris(i, 1)).transpose() - p0)
-                                  .cross(chart.positions.row(chart.tris(i, 2)).transpose() - p0);
-    sum += c;
-    normals[i] = c.normalized();
-  }
-  const Eigen::Vector3d n = sum.normalized();
-  for (const Eigen::Vector3d& m : normals)
-    if (!(m.dot(n) >= 1.0 - 1e-12)) return false;
-  frameAround(n, ex, ey);
-  return true;
-}
-
-// The plane of the chart's area-weighted mean normal; returns the smallest cosine between a face
-// normal and that mean.
-double meanFrame(const LocalChart& chart, Eigen::Vector3d& ex, Eigen::Vector3d& ey) {
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-  std::vector<Eigen::Vector3d> normals(static_cast<size_t>(chart.tris.rows()));
-  for (Eigen::Index i = 0; i < chart.tris.rows(); ++i) {
-    const Eigen::Vector3d p0 = chart.positions.row(chart.tris(i, 0)).transpose();
-    normals[i] = (chart.positions.row(chart.tris(i, 1)).transpose() - p0)
-                     .cross(chart.positions.row(chart.tris(i, 2)).transpose() - p0);
-    sum += normals[i];
-  }
-  const Eigen::Vector3d n = sum.normalized();
-  frameAround(n, ex, ey);
-  double worst = 1.0;
-  for (const Eigen::Vector3d& m : normals) worst = std::min(worst, m.normalized().dot(n));
-  return worst;
-}
-
-// Orthogonal projection onto the plane (ex, ey): counter-clockwise faces stay so when their
-// normals point to the side of ex × ey.
-TexCoords project(const LocalChart& chart, const Eigen::Vector3d& ex, const Eigen::Vector3d& ey) {
-  TexCoords uv(chart.positions.rows(), 2);
-  for (Eigen::Index v = 0; v < chart.positions.rows(); ++v)
-    uv.row(v) << chart.positions.row(v).dot(ex.transpose()), chart.positions.row(v).dot(ey.transpose());
-  return uv;
-}
-
-// An embedding of a chart, v up (faces counter-clockwise): the exact projection of a planar
-// chart; else LSCM; else, when LSCM folds or overlaps, the projection onto the plane of the
-// chart's mean normal. A conformal map keeps angles, so a boundary vertex whose faces add up to
-// more than 2π (a saddle on a noisy surface) must overlap under LSCM, while the projection of a
-// chart within a normal cone below 90° is free of folds and overlaps unless the chart spirals
-// over itself. Returns an empty matrix when neither is an embedding.
-TexCoords parametrize(const LocalChart& chart) {
-  Eigen::Vector3d ex, ey;
-  if (planarFrame(chart, ex, ey)) {
-    TexCoords uv = project(chart, ex, ey);
-    if (checkChartEmbedding(uv, chart.tris).isEmbedding()) return uv;
-    return {};
-  }
-  Expected<TexCoords> uv = lscm(chart.positions, chart.tris);
-  if (uv && checkChartEmbedding(*uv, chart.tris).isEmbedding()) return std::move(uv).value();
-  // The projection shrinks a face by the cosine of its tilt: beyond 60° (stretch 2) splitting
-  // the chart serves better.
-  if (meanFrame(chart, ex, ey) < 0.5) return {};
-  TexCoords projected = project(chart, ex, ey);
-  if (checkChartEmbedding(projected, chart.tris).isEmbedding()) return projected;
-  return {};
-}
-
 // A chart whose parametrization is an embedding, scaled to the surface's area and turned to
 // the y-down convention of the atlas.
 struct FlatChart {
-  LocalChart chart;
+  ChartMesh chart;
   TexCoords uv;  // y down: faces clockwise
 };
 
-FlatChart flatten(LocalChart chart, TexCoords uv) {
+FlatChart flatten(ChartMesh chart, TexCoords uv) {
   double surface = 0.0, texture = 0.0;
   for (Eigen::Index i = 0; i < chart.tris.rows(); ++i) {
     const Eigen::Vector3d p0 = chart.positions.row(chart.tris(i, 0)).transpose();
@@ -308,23 +96,9 @@ FlatChart flatten(LocalChart chart, TexCoords uv) {
   return out;
 }
 
-// One face on its own plane (v up, counter-clockwise): always an embedding.
-TexCoords singleFaceUV(const LocalChart& chart) {
-  const Eigen::Vector3d p0 = chart.positions.row(chart.tris(0, 0)).transpose();
-  const Eigen::Vector3d e1 = chart.positions.row(chart.tris(0, 1)).transpose() - p0;
-  const Eigen::Vector3d e2 = chart.positions.row(chart.tris(0, 2)).transpose() - p0;
-  const Eigen::Vector3d ex = e1.normalized();
-  const Eigen::Vector3d ey = e1.cross(e2).normalized().cross(ex);
-  TexCoords uv(3, 2);
-  uv.row(chart.tris(0, 0)) << 0.0, 0.0;
-  uv.row(chart.tris(0, 1)) << e1.norm(), 0.0;
-  uv.row(chart.tris(0, 2)) << e2.dot(ex), e2.dot(ey);
-  return uv;
-}
-
-FlatChart singleFace(ChartBuilder& builder, int32_t face) {
-  LocalChart chart = builder.build({face});
-  TexCoords uv = singleFaceUV(chart);
+FlatChart singleFace(ChartMeshBuilder& builder, int32_t face) {
+  ChartMesh chart = builder.build({face});
+  TexCoords uv = parametrizeChart(chart).uv;
   return flatten(std::move(chart), std::move(uv));
 }
 
@@ -333,8 +107,8 @@ FlatChart singleFace(ChartBuilder& builder, int32_t face) {
 // parametrized in parallel, in batches between which progress is reported (the callback is only
 // ever called from this thread). The charts come out in the same order however the work is
 // scheduled.
-Expected<std::vector<FlatChart>> flattenCharts(ChartBuilder& builder, const Eigen::VectorXi& chart, int32_t num_charts,
-                                               const ProgressRange& progress) {
+Expected<std::vector<FlatChart>> flattenCharts(ChartMeshBuilder& builder, const Eigen::VectorXi& chart,
+                                               int32_t num_charts, const ProgressRange& progress) {
   std::vector<std::vector<int32_t>> work(static_cast<size_t>(num_charts));
   for (Eigen::Index f = 0; f < chart.size(); ++f)
     if (chart[f] >= 0) work[chart[f]].push_back(static_cast<int32_t>(f));
@@ -350,13 +124,11 @@ Expected<std::vector<FlatChart>> flattenCharts(ChartBuilder& builder, const Eige
       int64_t faces = 0;
       while (end < work.size() && (end == begin || faces + static_cast<int64_t>(work[end].size()) <= kBatchFaces))
         faces += static_cast<int64_t>(work[end++].size());
-      std::vector<LocalChart> locals;
+      std::vector<ChartMesh> locals;
       locals.reserve(end - begin);
       for (size_t i = begin; i < end; ++i) locals.push_back(builder.build(std::move(work[i])));
       std::vector<TexCoords> uvs(locals.size());
-      tbb::parallel_for(size_t{0}, locals.size(), [&](size_t i) {
-        uvs[i] = locals[i].faces.size() == 1 ? singleFaceUV(locals[i]) : parametrize(locals[i]);
-      });
+      tbb::parallel_for(size_t{0}, locals.size(), [&](size_t i) { uvs[i] = parametrizeChart(locals[i]).uv; });
       for (size_t i = 0; i < locals.size(); ++i) {
         if (uvs[i].rows() > 0) {
           done += static_cast<int64_t>(locals[i].faces.size());
@@ -493,7 +265,7 @@ Expected<Atlas> generateAtlas(const Mesh& mesh, const AtlasOptions& options) {
   FLEXI_ASSIGN_OR_RETURN(const ChartSegmentation segmentation,
                          segmentCharts(welded.positions, welded.faces, adjacency, seg_options));
 
-  ChartBuilder builder(welded, adjacency);
+  ChartMeshBuilder builder(welded, adjacency);
   FLEXI_ASSIGN_OR_RETURN(
       std::vector<FlatChart> flat,
       flattenCharts(builder, segmentation.chart, segmentation.num_charts, progress.sub(0.25f, 0.6f)));

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <random>
 
+#include "core/atlas/chart_segmentation.h"
 #include "core/io/mesh_reader.h"
 #include "core/mesh/primitives.h"
 #include "core/mesh/weld.h"
@@ -333,6 +334,33 @@ TEST(Atlas, ThousandsOfSeparateTriangles) {
   EXPECT_NEAR(a.stats.stretch_l2, 1.0, 1e-9);
   EXPECT_NEAR(a.stats.stretch_linf, 1.0, 1e-9);
   EXPECT_GT(a.stats.utilization, 0.2);
+}
+
+TEST(Atlas, ChartsThatOverlapThemselvesAreSplit) {
+  // A flat ramp winding 1.6 times around an axis with a small pitch: all normals within a few
+  // degrees of the axis, so segmentation keeps it in one chart, but any flattening of it (LSCM or
+  // projection) covers its start again. The atlas must split it until every part is embedded.
+  const int n = 160;
+  std::vector<Eigen::Vector3d> pts;
+  std::vector<Eigen::Vector3i> tris;
+  for (int i = 0; i <= n; ++i) {
+    const double a = 1.6 * 2.0 * M_PI * i / n, z = 0.05 * a;
+    pts.emplace_back(std::cos(a), std::sin(a), z);
+    pts.emplace_back(2.0 * std::cos(a), 2.0 * std::sin(a), z);
+  }
+  for (int i = 0; i < n; ++i) {
+    tris.emplace_back(2 * i, 2 * i + 1, 2 * i + 3);
+    tris.emplace_back(2 * i, 2 * i + 3, 2 * i + 2);
+  }
+  const Mesh ramp = test::meshFrom(pts, tris);
+  const WeldedMesh w = weldByPosition(ramp);
+  auto seg = segmentCharts(w.positions, w.faces, buildChartAdjacency(w.positions, w.faces));
+  ASSERT_TRUE(seg.hasValue());
+  ASSERT_EQ(seg->num_charts, 1);
+  const Atlas a = generate(ramp);
+  EXPECT_EQ(a.stats.charts, 2);  // bisected once: two halves of 0.8 turns
+  expectGuarantees(ramp, a, 4);
+  EXPECT_LT(a.stats.stretch_l2, 1.01);
 }
 
 TEST(Atlas, UnreferencedVerticesAreIgnored) {
