@@ -104,28 +104,27 @@ void columnSpans(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen
   const int i0 = std::max<int64_t>(0, ceilDiv(lo - S / 2, S)), i1 = std::min<int64_t>(w - 1, floorDiv(hi - S / 2, S));
   for (int i = i0; i <= i1; ++i) {
     const int64_t px = int64_t{i} * S + S / 2;
-    // The triangle's vertical extent at px: [ylo_n / ylo_d, yhi_n / yhi_d] over the edges that
-    // reach px (exact rationals, denominators > 0).
-    int64_t ylo_n = 0, ylo_d = 0, yhi_n = 0, yhi_d = 0;
+    // The triangle's vertical extent at px runs from the lowest to the highest point where an
+    // edge reaches px; the rows whose centres j·S + S/2 lie in it follow edge by edge (ceil and
+    // floor are monotone), exactly in integers: snapped frame coordinates stay below 2^22, so
+    // |n| < 2^45.
+    int64_t j0 = INT64_MAX, j1 = INT64_MIN;
     for (int k = 0; k < 3; ++k) {
       const int64_t x0 = X[k], y0 = Y[k], x1 = X[(k + 1) % 3], y1 = Y[(k + 1) % 3];
       if (px < std::min(x0, x1) || px > std::max(x0, x1)) continue;
-      int64_t n_lo, d_lo, n_hi, d_hi;
-      if (x0 == x1) {
-        n_lo = std::min(y0, y1), n_hi = std::max(y0, y1), d_lo = d_hi = 1;
-      } else {
-        const int64_t d = x1 - x0;
-        n_lo = n_hi = y0 * d + (px - x0) * (y1 - y0);
-        d_lo = d_hi = d;
-        if (d < 0) n_lo = n_hi = -n_lo, d_lo = d_hi = -d;
+      if (x0 == x1) {  // vertical edge: all of it
+        j0 = std::min(j0, ceilDiv(std::min(y0, y1) - S / 2, S));
+        j1 = std::max(j1, floorDiv(std::max(y0, y1) - S / 2, S));
+        continue;
       }
-      if (ylo_d == 0 || n_lo * ylo_d < ylo_n * d_lo) ylo_n = n_lo, ylo_d = d_lo;
-      if (yhi_d == 0 || n_hi * yhi_d > yhi_n * d_hi) yhi_n = n_hi, yhi_d = d_hi;
+      int64_t d = x1 - x0, n = y0 * d + (px - x0) * (y1 - y0);  // y = n / d
+      if (d < 0) n = -n, d = -d;
+      j0 = std::min(j0, ceilDiv(n - (S / 2) * d, S * d));
+      j1 = std::max(j1, floorDiv(n - (S / 2) * d, S * d));
     }
-    if (ylo_d == 0) continue;
-    // Rows with j·S + S/2 in [ylo, yhi].
-    const int64_t j0 = std::max<int64_t>(0, ceilDiv(ylo_n - (S / 2) * ylo_d, S * ylo_d));
-    const int64_t j1 = std::min<int64_t>(h - 1, floorDiv(yhi_n - (S / 2) * yhi_d, S * yhi_d));
+    if (j0 == INT64_MAX) continue;
+    j0 = std::max<int64_t>(j0, 0);
+    j1 = std::min<int64_t>(j1, h - 1);
     if (j0 <= j1) span(i, static_cast<int>(j0), static_cast<int>(j1));
   }
 }
