@@ -483,6 +483,26 @@ TEST_F(EglRendererTest, ChangedBaseAndDilationAreSeen) {
   EXPECT_EQ(r().paint(target, {&layer, 1}).status().code(), StatusCode::kInvalidArgument);
 }
 
+// painted_texels counts A > 0 itself: a sticker too transparent to reach one alpha step still
+// paints, and dilated copies do not count.
+TEST_F(EglRendererTest, PaintedTexelsCountAAboveZeroBeforeQuantizationAndDilation) {
+  LinearImage faint;
+  faint.width = faint.height = 4;
+  faint.rgba.assign(4 * 4 * 4, 0);
+  for (size_t k = 3; k < faint.rgba.size(); k += 4) faint.rgba[k] = 1;  // alpha 1/65535
+  const MipPyramid image = MipPyramid::build(faint);
+  Layer layer = layerOf(image);
+  addQuad(layer.geometry, {0, 0}, {3, 5}, {0, 0}, {4, 4}, 1.0f);
+  std::vector<int32_t> dilation(25, -1);
+  dilation[4] = 0;  // texel (4, 0) copies (0, 0)
+  AtlasTarget target{5, 5};
+  target.dilation = &dilation;
+  auto result = paintOne(r(), target, layer);
+  ASSERT_TRUE(result.hasValue()) << result.status().toString();
+  EXPECT_EQ(result->painted_texels, 15);
+  for (int k = 0; k < 25; ++k) ASSERT_EQ(result->atlas.rgba[4 * k + 3], 0) << k;
+}
+
 TEST_F(EglRendererTest, TwoLayersBlendByWeightAndTakeTheLargerAlpha) {
   const LinearImage red = constantImage(8, 8, {1.0f, 0.0f, 0.0f, 1.0f});
   const LinearImage green = constantImage(8, 8, {0.0f, 1.0f, 0.0f, 0.5f});
