@@ -80,9 +80,10 @@ struct Atlas {
 Expected<Atlas> atlasFromMeshUVs(const Mesh& mesh, int width, int height);
 
 /// Generates a layout for `mesh` (which must pass validateMesh; its UVs are ignored) with the
-/// guarantees above. Unreferenced vertices are ignored; degenerate faces (no area) get chart -1
-/// and UVs collapsed to one point, a vertex of a chart they touch when there is one. Errors: bad
-/// mesh or options (kInvalidArgument), more charts than fit at any scale with this gutter
+/// guarantees above. Thread-safe (no shared state); charts are parametrized in parallel on the
+/// TBB pool (the layout is the same whichever thread takes which chart). Unreferenced vertices are ignored; degenerate
+/// faces (no area) get chart -1 and UVs collapsed to one point, a vertex of a chart they touch when there is one.
+/// Errors: bad mesh or options (kInvalidArgument), more charts than fit at any scale with this gutter
 /// (kResourceExhausted), cancellation (atlasCancelled()).
 Expected<Atlas> generateAtlas(const Mesh& mesh, const AtlasOptions& options = {});
 

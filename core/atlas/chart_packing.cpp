@@ -136,6 +136,9 @@ struct Footprint {
   std::vector<int32_t> top;             // per column: first reserved row, kEmpty if none
   std::vector<int32_t> bottom;          // per column: last reserved row, -1 if none
   std::vector<int32_t> dilated_bottom;  // per column: last row of the dilated footprint, -1 if none
+  // The non-empty columns, highest-reaching first: the skyline usually stops a chart at its top,
+  // so the search for its resting height gives up on a column early.
+  std::vector<int32_t> columns;
   int min_col = 0, max_col = -1, min_row = 0, max_row = -1;
 };
 
@@ -293,6 +296,11 @@ class Packer {
       fp.min_row = std::min(fp.min_row, fp.top[i]);
       fp.max_row = std::max(fp.max_row, fp.bottom[i]);
     }
+    fp.columns.clear();
+    for (int i = fp.min_col; i <= fp.max_col; ++i)
+      if (fp.bottom[i] >= 0) fp.columns.push_back(i);
+    std::sort(fp.columns.begin(), fp.columns.end(),
+              [&](int32_t x, int32_t y) { return fp.top[x] < fp.top[y] || (fp.top[x] == fp.top[y] && x < y); });
     // The dilation stays inside the frame: reserved texels are at least pad = dilation + 1 from
     // its sides (vertices lie in [pad, pad + extent]).
     fp.dilated_bottom.assign(static_cast<size_t>(fp.w), -1);
@@ -315,22 +323,36 @@ class Packer {
     const int oy_hi =
         std::min(H_ - 1 - margin_ - fp.max_row, static_cast<int>(std::floor(H_ - pad_ - s * extentY(ch, t))));
     if (ox_lo > ox_hi || oy_lo > oy_hi) return false;
-    int best_ox = 0, best_oy = INT32_MAX;
-    const int limit = oy_hi + 1;
-    for (int ox = ox_lo; ox <= ox_hi; ++ox) {
-      // The resting height at ox; stops as soon as it cannot beat the best one.
-      const int bound = std::min(best_oy, limit);
+    // The resting height at ox, or some value >= bound once it is known to reach bound.
+    auto heightAt = [&](int ox, int bound) {
       int oy = oy_lo;
-      for (int k = fp.min_col; k <= fp.max_col && oy < bound; ++k)
-        if (fp.bottom[k] >= 0) oy = std::max(oy, sky_[ox + k] - fp.top[k]);
-      // Bottom-left: the highest resting place, the leftmost among equals. (Preferring the
-      // place with the least area between the chart and the skyline instead made no
-      // difference over the benchmark meshes, within ±1% utilization.)
-      if (oy < best_oy && oy <= oy_hi) {
-        best_oy = oy;
-        best_ox = ox;
-        if (oy == oy_lo) break;  // nothing rests higher
+      for (size_t q = 0; q < fp.columns.size() && oy < bound; ++q) {
+        const int k = fp.columns[q];
+        oy = std::max(oy, sky_[ox + k] - fp.top[k]);
       }
+      return oy;
+    };
+    const int limit = oy_hi + 1;
+    int best_ox = INT32_MAX, best_oy = INT32_MAX;
+    // A first guess, under the chart's highest-reaching column the lowest point of the skyline,
+    // bounds the scan below from the start.
+    {
+      const int k = fp.columns.front();
+      int x = ox_lo + k;
+      for (int y = ox_lo + k; y <= ox_hi + k; ++y)
+        if (sky_[y] < sky_[x]) x = y;
+      const int guess = x - k;
+      const int oy = heightAt(guess, limit);
+      if (oy <= oy_hi) best_ox = guess, best_oy = oy;
+    }
+    // Bottom-left: the highest resting place, the leftmost among equals. (Preferring the place
+    // with the least area between the chart and the skyline instead made no difference over the
+    // benchmark meshes, within ±1% utilization.)
+    for (int ox = ox_lo; ox <= ox_hi; ++ox) {
+      if (best_oy == oy_lo && ox >= best_ox) break;  // nothing rests higher or further left
+      const int bound = best_oy >= limit ? limit : (ox < best_ox ? best_oy + 1 : best_oy);
+      const int oy = heightAt(ox, bound);
+      if (oy < bound && (oy < best_oy || ox < best_ox)) best_ox = ox, best_oy = oy;
     }
     if (best_oy == INT32_MAX) return false;
     best_ox_out = best_ox;

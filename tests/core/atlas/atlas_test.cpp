@@ -238,9 +238,13 @@ TEST(Atlas, ProgressIsMonotoneAndCancels) {
     EXPECT_EQ(calls, stop + 1);
   }
   // makeAtlas on mesh UVs reports completion too, and can be cancelled there.
-  size_t calls = 0;
-  o.progress = [&](float) { return calls++ < 0; };
+  int calls = 0;
+  o.progress = [&](float f) {
+    ++calls;
+    return f < 1.0f;
+  };
   EXPECT_EQ(makeAtlas(makeUVSphere(1.0, 8, 8), o).status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ(calls, 1);
 }
 
 TEST(Atlas, DegenerateFacesCollapseOntoAChart) {
