@@ -152,6 +152,14 @@ Expected<PaintResult> CpuRenderer::paint(const AtlasTarget& target, std::span<co
   if (target.dilation && !target.dilation->empty() && target.dilation->size() != n)
     return invalidArgument("dilation map has " + std::to_string(target.dilation->size()) + " entries, the atlas " +
                            std::to_string(n) + " texels");
+  if (target.dilation && !target.dilation->empty())
+    for (size_t k = 0; k < n; ++k) {
+      const int32_t src = (*target.dilation)[k];
+      if (src < -1 || src >= static_cast<int64_t>(n) ||
+          (src >= 0 && static_cast<size_t>(src) != k && (*target.dilation)[src] != src && (*target.dilation)[src] != -1))
+        return invalidArgument("dilation map entry " + std::to_string(k) + " = " + std::to_string(src) +
+                               " is not a texel index, -1, or a texel that is not itself dilated");
+    }
   if (layers.size() != num_layers_)
     return failedPrecondition("paint: " + std::to_string(layers.size()) + " layers but the D-Buffer pass saw " +
                               std::to_string(num_layers_));

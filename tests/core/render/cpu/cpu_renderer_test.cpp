@@ -149,6 +149,16 @@ TEST(CpuRenderer, BadInputIsAnErrorNotACrash) {
   EXPECT_EQ(r->paint(AtlasTarget{8, 8}, two).status().code(), StatusCode::kFailedPrecondition);
   const float xy[2] = {1, 1}, f[1] = {1};
   EXPECT_FALSE(r->visible(3, xy, f).hasValue());
+  AtlasTarget target{8, 8};
+  std::vector<int32_t> dilation(64, -1);
+  dilation[5] = 64;  // out of range
+  target.dilation = &dilation;
+  EXPECT_EQ(r->paint(target, {&ok, 1}).status().code(), StatusCode::kInvalidArgument);
+  dilation[5] = -2;
+  EXPECT_EQ(r->paint(target, {&ok, 1}).status().code(), StatusCode::kInvalidArgument);
+  dilation[5] = 6;
+  dilation[6] = 7;  // a source that is itself dilated: order-dependent, refused
+  EXPECT_EQ(r->paint(target, {&ok, 1}).status().code(), StatusCode::kInvalidArgument);
 }
 
 }  // namespace
