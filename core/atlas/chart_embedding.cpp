@@ -66,6 +66,30 @@ ChartEmbeddingCheck checkChartEmbedding(const TexCoords& uv, const Triangles& fa
     if (j - i == 1) boundary.push_back({edges[i].a, edges[i].b});
     i = j;
   }
+  // Loops: follow each boundary edge to the one leaving its end vertex.
+  {
+    std::vector<int32_t> leaving(static_cast<size_t>(uv.rows()), -1);
+    for (size_t i = 0; i < boundary.size(); ++i) {
+      int32_t& l = leaving[boundary[i].a];
+      if (l >= 0) {
+        out.boundary_crossing = true;  // two loops touch at this vertex
+        return out;
+      }
+      l = static_cast<int32_t>(i);
+    }
+    std::vector<uint8_t> visited(boundary.size(), 0);
+    for (size_t start = 0; start < boundary.size(); ++start) {
+      if (visited[start]) continue;
+      double twice_area = 0.0;
+      const Eigen::Vector2d origin = point(boundary[start].a);  // keeps the sum well conditioned
+      for (int32_t e = static_cast<int32_t>(start); e >= 0 && !visited[e]; e = leaving[boundary[e].b]) {
+        visited[e] = 1;
+        const Eigen::Vector2d p = point(boundary[e].a) - origin, q = point(boundary[e].b) - origin;
+        twice_area += p.x() * q.y() - p.y() * q.x();
+      }
+      if (twice_area > 0.0) ++out.outer_loops;
+    }
+  }
   if (boundary.size() < 2) return out;
 
   // Broad phase: a uniform grid with cells about twice the mean boundary edge long, capped so the

@@ -65,6 +65,43 @@ TEST(ChartEmbedding, SelfOverlapShowsOnTheBoundary) {
   EXPECT_TRUE(b.boundary_crossing);
 }
 
+TEST(ChartEmbedding, HolesMustRunClockwise) {
+  // A closed ring (the strip's last radial edge is its first): an annulus, outer loop
+  // counter-clockwise, the hole clockwise.
+  Mesh ring = annulusStrip(40, 2.0 * std::numbers::pi);
+  for (Eigen::Index f = 0; f < ring.faces.rows(); ++f)
+    for (int k = 0; k < 3; ++k)
+      if (ring.faces(f, k) >= 80) ring.faces(f, k) -= 80;
+  const ChartEmbeddingCheck a = checkChartEmbedding(planarUV(ring), ring.faces);
+  EXPECT_TRUE(a.isEmbedding());
+  EXPECT_EQ(a.outer_loops, 1);
+  // A small triangle lying inside a large one: no fold, no crossing, but two counter-clockwise
+  // loops, and the small one's region is covered twice.
+  TexCoords nested(6, 2);
+  nested << 0, 0, 4, 0, 0, 4, 1, 1, 2, 1, 1, 2;
+  Triangles two(2, 3);
+  two << 0, 1, 2, 3, 4, 5;
+  const ChartEmbeddingCheck b = checkChartEmbedding(nested, two);
+  EXPECT_EQ(b.flipped_faces, 0);
+  EXPECT_FALSE(b.boundary_crossing);
+  EXPECT_EQ(b.outer_loops, 2);
+  EXPECT_FALSE(b.isEmbedding());
+  // Side by side they are two outer loops too (not one chart's embedding).
+  nested.bottomRows(3).col(0).array() += 10.0;
+  EXPECT_EQ(checkChartEmbedding(nested, two).outer_loops, 2);
+}
+
+TEST(ChartEmbedding, ClosedChartsAreNeverEmbeddings) {
+  // A tetrahedron's faces flattened anyhow: no boundary at all.
+  TexCoords uv(4, 2);
+  uv << 0, 0, 1, 0, 0, 1, 0.3, 0.3;
+  Triangles tet(4, 3);
+  tet << 0, 1, 2, 0, 3, 1, 1, 3, 2, 2, 3, 0;
+  const ChartEmbeddingCheck c = checkChartEmbedding(uv, tet);
+  EXPECT_EQ(c.outer_loops, 0);
+  EXPECT_FALSE(c.isEmbedding());
+}
+
 TEST(ChartEmbedding, TouchingBoundaryVerticesCount) {
   // Exactly one full turn: the last radial edge lies on the first one (distinct vertices).
   const Mesh closed = annulusStrip(40, 2.0 * std::numbers::pi);
