@@ -96,22 +96,13 @@ FlatChart flatten(ChartMesh chart, TexCoords uv) {
   return out;
 }
 
-FlatChart singleFace(ChartMeshBuilder& builder, int32_t face) {
-  ChartMesh chart = builder.build({face});
-  TexCoords uv = parametrizeChart(chart).uv;
-  return flatten(std::move(chart), std::move(uv));
-}
-
-// Parametrizes every segmented chart, bisecting charts whose parametrization is not an
+// Parametrizes every set of faces (a chart), bisecting charts whose parametrization is not an
 // embedding until each part is (a single face always is). Charts are independent: they are
 // parametrized in parallel, in batches between which progress is reported (the callback is only
 // ever called from this thread). The charts come out in the same order however the work is
 // scheduled.
-Expected<std::vector<FlatChart>> flattenCharts(ChartMeshBuilder& builder, const Eigen::VectorXi& chart,
-                                               int32_t num_charts, const ProgressRange& progress) {
-  std::vector<std::vector<int32_t>> work(static_cast<size_t>(num_charts));
-  for (Eigen::Index f = 0; f < chart.size(); ++f)
-    if (chart[f] >= 0) work[chart[f]].push_back(static_cast<int32_t>(f));
+Expected<std::vector<FlatChart>> flattenCharts(ChartMeshBuilder& builder, std::vector<std::vector<int32_t>> work,
+                                               const ProgressRange& progress) {
   int64_t total = 0, done = 0;
   for (const auto& w : work) total += static_cast<int64_t>(w.size());
   // A batch holds about this many faces (a few seconds of LSCM at most between two reports).
@@ -265,10 +256,12 @@ Expected<Atlas> generateAtlas(const Mesh& mesh, const AtlasOptions& options) {
   FLEXI_ASSIGN_OR_RETURN(const ChartSegmentation segmentation,
                          segmentCharts(welded.positions, welded.faces, adjacency, seg_options));
 
+  std::vector<std::vector<int32_t>> work(static_cast<size_t>(segmentation.num_charts));
+  for (Eigen::Index f = 0; f < segmentation.chart.size(); ++f)
+    if (segmentation.chart[f] >= 0) work[segmentation.chart[f]].push_back(static_cast<int32_t>(f));
   ChartMeshBuilder builder(welded, adjacency);
-  FLEXI_ASSIGN_OR_RETURN(
-      std::vector<FlatChart> flat,
-      flattenCharts(builder, segmentation.chart, segmentation.num_charts, progress.sub(0.25f, 0.6f)));
+  FLEXI_ASSIGN_OR_RETURN(std::vector<FlatChart> flat,
+                         flattenCharts(builder, std::move(work), progress.sub(0.25f, 0.6f)));
 
   ChartPackingOptions pack_options;
   pack_options.width = options.size;
@@ -286,17 +279,23 @@ Expected<Atlas> generateAtlas(const Mesh& mesh, const AtlasOptions& options) {
     FLEXI_ASSIGN_OR_RETURN(packing, packCharts(charts, pack_options));
     if (packing.self_overlapping.empty()) break;
     // Charts that cover a texel twice at this scale (boundaries closer than the rasterizer's
-    // snapping) fall back to one chart per face.
+    // snapping) are bisected and flattened again.
     std::vector<uint8_t> replace(flat.size(), 0);
     for (int32_t c : packing.self_overlapping) replace[c] = 1;
     std::vector<FlatChart> next;
+    std::vector<std::vector<int32_t>> redo;
     for (size_t c = 0; c < flat.size(); ++c) {
       if (!replace[c]) {
         next.push_back(std::move(flat[c]));
         continue;
       }
-      for (int32_t f : flat[c].chart.faces) next.push_back(singleFace(builder, f));
+      auto halves = builder.bisect(flat[c].chart.faces);
+      redo.push_back(std::move(halves.first));
+      redo.push_back(std::move(halves.second));
     }
+    FLEXI_ASSIGN_OR_RETURN(std::vector<FlatChart> again,
+                           flattenCharts(builder, std::move(redo), ProgressRange(nullptr, 0, 0)));
+    for (FlatChart& c : again) next.push_back(std::move(c));
     flat = std::move(next);
   }
 
