@@ -5,11 +5,20 @@
 //   ./build-bench/bench/atlas_bench --benchmark_filter=24K
 //   ./build-bench/bench/atlas_bench --benchmark_filter=1M    # one iteration, run alone
 //
-// Targets (single-threaded): 24K faces <= 1 s, 1M faces <= 60 s. The counters report the layout's
+// Targets: 24K faces <= 1 s, 1M faces <= 60 s (wall clock). The counters report the layout's
 // quality next to its cost: charts, utilization, stretch (L2, L∞), flipped faces (always 0).
-// Google Benchmark's "CPU" column is this process's CPU time, which stays meaningful when other
-// jobs load the machine; "Time" is wall clock. The shared meshes (Stanford bunny, human figure)
-// are skipped when /work/shared/data is absent.
+// "CPU" is the whole process's CPU time (charts are parametrized on the TBB pool), which stays
+// meaningful when other jobs load the machine; "Time" is wall clock. The shared meshes (Stanford
+// bunny, human figure) are skipped when /work/shared/data is absent.
+//
+// Measured on the shared 2-core development VM (load average ~4 from other jobs), Release:
+//   mesh                 faces   wall     CPU      charts  utilization  L2      L∞
+//   blob                 24.0K   181 ms   173 ms   16      0.642        1.0015  1.159
+//   icosphere            20.5K   164 ms   156 ms   19      0.642        1.0005  1.035
+//   capped cylinder      24.4K   172 ms   167 ms   7       0.686        1.0000  1.000
+//   Stanford bunny       69.5K   472 ms   432 ms   151     0.552        1.0011  2.130
+//   man.off              35.0K   420 ms   405 ms   760     0.472        1.0021  1.900
+//   blob                 1.00M   11.8 s   12.0 s   16      0.659        1.0011  1.147   (peak RSS 545 MB)
 
 #include <benchmark/benchmark.h>
 #include <sys/resource.h>
@@ -153,15 +162,29 @@ void BM_LscmCap(benchmark::State& state) {
   state.counters["faces"] = cap.numFaces();
 }
 
-BENCHMARK(BM_LscmCap)->Arg(6)->Arg(8)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_Atlas, blob24K, blob24K)->Arg(1024)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_Atlas, icosphere20K, icosphere20K)->Arg(1024)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_Atlas, cylinder24K, cylinder24K)->Arg(1024)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_LscmCap)->Arg(6)->Arg(8)->MeasureProcessCPUTime()->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Atlas, blob24K, blob24K)->Arg(1024)->MeasureProcessCPUTime()->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Atlas, icosphere20K, icosphere20K)
+    ->Arg(1024)
+    ->MeasureProcessCPUTime()
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Atlas, cylinder24K, cylinder24K)
+    ->Arg(1024)
+    ->MeasureProcessCPUTime()
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_AtlasShared, bunny70K, "stanford_bunny/stanford-bunny.obj")
     ->Arg(1024)
+    ->MeasureProcessCPUTime()
     ->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_AtlasShared, man, "human_figure/man.off")->Arg(1024)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_Atlas, blob1M, blob1M)->Arg(1024)->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK_CAPTURE(BM_AtlasShared, man, "human_figure/man.off")
+    ->Arg(1024)
+    ->MeasureProcessCPUTime()
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Atlas, blob1M, blob1M)
+    ->Arg(1024)
+    ->MeasureProcessCPUTime()
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 
 }  // namespace
 }  // namespace flexi
