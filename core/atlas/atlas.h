@@ -9,11 +9,13 @@
 // downward); atlas texel (i, j) covers [i, i+1) x [j, j+1) in (u · width, v · height) and belongs
 // to a face when the face covers its centre (core/render/cpu/raster.h). A generated layout is not
 // mirrored: a face counter-clockwise seen from outside is counter-clockwise on the image as it is
-// displayed, i.e. clockwise (negative signed area) in (u, v) with v down.
+// displayed, i.e. its signed area (b - a) x (c - a) in (u, v) coordinates is negative.
 //
-// Guarantees of a generated atlas: every UV lies in [0, 1]; no face is flipped; no two faces cover
-// one texel centre; two texels covered by different charts are more than `gutter` texels apart in
-// x or y (the texels in between are left for gutter dilation); covered texels keep ceil(gutter/2)
+// Guarantees of a generated atlas: every UV lies in [0, 1]; no face is flipped (stats.flipped_faces
+// would count faces that the final rounding to atlas coordinates turned over, which only faces
+// near the degeneracy threshold could suffer: 0 on every mesh tested); no two faces cover one
+// texel centre; two texels covered by different charts are more than `gutter` texels apart in x
+// or y (the texels in between are left for gutter dilation); covered texels keep ceil(gutter / 2)
 // texels from the border.
 
 #include <Eigen/Core>
@@ -56,9 +58,10 @@ struct AtlasStats {
   // Faces without surface area (chart -1); for a mesh's own layout also faces whose UV triangle
   // has no area (they are not part of the stretch).
   int degenerate_faces = 0;
-  // Faces mirrored relative to their chart: for a generated atlas, faces not clockwise in (u, v)
-  // (always 0); for a mesh's own layout, faces whose UV orientation is opposite to the
-  // area-weighted majority of their island (folds; mirrored islands as a whole are not counted).
+  // Faces mirrored relative to their chart: for a generated atlas, charted faces whose signed
+  // area in (u, v) is not negative (see the conventions above); for a mesh's own layout, faces
+  // whose UV orientation is opposite to the area-weighted majority of their island (folds;
+  // mirrored islands as a whole are not counted).
   int flipped_faces = 0;
   double seconds = 0.0;    // wall-clock time of the call
   bool generated = false;  // true when the layout was generated, false when it is the mesh's own

@@ -391,7 +391,7 @@ TEST(Atlas, StanfordBunnyFromSharedData) {
   Expected<Atlas> a = makeAtlas(*m, o);
   ASSERT_TRUE(a.hasValue()) << a.status().toString();
   expectGuarantees(*m, *a, 4);
-  // Measured: 145 charts, utilization 0.55, L2 1.001 (70K faces with holes, 1,114 components
+  // Measured: 151 charts, utilization 0.55, L2 1.001 (70K faces with holes, 1,114 components
   // counting unreferenced vertices).
   EXPECT_GT(a->stats.utilization, 0.45);
   EXPECT_LT(a->stats.stretch_l2, 1.02);
