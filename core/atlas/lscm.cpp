@@ -1,9 +1,10 @@
 #include "core/atlas/lscm.h"
 
 #include <cholmod.h>
+
+#include "core/common/cholmod_common.h"
+#include "core/common/huge_pages.h"
 #if defined(__linux__)
-#include <sys/mman.h>
-#include <unistd.h>
 #endif
 
 #include <Eigen/Geometry>
@@ -27,35 +28,6 @@ namespace {
 // on a 154K-face cap METIS cut the fill from 16.9M to 12.3M but its ordering took 0.8 s against
 // AMD's 0.13 s, with the same factorization time.
 constexpr int32_t kSupernodalMinUnknowns = 8000;
-
-// First-touch page faults on this virtual machine cost about as much as the supernodal
-// factorization's arithmetic (a 154K-face chart: 26% of the LSCM time in the kernel's fault
-// handler). Advising transparent huge pages on the factor before it is written cuts that; advisory
-// only, a no-op where unsupported or small.
-void adviseHugePages(void* data, size_t bytes) {
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-  if (bytes < (size_t{8} << 20)) return;
-  const uintptr_t page = static_cast<uintptr_t>(sysconf(_SC_PAGESIZE));
-  const uintptr_t begin = (reinterpret_cast<uintptr_t>(data) + page - 1) & ~(page - 1);
-  const uintptr_t end = (reinterpret_cast<uintptr_t>(data) + bytes) & ~(page - 1);
-  if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
-#else
-  (void)data;
-  (void)bytes;
-#endif
-}
-
-// RAII for a cholmod_common used by one call.
-struct CholmodCommon {
-  cholmod_common c;
-  CholmodCommon() {
-    cholmod_start(&c);
-    c.print = 0;  // errors come back as Status, not on stdout
-  }
-  ~CholmodCommon() { cholmod_finish(&c); }
-  CholmodCommon(const CholmodCommon&) = delete;
-  CholmodCommon& operator=(const CholmodCommon&) = delete;
-};
 
 // Solves K x = rhs for the symmetric positive definite K given by its lower triangle
 // (compressed column). False when K is not positive definite (numerically).

@@ -1,9 +1,10 @@
 #include "core/geodesic/heat_distance.h"
 
 #include <cholmod.h>
+
+#include "core/common/cholmod_common.h"
+#include "core/common/huge_pages.h"
 #if defined(__linux__)
-#include <sys/mman.h>
-#include <unistd.h>
 #endif
 
 #include <algorithm>
@@ -38,35 +39,6 @@ constexpr double kHeatFloor = 1e-290;
 // dissection (METIS) wins for large ones.
 constexpr int32_t kMetisMinVertices = 50000;
 constexpr int32_t kSupernodalMinVertices = 20000;
-
-// First-touch page faults are a large share of the cost of the big buffers (the two factors,
-// 0.6 GB at a million faces, and the #V × n query buffers): 4.5 ms per MB on the virtual
-// development machine, where advising transparent huge pages took the two factorizations at a
-// million faces from 6.0 to 5.1 s. Advisory only; a no-op where unsupported or small.
-void adviseHugePages(void* data, size_t bytes) {
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-  if (bytes < (size_t{8} << 20)) return;
-  const uintptr_t page = static_cast<uintptr_t>(sysconf(_SC_PAGESIZE));
-  const uintptr_t begin = (reinterpret_cast<uintptr_t>(data) + page - 1) & ~(page - 1);
-  const uintptr_t end = (reinterpret_cast<uintptr_t>(data) + bytes) & ~(page - 1);
-  if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
-#else
-  (void)data;
-  (void)bytes;
-#endif
-}
-
-// RAII for a cholmod_common used by one thread at a time.
-struct CholmodCommon {
-  cholmod_common c;
-  CholmodCommon() {
-    cholmod_start(&c);
-    c.print = 0;  // errors come back as Status, not on stdout
-  }
-  ~CholmodCommon() { cholmod_finish(&c); }
-  CholmodCommon(const CholmodCommon&) = delete;
-  CholmodCommon& operator=(const CholmodCommon&) = delete;
-};
 
 // Symmetric matrix sharing the pattern of `pattern` (compressed column, full storage) as a
 // CHOLMOD view using the lower triangle.

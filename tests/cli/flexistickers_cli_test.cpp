@@ -1,6 +1,8 @@
 // End-to-end tests of the `flexistickers` executable: real files, real process, exit codes.
 
 #include <gtest/gtest.h>
+
+#include "tests/cli/cli_test_util.h"
 #include <sys/wait.h>
 
 #include <array>
@@ -15,24 +17,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct CliRun {
-  int exit_code = -1;
-  std::string stderr_text;
-};
-
-CliRun run(const std::string& args) {
-  const fs::path err = fs::temp_directory_path() / ("flexi_cli_stderr_" + std::to_string(::getpid()));
-  const std::string cmd = std::string(FLEXI_CLI_PATH) + " " + args + " 2>" + err.string() + " >/dev/null";
-  const int status = std::system(cmd.c_str());
-  CliRun r;
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream in(err);
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  r.stderr_text = ss.str();
-  fs::remove(err);
-  return r;
-}
+using flexi::cli_test::CliRun;
+CliRun run(const std::string& args) { return flexi::cli_test::runCli(args); }
 
 class CliTest : public ::testing::Test {
  protected:

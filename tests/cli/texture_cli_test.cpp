@@ -2,6 +2,8 @@
 // read back by the engine's own reader and the atlas PNG by the image module.
 
 #include <gtest/gtest.h>
+
+#include "tests/cli/cli_test_util.h"
 #include <sys/wait.h>
 
 #include <cstdio>
@@ -19,24 +21,8 @@ namespace {
 namespace fs = std::filesystem;
 using namespace flexi;
 
-struct CliRun {
-  int exit_code = -1;
-  std::string stderr_text;
-};
-
-CliRun run(const std::string& args) {
-  const fs::path err = fs::temp_directory_path() / ("flexi_tex_stderr_" + std::to_string(::getpid()));
-  const std::string cmd = std::string(FLEXI_CLI_PATH) + " " + args + " 2>" + err.string() + " >/dev/null";
-  const int status = std::system(cmd.c_str());
-  CliRun r;
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream in(err);
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  r.stderr_text = ss.str();
-  fs::remove(err);
-  return r;
-}
+using flexi::cli_test::CliRun;
+CliRun run(const std::string& args) { return flexi::cli_test::runCli(args); }
 
 class TextureCli : public ::testing::Test {
  protected:

@@ -1,6 +1,7 @@
 #include "core/render/egl/egl_renderer.h"
 
-#include <sys/mman.h>
+#include "core/common/huge_pages.h"
+
 
 #include <algorithm>
 #include <array>
@@ -131,10 +132,7 @@ Region coverRegion(const std::vector<float>& xy, double sx, double sy, int w, in
 void allocateTouched(std::vector<uint8_t>& v, size_t n) {
   v.clear();
   v.reserve(n);
-  constexpr uintptr_t kHuge = uintptr_t{2} << 20;
-  const uintptr_t begin = (reinterpret_cast<uintptr_t>(v.data()) + kHuge - 1) & ~(kHuge - 1);
-  const uintptr_t end = (reinterpret_cast<uintptr_t>(v.data()) + n) & ~(kHuge - 1);
-  if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);  // a hint only
+  adviseHugePages(v.data(), n, size_t{2} << 20);  // from one 2 MiB page up: a 1024² atlas is 4 MiB
   v.resize(n);
 }
 

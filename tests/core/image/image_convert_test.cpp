@@ -20,15 +20,7 @@ LinearImage linearImage(int w, int h, const std::vector<uint16_t>& rgba) {
   return im;
 }
 
-LinearImage randomLinear(int w, int h, uint32_t seed) {
-  LinearImage im;
-  im.width = w;
-  im.height = h;
-  im.rgba.resize(static_cast<size_t>(w) * h * 4);
-  std::mt19937 rng(seed);
-  for (uint16_t& v : im.rgba) v = static_cast<uint16_t>(rng() & 0xffff);
-  return im;
-}
+using image_test::randomLinear;
 
 TEST(ImageConvert, ToLinearDecodesSrgbAndPremultiplies) {
   Image8 im;

@@ -25,6 +25,17 @@
 
 namespace flexi::image_test {
 
+/// A w x h LinearImage of uniformly random 16-bit channels (premultiplication not enforced).
+inline LinearImage randomLinear(int w, int h, uint32_t seed) {
+  LinearImage im;
+  im.width = w;
+  im.height = h;
+  im.rgba.resize(static_cast<size_t>(w) * h * 4);
+  std::mt19937 rng(seed);
+  for (uint16_t& v : im.rgba) v = static_cast<uint16_t>(rng() & 0xffff);
+  return im;
+}
+
 /// A fresh, empty directory for one test.
 inline std::filesystem::path imageTempDir(const std::string& name) {
   const std::filesystem::path dir =

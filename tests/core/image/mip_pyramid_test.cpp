@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/core/image/image_test_util.h"
+
 #include <cmath>
 #include <random>
 #include <set>
@@ -10,15 +12,7 @@
 namespace flexi {
 namespace {
 
-LinearImage randomLinear(int w, int h, uint32_t seed) {
-  LinearImage im;
-  im.width = w;
-  im.height = h;
-  im.rgba.resize(static_cast<size_t>(w) * h * 4);
-  std::mt19937 rng(seed);
-  for (uint16_t& v : im.rgba) v = static_cast<uint16_t>(rng() & 0xffff);
-  return im;
-}
+using image_test::randomLinear;
 
 LinearImage constantLinear(int w, int h, std::array<uint16_t, 4> value) {
   LinearImage im;
