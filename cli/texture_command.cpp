@@ -66,10 +66,11 @@ int runTexture(const TextureArgs& a) {
   std::vector<Sticker> stickers;
   if (!a.image.empty() || !a.constraints.empty()) {
     if (a.image.empty() || a.constraints.empty()) return fail("--image and --constraints go together");
-    stickers.push_back({a.image, a.constraints});
+    stickers.push_back(Sticker{a.image, a.constraints, {}, MappingMode::kSimilarity, {}});
   }
   if (a.stickers.size() % 2 != 0) return fail("--sticker takes two values: IMAGE CONSTRAINTS.json");
-  for (size_t k = 0; k + 1 < a.stickers.size(); k += 2) stickers.push_back({a.stickers[k], a.stickers[k + 1]});
+  for (size_t k = 0; k + 1 < a.stickers.size(); k += 2) 
+    stickers.push_back(Sticker{a.stickers[k], a.stickers[k + 1], {}, MappingMode::kSimilarity, {}});
   if (stickers.empty()) return fail("no sticker: give --image IMG --constraints C.json and/or --sticker IMG C.json");
 
   auto mesh = readMesh(a.mesh);
@@ -114,7 +115,8 @@ int runTexture(const TextureArgs& a) {
 
   render::RendererOptions rop;
   rop.kind = *kind;
-  auto renderer = render::createRenderer(rop);
+  std::string renderer_note;
+  auto renderer = render::createRenderer(rop, &renderer_note);
   if (!renderer) return fail("--renderer " + a.renderer + ": " + renderer.status().message());
   PaintOptions po;
   po.dbuffer_max_side = a.dbuffer_max_side;
@@ -146,7 +148,8 @@ int runTexture(const TextureArgs& a) {
 
   if (!a.quiet) {
     const AtlasStats& st = atlas->stats;
-    std::fprintf(stderr, "renderer: %s\n", (*renderer)->name().c_str());
+    std::fprintf(stderr, "renderer: %s%s%s\n", (*renderer)->name().c_str(), renderer_note.empty() ? "" : " -- ",
+                 renderer_note.c_str());
     std::fprintf(stderr, "atlas: %dx%d, %s, %d charts, utilization %.1f%%, stretch L2 %.3f (%.1f ms)\n", atlas->width,
                  atlas->height, st.generated ? "generated (LSCM)" : "the mesh's own UVs", st.charts,
                  100.0 * st.utilization, st.stretch_l2, 1e3 * atlas_seconds);

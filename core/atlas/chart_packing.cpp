@@ -97,9 +97,8 @@ template <class Span>
 void columnSpans(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c, int w, int h,
                  Span&& span) {
   constexpr int64_t S = render::kSubpixel;
-  auto snap = [](double v) { return static_cast<int64_t>(std::llround(v * render::kSubpixel)); };
-  const int64_t X[3] = {snap(a.x()), snap(b.x()), snap(c.x())};
-  const int64_t Y[3] = {snap(a.y()), snap(b.y()), snap(c.y())};
+  const int64_t X[3] = {render::snapToSubpixel(a.x()), render::snapToSubpixel(b.x()), render::snapToSubpixel(c.x())};
+  const int64_t Y[3] = {render::snapToSubpixel(a.y()), render::snapToSubpixel(b.y()), render::snapToSubpixel(c.y())};
   const int64_t lo = std::min({X[0], X[1], X[2]}), hi = std::max({X[0], X[1], X[2]});
   const int i0 = std::max<int64_t>(0, ceilDiv(lo - S / 2, S)), i1 = std::min<int64_t>(w - 1, floorDiv(hi - S / 2, S));
   for (int i = i0; i <= i1; ++i) {

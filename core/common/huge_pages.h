@@ -8,6 +8,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <vector>
 #if defined(__linux__)
 #include <sys/mman.h>
 #include <unistd.h>
@@ -28,6 +29,16 @@ inline void adviseHugePages(void* data, size_t bytes, size_t min_bytes = size_t{
   (void)bytes;
   (void)min_bytes;
 #endif
+}
+
+/// Resizes `v` to n elements in fresh storage, huge-page advised from one 2 MiB page up (a 1024²
+/// RGBA8 atlas is 4 MiB), before the resize's zero fill touches it.
+template <class T>
+void allocateTouched(std::vector<T>& v, size_t n) {
+  v.clear();
+  v.reserve(n);
+  adviseHugePages(v.data(), n * sizeof(T), size_t{2} << 20);
+  v.resize(n);
 }
 
 }  // namespace flexi

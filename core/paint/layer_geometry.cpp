@@ -1,8 +1,13 @@
 #include "core/paint/layer_geometry.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <Eigen/LU>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <numeric>
 #include <string>
 
 #include "core/visibility/dbuffer.h"
@@ -37,57 +42,90 @@ Status buildLayerGeometry(const Triangles& faces, const AtlasLayout& atlas, cons
   const Eigen::Vector2d scale(double(dbuffer_width) / image_width, double(dbuffer_height) / image_height);
   const Eigen::Vector2d atlas_size(atlas.width, atlas.height);
 
-  g.atlas_xy.clear();
-  g.image_xy.clear();
-  g.depth.clear();
-  g.weight.clear();
-  g.face_lod.clear();
-  g.face_slack.clear();
-  kept_faces.clear();
+  // Every face is computed in parallel into its own slot, then the faces with a non-finite
+  // corner are squeezed out in order (usually none are).
   const Eigen::Index nf = faces.rows();
-  g.atlas_xy.reserve(6 * nf);
-  g.image_xy.reserve(6 * nf);
-  g.depth.reserve(3 * nf);
-  g.face_lod.reserve(nf);
-  g.face_slack.reserve(nf);
-  kept_faces.reserve(nf);
-  for (Eigen::Index f = 0; f < nf; ++f) {
-    Eigen::Vector2d a[3], t[3];
-    double d[3];
-    bool ok = true;
-    for (int k = 0; k < 3; ++k) {
-      const int32_t v = faces(f, k), u = fuv(f, k);
-      if (v < 0 || v >= T.rows() || u < 0 || u >= uv.rows())
-        return invalidArgument("face " + std::to_string(f) + " references a vertex or UV that does not exist");
-      a[k] = uv.row(u).transpose().cwiseProduct(atlas_size);
-      t[k] = T.row(v).transpose();
-      d[k] = F[v];
-      ok = ok && t[k].allFinite() && std::isfinite(d[k]) && a[k].allFinite();
+  const size_t n = static_cast<size_t>(nf);
+  g.weight.clear();
+  g.atlas_xy.resize(6 * n);
+  g.image_xy.resize(6 * n);
+  g.depth.resize(3 * n);
+  g.face_lod.resize(n);
+  g.face_slack.resize(n);
+  kept_faces.resize(n);
+  std::atomic<Eigen::Index> bad_face{nf};  // the lowest face with an index out of range
+  std::atomic<bool> all_kept{true};
+  tbb::parallel_for(tbb::blocked_range<Eigen::Index>(0, nf, 2048), [&](const tbb::blocked_range<Eigen::Index>& r) {
+    for (Eigen::Index f = r.begin(); f < r.end(); ++f) {
+      Eigen::Vector2d a[3], t[3];
+      double d[3];
+      bool ok = true;
+      for (int k = 0; k < 3; ++k) {
+        const int32_t v = faces(f, k), u = fuv(f, k);
+        if (v < 0 || v >= T.rows() || u < 0 || u >= uv.rows()) {
+          Eigen::Index seen = bad_face.load();
+          while (f < seen && !bad_face.compare_exchange_weak(seen, f)) {
+          }
+          return;
+        }
+        a[k] = uv.row(u).transpose().cwiseProduct(atlas_size);
+        t[k] = T.row(v).transpose();
+        d[k] = F[v];
+        ok = ok && t[k].allFinite() && std::isfinite(d[k]) && a[k].allFinite();
+      }
+      kept_faces[f] = ok ? 1 : 0;
+      if (!ok) {
+        all_kept.store(false, std::memory_order_relaxed);
+        continue;
+      }
+      for (int k = 0; k < 3; ++k) {
+        g.atlas_xy[6 * f + 2 * k] = float(a[k].x());
+        g.atlas_xy[6 * f + 2 * k + 1] = float(a[k].y());
+        g.image_xy[6 * f + 2 * k] = float(t[k].x());
+        g.image_xy[6 * f + 2 * k + 1] = float(t[k].y());
+        g.depth[3 * f + k] = float(d[k]);
+      }
+      // Level of detail: J maps atlas texel offsets to image pixel offsets on this face.
+      Eigen::Matrix2d A, B;
+      A << a[1] - a[0], a[2] - a[0];
+      B << t[1] - t[0], t[2] - t[0];
+      float lod = 0.0f;
+      const double det = A.determinant();
+      if (det != 0.0) {
+        const Eigen::Matrix2d J = B * A.inverse();
+        const double rho = std::max(J.col(0).norm(), J.col(1).norm());
+        if (rho > 0.0 && std::isfinite(rho)) lod = static_cast<float>(std::clamp(std::log2(rho), -32.0, 32.0));
+      }
+      g.face_lod[f] = lod;
+      g.face_slack[f] = faceSlack(t[0].cwiseProduct(scale), t[1].cwiseProduct(scale), t[2].cwiseProduct(scale),
+                                  float(d[0]), float(d[1]), float(d[2]));
     }
-    if (!ok) continue;
-    kept_faces.push_back(static_cast<int32_t>(f));
-    for (int k = 0; k < 3; ++k) {
-      g.atlas_xy.push_back(float(a[k].x()));
-      g.atlas_xy.push_back(float(a[k].y()));
-      g.image_xy.push_back(float(t[k].x()));
-      g.image_xy.push_back(float(t[k].y()));
-      g.depth.push_back(float(d[k]));
-    }
-    // Level of detail: J maps atlas texel offsets to image pixel offsets on this face.
-    Eigen::Matrix2d A, B;
-    A << a[1] - a[0], a[2] - a[0];
-    B << t[1] - t[0], t[2] - t[0];
-    float lod = 0.0f;
-    const double det = A.determinant();
-    if (det != 0.0) {
-      const Eigen::Matrix2d J = B * A.inverse();
-      const double rho = std::max(J.col(0).norm(), J.col(1).norm());
-      if (rho > 0.0 && std::isfinite(rho)) lod = static_cast<float>(std::clamp(std::log2(rho), -32.0, 32.0));
-    }
-    g.face_lod.push_back(lod);
-    g.face_slack.push_back(faceSlack(t[0].cwiseProduct(scale), t[1].cwiseProduct(scale), t[2].cwiseProduct(scale),
-                                     float(d[0]), float(d[1]), float(d[2])));
+  });
+  if (bad_face.load() < nf)
+    return invalidArgument("face " + std::to_string(bad_face.load()) +
+                           " references a vertex or UV that does not exist");
+  if (all_kept.load()) {
+    std::iota(kept_faces.begin(), kept_faces.end(), 0);
+    return Status::ok();
   }
+  size_t kept = 0;
+  for (size_t f = 0; f < n; ++f) {
+    if (!kept_faces[f]) continue;
+    if (kept != f) {
+      std::copy_n(&g.atlas_xy[6 * f], 6, &g.atlas_xy[6 * kept]);
+      std::copy_n(&g.image_xy[6 * f], 6, &g.image_xy[6 * kept]);
+      std::copy_n(&g.depth[3 * f], 3, &g.depth[3 * kept]);
+      g.face_lod[kept] = g.face_lod[f];
+      g.face_slack[kept] = g.face_slack[f];
+    }
+    kept_faces[kept++] = static_cast<int32_t>(f);
+  }
+  g.atlas_xy.resize(6 * kept);
+  g.image_xy.resize(6 * kept);
+  g.depth.resize(3 * kept);
+  g.face_lod.resize(kept);
+  g.face_slack.resize(kept);
+  kept_faces.resize(kept);
   return Status::ok();
 }
 

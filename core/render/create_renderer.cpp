@@ -24,16 +24,21 @@ Expected<RendererKind> parseRendererKind(const std::string& text) {
   return invalidArgument("unknown renderer '" + text + "' (expected auto, egl or cpu)");
 }
 
-Expected<std::unique_ptr<Renderer>> createRenderer(const RendererOptions& options) {
+Expected<std::unique_ptr<Renderer>> createRenderer(const RendererOptions& options, std::string* note) {
+  if (note) note->clear();
   if (options.kind == RendererKind::kCpu) return createCpuRenderer(options.threads);
 #ifdef FLEXI_WITH_EGL
-  auto egl = createEglRenderer();
+  EglRendererOptions eo;
+  eo.allow_software = options.kind == RendererKind::kEgl;
+  auto egl = createEglRenderer(eo);
   if (egl.hasValue()) return std::move(egl).value();
   if (options.kind == RendererKind::kEgl) return egl.status();
+  if (note) *note = "auto: no GPU for EGL (" + egl.status().message() + "), so the CPU backend";
   return createCpuRenderer(options.threads);
 #else
   if (options.kind == RendererKind::kEgl)
     return unimplemented("this build has no EGL render backend (EGL or libOpenGL was not found at configure time)");
+  if (note) *note = "auto: this build has no EGL backend, so the CPU backend";
   return createCpuRenderer(options.threads);
 #endif
 }

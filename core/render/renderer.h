@@ -109,12 +109,16 @@ const char* toString(RendererKind kind);
 Expected<RendererKind> parseRendererKind(const std::string& text);
 
 struct RendererOptions {
-  RendererKind kind = RendererKind::kAuto;  // auto: EGL when a context can be made, else CPU
+  RendererKind kind = RendererKind::kAuto;  // auto: EGL on a GPU when one can be used, else CPU
   int threads = 0;                          // CPU backend: 0 = all hardware threads
 };
 
-/// Creates a renderer. kEgl fails with a message when no EGL context can be made; kAuto then
-/// falls back to the CPU backend (name() says which one runs).
-Expected<std::unique_ptr<Renderer>> createRenderer(const RendererOptions& options = {});
+/// Creates a renderer. kEgl takes any EGL context, a software rasterizer (Mesa llvmpipe)
+/// included, and fails with a message when none can be made. kAuto takes EGL only on a GPU
+/// (EGL_EXT_platform_device or a hardware surfaceless display) and otherwise the CPU backend:
+/// on a machine without a GPU the CPU backend is the faster of the two (bench/paint_bench:
+/// llvmpipe takes 2 to 3 times as long) and paints the same texels. name() says which one runs;
+/// `note`, when given, receives why auto chose the CPU backend (empty otherwise).
+Expected<std::unique_ptr<Renderer>> createRenderer(const RendererOptions& options = {}, std::string* note = nullptr);
 
 }  // namespace flexi::render

@@ -72,6 +72,8 @@ Status DBuffer::rebuild(const render::LayerGeometry& g, const Eigen::Vector2d& s
   const size_t n = static_cast<size_t>(width) * height;
   depth_.resize(n);
   slack_.resize(n);
+  max_slack_ = 0.0;
+  for (float v : g.face_slack) max_slack_ = v > max_slack_ ? v : max_slack_;
 
   auto corner = [&](int64_t f, int k) {
     return Eigen::Vector2d(double(g.image_xy[6 * f + 2 * k]) * scale.x(), double(g.image_xy[6 * f + 2 * k + 1]) * scale.y());

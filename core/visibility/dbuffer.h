@@ -67,6 +67,12 @@ class DBuffer {
     const size_t k = static_cast<size_t>(j) * width_ + i;
     const double d = depth_[k];
     if (!std::isfinite(d)) return false;
+    // The rule below with the slack bounded first: f within epsilon of d passes whatever the
+    // slack (>= 0), f beyond d + the largest slack of any face fails; only the rest needs the
+    // 3x3 neighbourhood. Rounding is monotone, so both shortcuts agree with the full test.
+    const double e = options_.epsilon * std::max(1.0, std::abs(d));
+    if (f <= d + e) return true;
+    if (f > (d + max_slack_) + e) return false;
     float slack = 0.0f;
     const int y0 = j > 0 ? j - 1 : 0, y1 = j + 1 < height_ ? j + 1 : j;
     const int x0 = i > 0 ? i - 1 : 0, x1 = i + 1 < width_ ? i + 1 : i;
@@ -92,6 +98,7 @@ class DBuffer {
   DBufferOptions options_;
   std::vector<float> depth_;  // width x height, row-major, +inf = empty
   std::vector<float> slack_;  // faceSlack of the winning triangle
+  double max_slack_ = 0.0;     // of every face drawn (an upper bound of any slack_ entry)
   // Binning scratch, kept between rebuilds.
   std::vector<int> first_, last_;
   std::vector<int64_t> start_, fill_;

@@ -13,6 +13,7 @@
 #include <optional>
 #include <string>
 
+#include "core/common/huge_pages.h"
 #include "core/render/cpu/raster.h"
 #include "core/visibility/dbuffer.h"
 
@@ -136,6 +137,9 @@ class CpuRenderer final : public Renderer {
 
   tbb::task_arena arena_;
   std::vector<LayerState> state_;  // the first num_layers_ belong to the last buildDBuffers
+  // Per thread: accumulators of one atlas band, 5 floats per texel (C.rgb, W, A); kept between
+  // frames (a fresh 160 KB per thread and frame was an mmap and its page faults).
+  tbb::enumerable_thread_specific<std::vector<float>> scratch_;
   size_t num_layers_ = 0;
 };
 
@@ -172,17 +176,18 @@ Expected<PaintResult> CpuRenderer::paint(const AtlasTarget& target, std::span<co
   PaintResult result;
   result.atlas.width = W;
   result.atlas.height = H;
-  result.atlas.rgba.resize(n * 4);
+  allocateTouched(result.atlas.rgba, n * 4);
   const int bands = (H + kBandRows - 1) / kBandRows;
   std::vector<Bins> bins(layers.size());
   tbb::combinable<int64_t> painted([] { return int64_t{0}; });
-  // Per thread: accumulators of one band, 5 floats per texel (C.rgb, W, A).
-  tbb::enumerable_thread_specific<std::vector<float>> scratch;
+  // What the composite below gives a texel with A = 0 over the base colour, computed once.
+  uint8_t base_color8[4] = {0, 0, 0, 0};
+  for (int c = 0; c < 3; ++c) base_color8[c] = encodeSrgb8(target.base_color[c]);
 
   arena_.execute([&] {
     tbb::parallel_for(size_t{0}, layers.size(), [&](size_t l) { bins[l] = binAtlasRows(layers[l].geometry, H, bands); });
     tbb::parallel_for(tbb::blocked_range<int>(0, bands), [&](const tbb::blocked_range<int>& r) {
-      std::vector<float>& acc = scratch.local();
+      std::vector<float>& acc = scratch_.local();
       acc.resize(static_cast<size_t>(W) * kBandRows * 5);
       for (int band = r.begin(); band < r.end(); ++band) {
         const int row_begin = band * kBandRows, row_end = std::min(H, row_begin + kBandRows);
@@ -223,6 +228,10 @@ Expected<PaintResult> CpuRenderer::paint(const AtlasTarget& target, std::span<co
           for (int i = 0; i < W; ++i) {
             const float* a = &acc[(static_cast<size_t>(j - row_begin) * W + i) * 5];
             const size_t k = static_cast<size_t>(j) * W + i;
+            if (!target.base && !(a[4] > 0.0f)) {  // unpainted over the base colour: A = 0
+              std::memcpy(&result.atlas.rgba[4 * k], base_color8, 4);
+              continue;
+            }
             float base[3];
             if (target.base) {
               const uint16_t* px = target.base->rgba.data() + 4 * k;

@@ -21,6 +21,15 @@ namespace flexi::render {
 inline constexpr int kSubpixelBits = 8;
 inline constexpr int64_t kSubpixel = int64_t{1} << kSubpixelBits;
 
+/// A coordinate in pixels snapped to the sub-pixel grid: v * 256 rounded half away from zero,
+/// without a libm call (llround was 3% of a repaint). Like any `s + 0.5` rounding it may round
+/// up a value one double ulp below a half step; what the fill rule needs is only that equal
+/// coordinates snap equally, which any pure function gives.
+inline int64_t snapToSubpixel(double v) {
+  const double s = v * double(kSubpixel);
+  return static_cast<int64_t>(s >= 0.0 ? s + 0.5 : s - 0.5);
+}
+
 /// Calls fragment(i, j, b) for every pixel (i, j) of a width x height target whose centre lies in
 /// triangle (a, b, c), with b the barycentric coordinates of the centre (b0 + b1 + b2 = 1, each in
 /// [0, 1]) with respect to the snapped vertices. Coordinates are in pixels, x right, y down.
@@ -35,9 +44,8 @@ bool rasterizeTriangleRows(const Eigen::Vector2d& a, const Eigen::Vector2d& b, c
   constexpr double kLimit = double(1 << 20);
   for (const Eigen::Vector2d* p : {&a, &b, &c})
     if (!(std::abs(p->x()) < kLimit && std::abs(p->y()) < kLimit)) return false;
-  auto snap = [](double v) { return static_cast<int64_t>(std::llround(v * kSubpixel)); };
-  int64_t x[3] = {snap(a.x()), snap(b.x()), snap(c.x())};
-  int64_t y[3] = {snap(a.y()), snap(b.y()), snap(c.y())};
+  int64_t x[3] = {snapToSubpixel(a.x()), snapToSubpixel(b.x()), snapToSubpixel(c.x())};
+  int64_t y[3] = {snapToSubpixel(a.y()), snapToSubpixel(b.y()), snapToSubpixel(c.y())};
   // Twice the signed area; make the winding positive (clockwise on screen, y down).
   int64_t area = (x[1] - x[0]) * (y[2] - y[0]) - (y[1] - y[0]) * (x[2] - x[0]);
   if (area == 0) return true;
@@ -69,21 +77,22 @@ bool rasterizeTriangleRows(const Eigen::Vector2d& a, const Eigen::Vector2d& b, c
   const int i0 = std::max(0, first(min_x)), i1 = std::min(width - 1, last(max_x));
   const int j0 = std::max(row_begin, first(min_y)), j1 = std::min(row_end - 1, last(max_y));
   const double inv_area = 1.0 / static_cast<double>(area);
+  if (i0 > i1) return true;
+  // Edge functions at the first pixel centre of each row, then stepped by A per column: exact
+  // integer additions, the same values as evaluating A px + B py + C at every pixel.
+  const int64_t px0 = int64_t{i0} * kSubpixel + kSubpixel / 2;
   for (int j = j0; j <= j1; ++j) {
     const int64_t py = int64_t{j} * kSubpixel + kSubpixel / 2;
-    for (int i = i0; i <= i1; ++i) {
-      const int64_t px = int64_t{i} * kSubpixel + kSubpixel / 2;
-      int64_t e[3];
-      bool inside = true;
-      for (int k = 0; k < 3; ++k) {
-        e[k] = A[k] * px + B[k] * py + C[k];
-        inside = inside && e[k] + bias[k] >= 0;
-      }
-      if (!inside) continue;
+    int64_t e0 = A[0] * px0 + B[0] * py + C[0] + bias[0];
+    int64_t e1 = A[1] * px0 + B[1] * py + C[1] + bias[1];
+    int64_t e2 = A[2] * px0 + B[2] * py + C[2] + bias[2];
+    const int64_t s0 = A[0] * kSubpixel, s1 = A[1] * kSubpixel, s2 = A[2] * kSubpixel;
+    for (int i = i0; i <= i1; ++i, e0 += s0, e1 += s1, e2 += s2) {
+      if ((e0 | e1 | e2) < 0) continue;  // some biased edge function is negative: outside
       Eigen::Vector3d bary;
-      bary[order[0]] = static_cast<double>(e[0]) * inv_area;
-      bary[order[1]] = static_cast<double>(e[1]) * inv_area;
-      bary[order[2]] = static_cast<double>(e[2]) * inv_area;
+      bary[order[0]] = static_cast<double>(e0 - bias[0]) * inv_area;
+      bary[order[1]] = static_cast<double>(e1 - bias[1]) * inv_area;
+      bary[order[2]] = static_cast<double>(e2 - bias[2]) * inv_area;
       fragment(i, j, bary);
     }
   }
@@ -100,14 +109,13 @@ bool rasterizeTriangle(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const
 /// first > last when it produces none. For binning triangles into row bands.
 inline void triangleRowRange(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c, int height,
                              int& first_row, int& last_row) {
-  auto snap = [](double v) { return static_cast<int64_t>(std::llround(v * kSubpixel)); };
   const double lo = std::min({a.y(), b.y(), c.y()}), hi = std::max({a.y(), b.y(), c.y()});
   if (!(lo > -double(1 << 20) && hi < double(1 << 20))) {
     first_row = 1;
     last_row = 0;
     return;
   }
-  const int64_t min_y = snap(lo), max_y = snap(hi);
+  const int64_t min_y = snapToSubpixel(lo), max_y = snapToSubpixel(hi);
   first_row = std::max(0, static_cast<int>((min_y - kSubpixel / 2 + kSubpixel - 1) >> kSubpixelBits));
   last_row = std::min(height - 1, static_cast<int>((max_y - kSubpixel / 2) >> kSubpixelBits));
 }

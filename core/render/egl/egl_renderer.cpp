@@ -129,13 +129,6 @@ Region coverRegion(const std::vector<float>& xy, double sx, double sy, int w, in
 // Resizes `v` to n bytes. A large buffer is fresh memory every time (the allocator maps and
 // unmaps it), and faulting it in 4 KiB pages costs far more than reading the atlas back (300 ms
 // for 64 MiB on our VMs, 20 ms with 2 MiB pages): ask for transparent huge pages before touching.
-void allocateTouched(std::vector<uint8_t>& v, size_t n) {
-  v.clear();
-  v.reserve(n);
-  adviseHugePages(v.data(), n, size_t{2} << 20);  // from one 2 MiB page up: a 1024² atlas is 4 MiB
-  v.resize(n);
-}
-
 // Number of 1 bytes in 0/1 flags, eight at a time: the byte lanes of a word add up without carries
 // for 255 words, then fold (pairwise into 16-bit lanes, then one multiply) into the total.
 int64_t countOnes(const std::vector<uint8_t>& flags) {

@@ -347,7 +347,7 @@ TEST_F(EglRendererTest, IdentityMappingReproducesTheImage) {
 // textureLod on the uploaded pyramid follows MipPyramid::sample (fractional and clamped lods).
 // Also on odd sizes, whose levels GL and MipPyramid both round down (45x37 → 22x18 → 11x9 ...).
 TEST_F(EglRendererTest, SamplingFollowsTheMipPyramidAtFaceLod) {
-  for (const auto [w, h] : {std::pair{64, 48}, std::pair{45, 37}}) {
+  for (const auto& [w, h] : {std::pair{64, 48}, std::pair{45, 37}}) {
     const MipPyramid image = MipPyramid::build(gradientImage(w, h));
     for (float lod : {-1.0f, 0.0f, 0.5f, 1.0f, 2.3f, 9.0f}) {
       Layer layer = layerOf(image, false);
