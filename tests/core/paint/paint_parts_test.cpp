@@ -62,6 +62,52 @@ TEST(LayerGeometry, FacesNoConstraintReachesAreLeftOut) {
   EXPECT_FALSE(buildLayerGeometry(t.faces, layout, t.mapping, 16, 16, 16, 16, g, kept).isOk());
 }
 
+TEST(LayerGeometry, DroppedFacesKeepTheOthersInOrderAcrossParallelChunks) {
+  // 6000 separate triangles (the streams are built in parallel chunks of 2048 faces); every
+  // seventh has a vertex no constraint reaches. The kept faces must keep their order and their
+  // own corners.
+  const int n = 6000;
+  Triangles faces(n, 3), face_uvs(n, 3);
+  TexCoords uvs(3 * n, 2);
+  Mapping m;
+  m.image.resize(3 * n, 2);
+  m.distance_sum.resize(3 * n);
+  for (int f = 0; f < n; ++f) {
+    for (int k = 0; k < 3; ++k) {
+      const int v = 3 * f + k;
+      faces(f, k) = face_uvs(f, k) = v;
+      uvs.row(v) << (f % 100 + (k == 1)) / 101.0, (f / 100 + (k == 2)) / 61.0;
+      m.image.row(v) << 10.0 * (f % 100) + 5.0 * (k == 1), 10.0 * (f / 100) + 5.0 * (k == 2);
+      m.distance_sum[v] = f + 0.25 * k;
+    }
+    if (f % 7 == 3) m.distance_sum[3 * f + 2] = std::numeric_limits<double>::infinity();
+  }
+  render::LayerGeometry g;
+  std::vector<int32_t> kept;
+  AtlasLayout layout{256, 256, &uvs, &face_uvs};
+  ASSERT_TRUE(buildLayerGeometry(faces, layout, m, 1024, 1024, 1024, 1024, g, kept).isOk());
+  std::vector<int32_t> expected;
+  for (int f = 0; f < n; ++f)
+    if (f % 7 != 3) expected.push_back(f);
+  ASSERT_EQ(kept, expected);
+  ASSERT_EQ(g.numFaces(), static_cast<int64_t>(expected.size()));
+  ASSERT_EQ(g.depth.size(), 3 * expected.size());
+  for (size_t i = 0; i < expected.size(); ++i) {
+    const int f = expected[i];
+    for (int k = 0; k < 3; ++k) {
+      ASSERT_FLOAT_EQ(g.depth[3 * i + k], float(f + 0.25 * k)) << "face " << f;
+      ASSERT_FLOAT_EQ(g.image_xy[6 * i + 2 * k], float(m.image(3 * f + k, 0)));
+      ASSERT_FLOAT_EQ(g.atlas_xy[6 * i + 2 * k + 1], float(uvs(3 * f + k, 1) * 256));
+    }
+  }
+  // An index out of range anywhere is an error naming the lowest such face.
+  faces(4500, 1) = 3 * n;
+  faces(5000, 0) = -1;
+  Status st = buildLayerGeometry(faces, layout, m, 1024, 1024, 1024, 1024, g, kept);
+  ASSERT_FALSE(st.isOk());
+  EXPECT_NE(st.message().find("face 4500"), std::string::npos) << st.message();
+}
+
 TEST(LayerGeometry, DBufferSizeCapsTheLongerSide) {
   int w = 0, h = 0;
   dbufferSize(4000, 3000, 2048, w, h);
