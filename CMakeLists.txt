@@ -20,6 +20,9 @@ find_package(nlohmann_json 3.10 REQUIRED)
 find_package(draco REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
+# Boost.Beast/Asio for the server transport only (Boost.System is header-only since 1.69; the
+# component is still requested so that the Boost::system target exists).
+find_package(Boost 1.74 REQUIRED COMPONENTS system)
 find_package(Cholmod REQUIRED)
 set(BLA_VENDOR OpenBLAS)
 find_package(BLAS REQUIRED)
@@ -44,6 +47,7 @@ target_compile_options(flexi_warnings INTERFACE -Wall -Wextra -Wno-unused-parame
 add_subdirectory(core)
 add_subdirectory(protocol)
 add_subdirectory(cli)
+add_subdirectory(server)
 
 if(FLEXI_BUILD_TESTS)
   enable_testing()

@@ -13,6 +13,7 @@ packages=(
   libopenimageio-dev       # image reading/writing (PNG, JPEG, TIFF, EXR, WebP), EXIF orientation
   libtbb-dev               # work-stealing parallel loops of the CPU renderer
   libegl-dev libopengl-dev libegl-mesa0 libgl1-mesa-dri  # headless OpenGL 4.5 (EGL surfaceless, llvmpipe)
+  libboost1.74-dev libboost-system1.74-dev  # Beast/Asio: HTTP and WebSocket server
   libgtest-dev libgmock-dev libbenchmark-dev  # tests and benchmarks
   nodejs npm               # the JSON Schema reference validator (ajv) used by the protocol tests
 )
