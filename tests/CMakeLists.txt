@@ -43,3 +43,11 @@ if(NODE_EXECUTABLE)
                    ${PROJECT_SOURCE_DIR}/protocol)
   set_tests_properties(protocol.schema_examples PROPERTIES SKIP_RETURN_CODE 77)
 endif()
+
+# The server transport over real sockets on 127.0.0.1 (ephemeral ports) and its static files.
+file(GLOB_RECURSE FLEXI_SERVER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*_test.cpp)
+if(FLEXI_SERVER_TESTS)
+  add_executable(flexi_server_tests ${FLEXI_SERVER_TESTS})
+  target_link_libraries(flexi_server_tests PRIVATE flexi::server_transport flexi_test_support flexi_warnings)
+  gtest_discover_tests(flexi_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+endif()
