@@ -68,7 +68,7 @@ void repaint(benchmark::State& state, render::RendererKind kind) {
   AtlasLayout layout{size, size, &f.scene.model.uvs, &f.scene.model.face_uvs};
   auto painter = AtlasPainter::create(f.scene.model, layout, std::nullopt);
   if (!painter) std::abort();
-  const StickerLayerInput sticker{&f.photo, &f.mapping, true};
+  const StickerLayerInput sticker{&f.photo, &f.mapping, true, {}};  // local culling on: the default
   int64_t painted = 0;
   for (int warm = 0; warm < 2; ++warm) {  // uploads, FBO allocation, first-touch page faults
     auto r = painter->paint(**renderer, {&sticker, 1});

@@ -124,7 +124,7 @@ int runTexture(const TextureArgs& a) {
   auto painter = AtlasPainter::create(*mesh, layout, std::move(base), po);
   if (!painter) return fail(painter.status().message());
   std::vector<StickerLayerInput> inputs;
-  for (const Sticker& s : stickers) inputs.push_back({&s.photo, &s.mapping, !a.no_dbuffer});
+  for (const Sticker& s : stickers) inputs.push_back({&s.photo, &s.mapping, !a.no_dbuffer, {}});
   const auto t_paint = std::chrono::steady_clock::now();
   auto painted = painter->paint(**renderer, inputs);
   if (!painted) return fail(painted.status().message());

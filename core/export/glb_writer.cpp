@@ -17,7 +17,7 @@
 #include <optional>
 
 #include "core/export/export_input.h"
-#include "core/export/smooth_normals.h"
+#include "core/mesh/smooth_normals.h"
 #include "core/export/vertex_split.h"
 
 namespace flexi {

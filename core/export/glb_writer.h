@@ -27,7 +27,7 @@ struct GlbOptions {
   // Draco encoding and decoding speed, 0 (best compression) .. 10 (fastest; sequential coding).
   int draco_speed = 5;
   // Write NORMAL: the mesh's own normals (renormalised) when it has them, else area-weighted
-  // smooth normals over welded positions (core/export/smooth_normals.h). Off: viewers shade flat.
+  // smooth normals over welded positions (core/mesh/smooth_normals.h). Off: viewers shade flat.
   bool normals = true;
   // material.doubleSided: shade back faces too (open scans looked at from inside).
   bool double_sided = false;

@@ -8,7 +8,7 @@
 #include <memory>
 
 #include "core/export/export_input.h"
-#include "core/export/smooth_normals.h"
+#include "core/mesh/smooth_normals.h"
 
 namespace flexi {
 

@@ -11,7 +11,7 @@ namespace flexi {
 
 struct TexturedObjOptions {
   // Write vn: the mesh's own normals as they are, else area-weighted smooth normals over welded
-  // positions (core/export/smooth_normals.h), one per vertex. Off: viewers shade as they like.
+  // positions (core/mesh/smooth_normals.h), one per vertex. Off: viewers shade as they like.
   bool normals = true;
   // Name of the one material (newmtl / usemtl); must be non-empty, printable, without blanks.
   std::string material_name = "atlas";

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <string>
 
+#include "core/mesh/smooth_normals.h"
 #include "core/paint/gutter_dilation.h"
 
 namespace flexi {
@@ -38,6 +39,10 @@ Expected<AtlasPainter> AtlasPainter::create(const Mesh& mesh, const AtlasLayout&
   p.coverage_ = atlasCoverage(p.layout());
   p.dilation_ = dilationMap(p.coverage_, p.width_, p.height_);
   p.feather_ = std::make_unique<FeatherSolver>(mesh);
+  const Normals normals = smoothVertexNormals(mesh);
+  p.vertex_normals_.resize(3 * static_cast<size_t>(normals.rows()));
+  for (Eigen::Index v = 0; v < normals.rows(); ++v)
+    for (int k = 0; k < 3; ++k) p.vertex_normals_[3 * v + k] = static_cast<float>(normals(v, k));
   return p;
 }
 
@@ -46,6 +51,7 @@ Expected<render::PaintResult> AtlasPainter::paint(render::Renderer& renderer,
   const size_t S = stickers.size();
   layers_.resize(S);
   kept_faces_.resize(S);
+  vertex_toward_.resize(S);
   for (size_t s = 0; s < S; ++s) {
     const StickerLayerInput& in = stickers[s];
     const std::string where = "sticker " + std::to_string(s) + ": ";
@@ -57,11 +63,22 @@ Expected<render::PaintResult> AtlasPainter::paint(render::Renderer& renderer,
     render::Layer& layer = layers_[s];
     layer.image = in.image;
     layer.use_dbuffer = in.use_dbuffer;
+    layer.local_cull = in.local.enabled;
+    layer.view_weight = in.local.view_weight && S >= 2;  // one sticker: C / W does not depend on w
+    layer.cull_cos = static_cast<float>(in.local.min_cos);
     dbufferSize(in.image->width(), in.image->height(), options_.dbuffer_max_side, layer.dbuffer_width,
                 layer.dbuffer_height);
+    std::optional<FacingStreams> facing;
+    if (layer.usesFacing()) {
+      if (Status st = validateLocalCull(in.local); !st) return invalidArgument(where + st.message());
+      auto toward = towardLocalCameras(*in.mapping);
+      if (!toward) return invalidArgument(where + toward.status().message());
+      vertex_toward_[s] = std::move(toward).value();
+      facing = FacingStreams{vertex_normals_, vertex_toward_[s]};
+    }
     FLEXI_RETURN_IF_ERROR(buildLayerGeometry(faces_, layout(), *in.mapping, in.image->width(), in.image->height(),
                                              layer.dbuffer_width, layer.dbuffer_height, layer.geometry,
-                                             kept_faces_[s]));
+                                             kept_faces_[s], facing ? &*facing : nullptr));
   }
   FLEXI_RETURN_IF_ERROR(renderer.buildDBuffers(layers_));
   if (S >= 2) {
@@ -78,6 +95,12 @@ Expected<render::PaintResult> AtlasPainter::paint(render::Renderer& renderer,
       }
       FLEXI_ASSIGN_OR_RETURN(std::vector<uint8_t> covered,
                              renderer.visible(static_cast<int>(s), vertex_xy_, vertex_f_));
+      // The coverage the feathering ramps from includes the local culling, so that a sticker's
+      // weight also fades toward its culled boundary (where its view turns grazing).
+      if (layers_[s].local_cull)
+        for (int32_t v = 0; v < num_vertices_; ++v)
+          if (covered[v] && !(facingCos(&vertex_normals_[3 * v], &vertex_toward_[s][3 * v]) > layers_[s].cull_cos))
+            covered[v] = 0;
       const std::vector<float> w = feather_->weights(covered, options_.feather);
       render::LayerGeometry& g = layers_[s].geometry;
       g.weight.resize(3 * kept_faces_[s].size());

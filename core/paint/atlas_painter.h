@@ -23,6 +23,7 @@
 #include "core/paint/feathering.h"
 #include "core/paint/layer_geometry.h"
 #include "core/render/renderer.h"
+#include "core/visibility/local_culling.h"
 
 namespace flexi {
 
@@ -38,6 +39,8 @@ struct StickerLayerInput {
   const MipPyramid* image = nullptr;  // the photo
   const Mapping* mapping = nullptr;   // T(v) and F(v) for every input vertex
   bool use_dbuffer = true;            // false: paint wherever T lands in the photo (paper Fig. 7e)
+  LocalCullOptions local;             // visibility from the local cameras and view-angle blending
+                                      // (core/visibility/local_culling.h); needs mapping->cameras
 };
 
 class AtlasPainter {
@@ -76,6 +79,8 @@ class AtlasPainter {
   std::vector<render::Layer> layers_;
   std::vector<std::vector<int32_t>> kept_faces_;
   std::vector<float> vertex_xy_, vertex_f_;
+  std::vector<float> vertex_normals_;               // 3 per vertex: smooth (welded) vertex normals
+  std::vector<std::vector<float>> vertex_toward_;   // per sticker: 3 per vertex, towardLocalCameras
 };
 
 /// One-shot: paints `stickers` into `atlas` with `renderer`.

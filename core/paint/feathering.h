@@ -15,6 +15,7 @@ namespace flexi {
 
 struct FeatherOptions {
   double radius = 0.05;  // distance over which the weight ramps up, as a fraction of the bbox diagonal
+                         // (0: no ramp, every covered vertex weighs 1 and stickers average equally)
   double floor = 1e-3;   // weight at the coverage boundary (> 0 so a texel only one sticker covers keeps it)
 };
 

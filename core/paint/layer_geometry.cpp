@@ -28,7 +28,7 @@ void dbufferSize(int image_width, int image_height, int max_side, int& width, in
 
 Status buildLayerGeometry(const Triangles& faces, const AtlasLayout& atlas, const Mapping& mapping, int image_width,
                           int image_height, int dbuffer_width, int dbuffer_height, render::LayerGeometry& g,
-                          std::vector<int32_t>& kept_faces) {
+                          std::vector<int32_t>& kept_faces, const FacingStreams* facing) {
   if (!atlas.uvs || !atlas.face_uvs || atlas.face_uvs->rows() != faces.rows())
     return invalidArgument("atlas layout must have one UV triple per face");
   if (atlas.width <= 0 || atlas.height <= 0) return invalidArgument("atlas size must be positive");
@@ -53,6 +53,17 @@ Status buildLayerGeometry(const Triangles& faces, const AtlasLayout& atlas, cons
   g.face_lod.resize(n);
   g.face_slack.resize(n);
   kept_faces.resize(n);
+  if (facing) {
+    const size_t nv = 3 * static_cast<size_t>(T.rows());
+    if (facing->vertex_normals.size() != nv || facing->vertex_toward.size() != nv)
+      return invalidArgument("facing streams need 3 normal and 3 toward values per vertex (" +
+                             std::to_string(T.rows()) + " vertices)");
+    g.normal.resize(9 * n);
+    g.toward.resize(9 * n);
+  } else {
+    g.normal.clear();
+    g.toward.clear();
+  }
   std::atomic<Eigen::Index> bad_face{nf};  // the lowest face with an index out of range
   std::atomic<bool> all_kept{true};
   tbb::parallel_for(tbb::blocked_range<Eigen::Index>(0, nf, 2048), [&](const tbb::blocked_range<Eigen::Index>& r) {
@@ -78,6 +89,14 @@ Status buildLayerGeometry(const Triangles& faces, const AtlasLayout& atlas, cons
         all_kept.store(false, std::memory_order_relaxed);
         continue;
       }
+      if (facing)
+        for (int k = 0; k < 3; ++k) {
+          const size_t v = static_cast<size_t>(faces(f, k));
+          for (int c = 0; c < 3; ++c) {
+            g.normal[9 * f + 3 * k + c] = facing->vertex_normals[3 * v + c];
+            g.toward[9 * f + 3 * k + c] = facing->vertex_toward[3 * v + c];
+          }
+        }
       for (int k = 0; k < 3; ++k) {
         g.atlas_xy[6 * f + 2 * k] = float(a[k].x());
         g.atlas_xy[6 * f + 2 * k + 1] = float(a[k].y());
@@ -115,6 +134,10 @@ Status buildLayerGeometry(const Triangles& faces, const AtlasLayout& atlas, cons
       std::copy_n(&g.atlas_xy[6 * f], 6, &g.atlas_xy[6 * kept]);
       std::copy_n(&g.image_xy[6 * f], 6, &g.image_xy[6 * kept]);
       std::copy_n(&g.depth[3 * f], 3, &g.depth[3 * kept]);
+      if (facing) {
+        std::copy_n(&g.normal[9 * f], 9, &g.normal[9 * kept]);
+        std::copy_n(&g.toward[9 * f], 9, &g.toward[9 * kept]);
+      }
       g.face_lod[kept] = g.face_lod[f];
       g.face_slack[kept] = g.face_slack[f];
     }
@@ -125,6 +148,10 @@ Status buildLayerGeometry(const Triangles& faces, const AtlasLayout& atlas, cons
   g.depth.resize(3 * kept);
   g.face_lod.resize(kept);
   g.face_slack.resize(kept);
+  if (facing) {
+    g.normal.resize(9 * kept);
+    g.toward.resize(9 * kept);
+  }
   kept_faces.resize(kept);
   return Status::ok();
 }

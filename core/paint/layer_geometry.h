@@ -3,6 +3,7 @@
 // atlas layout and one sticker's mapping: everything per face is computed here once, so neither
 // backend does per-texel work beyond the two passes.
 
+#include <span>
 #include <vector>
 
 #include "core/common/status.h"
@@ -29,8 +30,16 @@ void dbufferSize(int image_width, int image_height, int max_side, int& width, in
 /// the D-Buffer (face_slack is computed in its pixels). face_lod = log2 of the larger length of
 /// the atlas → image Jacobian's columns (OpenGL's isotropic level of detail), 0 for faces
 /// without atlas area. Weights are left empty (all 1).
+///
+/// `facing`, when given, also fills the normal and toward streams (renderer.h: local culling and
+/// view-angle weights) from per-vertex values, 3 floats per mesh vertex each (the vertex normal,
+/// and towardLocalCameras of the mapping); otherwise they are left empty.
+struct FacingStreams {
+  std::span<const float> vertex_normals;  // 3 per vertex
+  std::span<const float> vertex_toward;   // 3 per vertex
+};
 Status buildLayerGeometry(const Triangles& faces, const AtlasLayout& atlas, const Mapping& mapping, int image_width,
                           int image_height, int dbuffer_width, int dbuffer_height, render::LayerGeometry& geometry,
-                          std::vector<int32_t>& kept_faces);
+                          std::vector<int32_t>& kept_faces, const FacingStreams* facing = nullptr);
 
 }  // namespace flexi

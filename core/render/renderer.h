@@ -26,6 +26,10 @@
 // visible for the layer when t lies inside the image (0 <= t < size) and, if use_dbuffer, at the
 // D-Buffer pixel c containing t's D-Buffer position: B(c) is finite and
 //     f <= B(c) + max(face_slack over the 3x3 pixels around c) + 1e-6 * max(1, |B(c)|).
+// Local culling and view-angle weights (core/visibility/local_culling.h): when the layer has
+// local_cull or view_weight, n = Σ b_k normal_k and u = Σ b_k toward_k give the facing cosine
+// c = facingCos(n, u); with local_cull a texel is visible only when also c > cull_cos, and with
+// view_weight its w is multiplied by facingWeight(c, cull_cos).
 // A visible texel samples P = MipPyramid::sample(t.x, t.y, face_lod) (premultiplied linear
 // RGBA). Over all layers, with v = 1 for visible texels, 0 otherwise:
 //     C = Σ v w P.rgb,   W = Σ v w P.a,   A = max v P.a.
@@ -55,6 +59,8 @@ struct LayerGeometry {
   std::vector<float> weight;      // 3 per face: feathering weight at the corners (> 0); all 1 by default
   std::vector<float> face_lod;    // 1 per face: mip level of the atlas → image footprint
   std::vector<float> face_slack;  // 1 per face: |∇F| · √2/2 in D-Buffer pixels (pass 1 tolerance)
+  std::vector<float> normal;      // 9 per face: vertex normal at the corners (local_cull / view_weight only)
+  std::vector<float> toward;      // 9 per face: direction to the local camera at the corners (likewise)
 
   int64_t numFaces() const { return static_cast<int64_t>(face_lod.size()); }
 };
@@ -64,7 +70,12 @@ struct Layer {
   const MipPyramid* image = nullptr;  // the source photo (must outlive the frame)
   int dbuffer_width = 0, dbuffer_height = 0;
   bool use_dbuffer = true;            // false: every texel mapped inside the image is visible (paper Fig. 7e)
+  bool local_cull = false;            // also require facing cosine c > cull_cos (needs normal, toward)
+  bool view_weight = false;           // multiply w by facingWeight(c, cull_cos) (needs normal, toward)
+  float cull_cos = 0.1f;              // grazing threshold of both, in [-1, 1)
   LayerGeometry geometry;
+
+  bool usesFacing() const { return local_cull || view_weight; }
 };
 
 /// The atlas being painted.

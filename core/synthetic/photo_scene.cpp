@@ -24,7 +24,8 @@ PhotoScene makePhotoScene(const PhotoSceneOptions& o) {
     s.object.positions.row(v) << radius * std::cos(a) + o.object_bend * t * t, radius * std::sin(a), z;
   }
   // Camera on the +x side, looking at the object's centre; image y down.
-  const Eigen::Vector3d C(o.camera_distance, 0.35 * o.camera_distance, o.camera_elevation);
+  const Eigen::Vector3d C = Eigen::AngleAxisd(o.camera_azimuth * std::numbers::pi / 180.0, Eigen::Vector3d::UnitZ()) *
+                            Eigen::Vector3d(o.camera_distance, 0.35 * o.camera_distance, o.camera_elevation);
   const Eigen::Vector3d fwd = (-C).normalized();
   const Eigen::Vector3d right = fwd.cross(Eigen::Vector3d::UnitZ()).normalized();
   const Eigen::Vector3d down = fwd.cross(right);

@@ -25,6 +25,7 @@ struct PhotoSceneOptions {
   double object_bend = 0.25;           // photographed object: sideways bend of the axis at the top
   double camera_distance = 5.0;        // from the object's axis, in object units (strong perspective)
   double camera_elevation = 0.6;       // camera height above the object's mid-height
+  double camera_azimuth = 0.0;         // camera turned about the object's axis by this, degrees (180: from the back)
   double focal_px = 1100.0;            // focal length in pixels
   int image_width = 1280;              // pixels
   int image_height = 960;              // pixels

@@ -16,6 +16,7 @@
 #include "core/common/huge_pages.h"
 #include "core/render/cpu/raster.h"
 #include "core/visibility/dbuffer.h"
+#include "core/visibility/local_culling.h"
 
 namespace flexi::render {
 namespace {
@@ -31,6 +32,10 @@ Status checkLayer(const Layer& layer, size_t index) {
   if (g.atlas_xy.size() != 6 * n || g.image_xy.size() != 6 * n || g.depth.size() != 3 * n ||
       g.face_slack.size() != n || (!g.weight.empty() && g.weight.size() != 3 * n))
     return invalidArgument(where + "stream lengths do not match the face count " + std::to_string(n));
+  if (layer.usesFacing() && (g.normal.size() != 9 * n || g.toward.size() != 9 * n))
+    return invalidArgument(where + "local culling or view weights need 9 normal and 9 toward values per face");
+  if (layer.usesFacing() && !(layer.cull_cos >= -1.0f && layer.cull_cos < 1.0f))
+    return invalidArgument(where + "cull_cos must be in [-1, 1), got " + std::to_string(layer.cull_cos));
   if (layer.use_dbuffer && (layer.dbuffer_width <= 0 || layer.dbuffer_height <= 0))
     return invalidArgument(where + "D-Buffer size must be positive, got " + std::to_string(layer.dbuffer_width) +
                            "x" + std::to_string(layer.dbuffer_height));
@@ -197,12 +202,16 @@ Expected<PaintResult> CpuRenderer::paint(const AtlasTarget& target, std::span<co
           const LayerState& s = state_[l];
           const MipPyramid& image = *s.image;
           const bool weighted = !g.weight.empty();
+          const bool facing = layers[l].usesFacing(), cull = layers[l].local_cull, view = layers[l].view_weight;
+          const float cull_cos = layers[l].cull_cos;
           for (int64_t idx = bins[l].start[band]; idx < bins[l].start[band + 1]; ++idx) {
             const int64_t f = bins[l].faces[idx];
             const float* t = &g.image_xy[6 * f];
             const float* d = &g.depth[3 * f];
             const float* w = weighted ? &g.weight[3 * f] : nullptr;
             const float lod = g.face_lod[f];
+            const float* nc = facing ? &g.normal[9 * f] : nullptr;
+            const float* uc = facing ? &g.toward[9 * f] : nullptr;
             rasterizeTriangleRows(
                 atlasCorner(g, f, 0), atlasCorner(g, f, 1), atlasCorner(g, f, 2), W, row_begin, row_end,
                 [&](int i, int j, const Eigen::Vector3d& b) {
@@ -211,7 +220,17 @@ Expected<PaintResult> CpuRenderer::paint(const AtlasTarget& target, std::span<co
                   const float y = b0 * t[1] + b1 * t[3] + b2 * t[5];
                   const float fv = b0 * d[0] + b1 * d[1] + b2 * d[2];
                   if (!test(s, x, y, fv)) return;
-                  const float wv = w ? b0 * w[0] + b1 * w[1] + b2 * w[2] : 1.0f;
+                  float wv = w ? b0 * w[0] + b1 * w[1] + b2 * w[2] : 1.0f;
+                  if (facing) {
+                    float n[3], u[3];
+                    for (int k = 0; k < 3; ++k) {
+                      n[k] = b0 * nc[k] + b1 * nc[3 + k] + b2 * nc[6 + k];
+                      u[k] = b0 * uc[k] + b1 * uc[3 + k] + b2 * uc[6 + k];
+                    }
+                    const float c = facingCos(n, u);
+                    if (cull && !(c > cull_cos)) return;
+                    if (view) wv *= facingWeight(c, cull_cos);
+                  }
                   const Eigen::Vector4f p = image.sample(x, y, lod);
                   float* a = &acc[(static_cast<size_t>(j - row_begin) * W + i) * 5];
                   a[0] += wv * p[0];

@@ -81,6 +81,13 @@ Status checkLayer(const Layer& layer, size_t index, const Limits& limits) {
   if (3 * n > static_cast<size_t>(INT_MAX) || 24 * static_cast<int64_t>(n) > limits.max_ssbo_bytes)
     return resourceExhausted(where + std::to_string(n) + " faces exceed what one GL draw can read (" +
                              std::to_string(limits.max_ssbo_bytes) + " bytes per stream)");
+  if (layer.usesFacing() && (g.normal.size() != 9 * n || g.toward.size() != 9 * n))
+    return invalidArgument(where + "local culling or view weights need 9 normal and 9 toward values per face");
+  if (layer.usesFacing() && !(layer.cull_cos >= -1.0f && layer.cull_cos < 1.0f))
+    return invalidArgument(where + "cull_cos must be in [-1, 1), got " + std::to_string(layer.cull_cos));
+  if (layer.usesFacing() && 36 * static_cast<int64_t>(n) > limits.max_ssbo_bytes)
+    return resourceExhausted(where + std::to_string(n) + " faces exceed what one GL draw can read (" +
+                             std::to_string(limits.max_ssbo_bytes) + " bytes per stream)");
   if (layer.use_dbuffer)
     FLEXI_RETURN_IF_ERROR(checkSide(where + "D-Buffer size", layer.dbuffer_width, layer.dbuffer_height, limits));
   return Status::ok();
@@ -179,7 +186,7 @@ HostKey hostKey(const void* object, const void* data, size_t bytes) {
 
 // One layer's GL state between buildDBuffers and paint.
 struct LayerSlot {
-  Buffer atlas_xy, image_xy, depth, weight, face_lod, face_slack;
+  Buffer atlas_xy, image_xy, depth, weight, face_lod, face_slack, normal, toward;
   Buffer indices;     // pass 2: corner indices, magnified faces first
   Texture threshold;  // R32F, dbuffer size: renderer.h's visibility threshold per D-Buffer pixel
   Framebuffer threshold_fbo;
@@ -667,6 +674,12 @@ Status EglRenderer::drawAtlas(const AtlasTarget& target, std::span<const Layer> 
     upload(slot.face_lod, geo.face_lod);
     const bool weighted = !geo.weight.empty();
     if (weighted) upload(slot.weight, geo.weight);
+    const Layer& layer = layers[l];
+    const int facing = (layer.local_cull ? 1 : 0) | (layer.view_weight ? 2 : 0);
+    if (facing != 0) {
+      upload(slot.normal, geo.normal);
+      upload(slot.toward, geo.toward);
+    }
     // Magnified faces first. Within a layer the order only changes the float summation order
     // where faces overlap in the atlas (A is a maximum, order-free).
     auto magnified = [&](int64_t f) { return !(geo.face_lod[static_cast<size_t>(f)] > 0.0f); };
@@ -685,6 +698,8 @@ Status EglRenderer::drawAtlas(const AtlasTarget& target, std::span<const Layer> 
     glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 2, slot.depth.get());
     glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 3, weighted ? slot.weight.get() : g.dummy_buffer.get());
     glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 4, slot.face_lod.get());
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 5, facing != 0 ? slot.normal.get() : g.dummy_buffer.get());
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 6, facing != 0 ? slot.toward.get() : g.dummy_buffer.get());
     glBindTextureUnit(sh::kPhotoUnit, photos[l]);
     const size_t counts[2] = {front, g.indices.size() - front};
     const GLuint programs[2] = {g.paint_magnified.get(), g.paint.get()};
@@ -692,6 +707,8 @@ Status EglRenderer::drawAtlas(const AtlasTarget& target, std::span<const Layer> 
       if (counts[k] == 0) continue;
       glUseProgram(programs[k]);
       glProgramUniform1i(programs[k], sh::kPaintHasWeight, weighted ? 1 : 0);
+      glProgramUniform1i(programs[k], sh::kPaintFacing, facing);
+      glProgramUniform1f(programs[k], sh::kPaintCullCos, layer.cull_cos);
       setVisibility(programs[k], slot);
       glDrawElements(GL_TRIANGLES, static_cast<GLsizei>(counts[k]), GL_UNSIGNED_INT,
                      reinterpret_cast<const void*>(k == 0 ? 0 : front * sizeof(uint32_t)));

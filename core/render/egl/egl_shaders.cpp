@@ -23,6 +23,8 @@ std::string prelude() {
   define("THRESHOLD_UNIT", kThresholdUnit);
   define("PAINT_NDC_SCALE", kPaintNdcScale);
   define("PAINT_HAS_WEIGHT", kPaintHasWeight);
+  define("PAINT_FACING", kPaintFacing);
+  define("PAINT_CULL_COS", kPaintCullCos);
   define("PHOTO_UNIT", kPhotoUnit);
   define("CO_WIDTH", kCoWidth);
   define("CO_INV_WIDTH", kCoInvWidth);
@@ -141,11 +143,16 @@ layout(std430, binding = 1) readonly buffer ImageXY { vec2 image_xy[]; };
 layout(std430, binding = 2) readonly buffer Depth { float depth[]; };
 layout(std430, binding = 3) readonly buffer Weight { float weight[]; };
 layout(std430, binding = 4) readonly buffer Lod { float face_lod[]; };
+layout(std430, binding = 5) readonly buffer Normal { float normal[]; };
+layout(std430, binding = 6) readonly buffer Toward { float toward[]; };
 layout(location = PAINT_NDC_SCALE) uniform vec2 uNdcScale;
 layout(location = PAINT_HAS_WEIGHT) uniform int uHasWeight;
+layout(location = PAINT_FACING) uniform int uFacing;
 noperspective out vec2 vT;
 noperspective out float vF;
 noperspective out float vW;
+noperspective out vec3 vN;
+noperspective out vec3 vU;
 flat out float vLod;
 void main() {
   int v = gl_VertexID;
@@ -154,6 +161,13 @@ void main() {
   vF = depth[v];
   vW = uHasWeight != 0 ? weight[v] : 1.0;
   vLod = face_lod[v / 3];
+  if (uFacing != 0) {
+    vN = vec3(normal[3 * v], normal[3 * v + 1], normal[3 * v + 2]);
+    vU = vec3(toward[3 * v], toward[3 * v + 1], toward[3 * v + 2]);
+  } else {
+    vN = vec3(0.0);
+    vU = vec3(0.0);
+  }
 }
 )";
 }
@@ -167,13 +181,32 @@ layout(binding = PHOTO_UNIT) uniform sampler2D uPhoto;
 noperspective in vec2 vT;
 noperspective in float vF;
 noperspective in float vW;
+noperspective in vec3 vN;
+noperspective in vec3 vU;
 flat in float vLod;
+layout(location = PAINT_FACING) uniform int uFacing;
+layout(location = PAINT_CULL_COS) uniform float uCullCos;
 layout(location = 0) out vec4 oCW;
 layout(location = 1) out float oA;
+// core/visibility/local_culling.h: facingCos and facingWeight.
+float facingCos(vec3 n, vec3 u) {
+  float len = sqrt(dot(n, n) * dot(u, u));
+  return len > 0.0 ? dot(n, u) / len : 0.0;
+}
+float facingWeight(float c, float m) {
+  float s = clamp((c - m) / (1.0 - m), 0.0, 1.0);
+  return max(s * s, 1e-3);
+}
 void main() {
   if (!visibleAt(vT, vF)) discard;
+  float w = vW;
+  if (uFacing != 0) {
+    float c = facingCos(vN, vU);
+    if ((uFacing & 1) != 0 && !(c > uCullCos)) discard;
+    if ((uFacing & 2) != 0) w *= facingWeight(c, uCullCos);
+  }
   vec4 P = textureLod(uPhoto, vT / uImageSize, PAINT_LOD);
-  oCW = vec4(vW * P.rgb, vW * P.a);
+  oCW = vec4(w * P.rgb, w * P.a);
   oA = P.a;
 }
 )";

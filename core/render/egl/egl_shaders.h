@@ -26,11 +26,13 @@ inline constexpr int kVisUseDb = 13;      // int: 1 when the layer uses its D-Bu
 inline constexpr int kThresholdUnit = 1;
 
 // Pass 2 (paintVertex / paintFragment): SSBOs 0 atlas_xy, 1 image_xy, 2 depth, 3 weight,
-// 4 face_lod; unit 0 the photo's mip pyramid; outputs 0 (C.rgb, W) added, 1 A by GL_MAX. Drawn
+// 4 face_lod, 5 normal, 6 toward (read only when kPaintFacing is not 0); unit 0 the photo's mip pyramid; outputs 0 (C.rgb, W) added, 1 A by GL_MAX. Drawn
 // through an index buffer listing the magnified faces (lod <= 0) first, each class with its
 // program; gl_VertexID is then the index, so the streams stay in face order.
 inline constexpr int kPaintNdcScale = 0;   // vec2: 2 / atlas size
 inline constexpr int kPaintHasWeight = 1;  // int: 0 → weight 1 everywhere (empty weight stream)
+inline constexpr int kPaintFacing = 2;     // int: bit 0 local_cull, bit 1 view_weight
+inline constexpr int kPaintCullCos = 3;    // float: the layer's cull_cos
 inline constexpr int kPhotoUnit = 0;
 
 // Composite (fullscreenVertex / compositeFragment): units 0 (C.rgb, W), 1 A, 2 base (RGBA16UI),

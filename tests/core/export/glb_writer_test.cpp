@@ -13,7 +13,7 @@
 #include <numbers>
 #include <set>
 
-#include "core/export/smooth_normals.h"
+#include "core/mesh/smooth_normals.h"
 #include "core/io/mesh_reader.h"
 #include "core/mesh/primitives.h"
 #include "tests/core/export/export_test_util.h"

@@ -6,7 +6,7 @@
 #include <filesystem>
 #include <random>
 
-#include "core/export/smooth_normals.h"
+#include "core/mesh/smooth_normals.h"
 #include "core/io/mesh_reader.h"
 #include "core/mesh/primitives.h"
 #include "tests/core/export/export_test_util.h"

@@ -38,7 +38,9 @@ Image8 paint(const Mesh& model, int width, int height, const MipPyramid& photo, 
              bool use_dbuffer) {
   auto renderer = render::createCpuRenderer();
   const AtlasLayout layout{width, height, &model.uvs, &model.face_uvs};
-  const StickerLayerInput sticker{&photo, &mapping, use_dbuffer};
+  // The paper's D-Buffer alone: local culling (issue 5) off, so these are the paper's figures.
+  StickerLayerInput sticker{&photo, &mapping, use_dbuffer, {}};
+  sticker.local.enabled = false;
   auto result = paintAtlas(*renderer, model, layout, {&sticker, 1});
   EXPECT_TRUE(result.hasValue()) << result.status().toString();
   return result.hasValue() ? std::move(result->atlas) : Image8{};

@@ -173,16 +173,20 @@ Score score(const Bench& b, const Image8& atlas) {
           painted ? double(both) / painted : 0, visible ? double(both) / visible : 0};
 }
 
-Score paintAndScore(const Bench& b, const MipPyramid& photo, const Mapping& mapping, bool use_dbuffer) {
+// `local`: local culling (issue 5); off by default here, so the issue 3 figures are the paper's
+// D-Buffer alone.
+Score paintAndScore(const Bench& b, const MipPyramid& photo, const Mapping& mapping, bool use_dbuffer,
+                    bool local = false) {
   auto renderer = render::createCpuRenderer();
   const AtlasLayout layout{b.atlas_w, b.atlas_h, &b.atlas_uvs, &b.atlas_face_uvs};
-  const StickerLayerInput sticker{&photo, &mapping, use_dbuffer};
+  StickerLayerInput sticker{&photo, &mapping, use_dbuffer, {}};
+  sticker.local.enabled = local;
   auto result = paintAtlas(*renderer, b.scene.model, layout, {&sticker, 1});
   EXPECT_TRUE(result.hasValue()) << result.status().toString();
   return result.hasValue() ? score(b, result->atlas) : Score{};
 }
-Score paintAndScore(const Bench& b, const Mapping& mapping, bool use_dbuffer = true) {
-  return paintAndScore(b, b.pyramid, mapping, use_dbuffer);
+Score paintAndScore(const Bench& b, const Mapping& mapping, bool use_dbuffer = true, bool local = false) {
+  return paintAndScore(b, b.pyramid, mapping, use_dbuffer, local);
 }
 
 // What painting without registration scores: the texture against copies of itself moved by
@@ -300,7 +304,8 @@ TEST(PaintGroundTruth, AGeneratedAtlasIsPaintedAsWellAsTheModelsOwnLayout) {
   {
     auto renderer = render::createCpuRenderer();
     const AtlasLayout layout{b.atlas_w, b.atlas_h, &b.atlas_uvs, &b.atlas_face_uvs};
-    const StickerLayerInput sticker{&b.pyramid, *mapping, true};
+    StickerLayerInput sticker{&b.pyramid, *mapping, true, {}};
+    sticker.local.enabled = false;
     auto r = paintAtlas(*renderer, b.scene.model, layout, {&sticker, 1});
     ASSERT_TRUE(r.hasValue()) << r.status().toString();
     for (size_t k = 0; k < b.texels.face.size(); ++k) {
@@ -398,6 +403,168 @@ TEST(PaintGroundTruth, IdentityUnderAWeakPerspectiveCameraIsNearlyLossless) {
   for (int k = 0; k < 4; ++k) EXPECT_LT(shifted[k], exact.psnr_resolved - 0.25) << k;
   EXPECT_NEAR(flip_both.psnr, exact.psnr, 0.01);
   EXPECT_LT(flip_t.psnr, 15.0) << "a v flip must be unmistakable";
+}
+
+// ---------------------------------------------------------------------------------------------
+// Issue 5: visibility from the local cameras, view-angle blending, alpha masks.
+
+TEST(PaintGroundTruth, LocalCullingRemovesTheSilhouetteFringe) {
+  // The warped object under strong perspective with 12 constraints: the D-Buffer alone paints the
+  // band between the true silhouette and T's fold (precision about 0.9); culling by the local
+  // cameras' viewing directions removes it while keeping what is truly visible.
+  Bench b = makeBench({});
+  const MappingMode modes[3] = {MappingMode::kAffine, MappingMode::kSimilarity, MappingMode::kGlobalAffine};
+  for (MappingMode mode : modes) {
+    auto mapping = b.solver->solve(mode);
+    ASSERT_TRUE(mapping.hasValue()) << mapping.status().toString();
+    const Score dbuffer = paintAndScore(b, **mapping, true, false);
+    const Score culled = paintAndScore(b, **mapping, true, true);
+    const Score culled_only = paintAndScore(b, **mapping, false, true);
+    const std::string name = toString(mode);
+    print((name + ", D-Buffer only").c_str(), dbuffer);
+    print((name + ", D-Buffer + local culling").c_str(), culled);
+    print((name + ", local culling only").c_str(), culled_only);
+    record(name + "_local_cull", culled);
+    // Measured (precision / recall, D-Buffer only -> with culling): affine 0.902 / 1.000 ->
+    // 0.988 / 0.982; similarity 0.835 / 0.997 -> 0.892 / 0.982; global-affine 0.911 / 1.000 ->
+    // 0.965 / 0.994. The similarity camera cannot stretch, so on this anisotropically deformed
+    // object its rotation, and with it its viewing direction, is off (its mean reprojection error
+    // is 12.7 px against 5.4 for affine); one global camera is right on average only.
+    if (mode != MappingMode::kAffine) {
+      EXPECT_GT(culled.precision, dbuffer.precision + 0.04) << name;
+      EXPECT_GE(culled.recall, 0.97) << name;
+      continue;
+    }
+    EXPECT_GE(culled.precision, 0.97) << name;
+    EXPECT_GE(culled.recall, 0.97) << name;
+    EXPECT_GT(culled.precision, dbuffer.precision + 0.05) << name;
+    EXPECT_GT(culled.psnr, dbuffer.psnr) << name;
+  }
+}
+
+// A second photo of the same object from another side, with its own constraints and ground truth.
+struct SecondView {
+  PhotoScene scene;
+  std::optional<SyntheticPhoto> photo;
+  MipPyramid pyramid;
+  std::vector<uint8_t> truly_visible;  // per atlas texel of the bench
+};
+
+SecondView makeSecondView(const Bench& b, PhotoSceneOptions o, double azimuth) {
+  SecondView v;
+  o.camera_azimuth = azimuth;
+  v.scene = makePhotoScene(o);
+  const MipPyramid texture = MipPyramid::build(b.texture);
+  auto photo = SyntheticPhoto::render(v.scene.object, b.scene.model.uvs, b.scene.model.face_uvs, texture,
+                                      v.scene.camera, {v.scene.image_width, v.scene.image_height, 2});
+  EXPECT_TRUE(photo.hasValue()) << photo.status().toString();
+  v.photo.emplace(std::move(*photo));
+  v.pyramid = MipPyramid::build(v.photo->image());
+  v.truly_visible.assign(b.texels.face.size(), 0);
+  for (size_t k = 0; k < b.texels.face.size(); ++k)
+    if (b.texels.face[k] >= 0) v.truly_visible[k] = v.photo->visible(b.texels.at(static_cast<int64_t>(k)));
+  return v;
+}
+
+// PSNR over a set of texels, unpainted ones counted with the colour the atlas gives them (the base).
+double psnrOver(const Bench& b, const Image8& atlas, const std::vector<uint8_t>& set) {
+  double sse = 0;
+  int64_t n = 0;
+  for (size_t k = 0; k < set.size(); ++k) {
+    if (!set[k]) continue;
+    for (int c = 0; c < 3; ++c) {
+      const double d = double(atlas.rgba[4 * k + c]) - double(b.reference8[3 * k + c]);
+      sse += d * d;
+    }
+    n += 3;
+  }
+  return psnr(sse, n);
+}
+
+TEST(PaintGroundTruth, TwoStickersBlendByViewAngleAndFeathering) {
+  // Two photos of the warped object, each with its own 12 constraints and mapping, painted
+  // together: front and back (180 degrees apart: under this perspective no surface is seen by
+  // both, only each photo's fringe overlaps the other's view), and front and back-left (120
+  // degrees: a wide band seen by both, obliquely). Three pipelines: the D-Buffer alone (equal
+  // weights), the D-Buffer with feathering (issue 3), and the D-Buffer with local culling,
+  // feathering and view-angle weights (issue 5). PSNR over the texels truly seen by either photo
+  // (unpainted ones count with the base colour), and over those seen by both.
+  const auto t0 = std::chrono::steady_clock::now();
+  Bench b = makeBench({});
+  auto front_map = b.solver->solve(MappingMode::kAffine);
+  ASSERT_TRUE(front_map.hasValue());
+  const Mapping front_mapping = **front_map;
+  for (double azimuth : {180.0, 120.0}) {
+    const SecondView back = makeSecondView(b, {}, azimuth);
+    auto back_solver = MappingSolver::create(b.scene.model);
+    ASSERT_TRUE(back_solver.hasValue());
+    ASSERT_TRUE(back_solver->setConstraints(back.scene.constraints).isOk());
+    auto back_map = back_solver->solve(MappingMode::kAffine);
+    ASSERT_TRUE(back_map.hasValue());
+    const Mapping back_mapping = **back_map;
+
+    std::vector<uint8_t> either(b.truly_visible.size()), both(b.truly_visible.size());
+    int64_t n_either = 0, n_both = 0;
+    for (size_t k = 0; k < either.size(); ++k) {
+      either[k] = b.truly_visible[k] || back.truly_visible[k];
+      both[k] = b.truly_visible[k] && back.truly_visible[k];
+      n_either += either[k];
+      n_both += both[k];
+    }
+    struct Result {
+      double psnr_either, psnr_both, precision;
+    };
+    auto run = [&](bool local, double feather_radius, bool view_weight = true) {
+      auto renderer = render::createCpuRenderer();
+      const AtlasLayout layout{b.atlas_w, b.atlas_h, &b.atlas_uvs, &b.atlas_face_uvs};
+      PaintOptions po;
+      po.feather.radius = feather_radius;
+      StickerLayerInput s[2] = {{&b.pyramid, &front_mapping, true, {}}, {&back.pyramid, &back_mapping, true, {}}};
+      for (StickerLayerInput& x : s) {
+        x.local.enabled = local;
+        x.local.view_weight = local && view_weight;
+      }
+      auto r = paintAtlas(*renderer, b.scene.model, layout, s, std::nullopt, po);
+      EXPECT_TRUE(r.hasValue()) << r.status().toString();
+      if (!r) return Result{};
+      int64_t painted = 0, right = 0;
+      for (size_t k = 0; k < either.size(); ++k) {
+        if (b.texels.face[k] < 0 || r->atlas.rgba[4 * k + 3] == 0) continue;
+        ++painted;
+        right += either[k];
+      }
+      return Result{psnrOver(b, r->atlas, either), n_both ? psnrOver(b, r->atlas, both) : 0.0,
+                    painted ? double(right) / painted : 0};
+    };
+    const Result dbuffer = run(false, 0.0);
+    const Result feathered = run(false, FeatherOptions{}.radius);
+    const Result blended = run(true, FeatherOptions{}.radius);
+    const Result unweighted = run(true, FeatherOptions{}.radius, false);  // culling, no view weights
+    std::printf("two stickers %.0f deg apart: %lld texels seen by either photo, %lld by both\n", azimuth,
+                static_cast<long long>(n_either), static_cast<long long>(n_both));
+    for (const auto& [name, r] :
+         {std::pair{"D-Buffer alone", dbuffer}, std::pair{"D-Buffer + feathering", feathered},
+          std::pair{"+ local culling", unweighted}, std::pair{"+ local culling and view weights", blended}})
+      std::printf("  %-34s PSNR %.2f dB (seen by either), %.2f dB (seen by both), precision %.4f\n", name,
+                  r.psnr_either, r.psnr_both, r.precision);
+    const std::string tag = "two_stickers_" + std::to_string(int(azimuth));
+    RecordProperty(tag + "_psnr_dbuffer", std::to_string(dbuffer.psnr_either));
+    RecordProperty(tag + "_psnr_feathered", std::to_string(feathered.psnr_either));
+    RecordProperty(tag + "_psnr_blended", std::to_string(blended.psnr_either));
+    // Measured: 180 deg 13.16 / 13.16 / 13.34 dB; 120 deg 13.80 / 13.91 / 14.49 dB, and over the
+    // band both see 13.19 / 13.26 / 15.90 dB.
+    EXPECT_GT(blended.psnr_either, dbuffer.psnr_either + 0.1) << azimuth;
+    EXPECT_GT(blended.psnr_either, feathered.psnr_either + 0.1) << azimuth;
+    EXPECT_GT(blended.precision, 0.98) << azimuth;
+    if (azimuth == 120.0) {
+      ASSERT_GT(n_both, 20000) << "the two photos must overlap";
+      EXPECT_GT(blended.psnr_either, feathered.psnr_either + 0.3);
+      EXPECT_GT(blended.psnr_both, dbuffer.psnr_both + 1.5);
+      EXPECT_GT(blended.psnr_both, feathered.psnr_both + 1.5);
+      EXPECT_GT(blended.psnr_both, unweighted.psnr_both + 0.3);  // the view weights' own share
+    }
+  }
+  std::printf("%.2f s\n", secondsSince(t0));
 }
 
 }  // namespace

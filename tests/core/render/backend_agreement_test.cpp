@@ -3,6 +3,8 @@
 // 1/255. Differences come only from float rounding order and rasterization ties.
 #include <gtest/gtest.h>
 
+#include <random>
+
 #include <cmath>
 
 #include "core/mapping/mapping_solver.h"
@@ -60,14 +62,17 @@ TEST(BackendAgreement, PhotographedCylinderWithAndWithoutDBuffer) {
   const MipPyramid photo = MipPyramid::build(test::gradientImage(scene.image_width, scene.image_height));
   AtlasLayout layout{512, 512, &scene.model.uvs, &scene.model.face_uvs};
   auto cpu = createCpuRenderer();
-  for (bool dbuffer : {true, false}) {
-    const StickerLayerInput s{&photo, &*mapping, dbuffer};
+  for (int variant = 0; variant < 3; ++variant) {
+    // D-Buffer on, off, and on with local culling (issue 5).
+    const bool dbuffer = variant != 1;
+    StickerLayerInput s{&photo, &*mapping, dbuffer, {}};
+    s.local.enabled = variant == 2;
     auto a = paintAtlas(*cpu, scene.model, layout, {&s, 1});
     auto b = paintAtlas(*egl, scene.model, layout, {&s, 1});
     ASSERT_TRUE(a.hasValue()) << a.status().toString();
     ASSERT_TRUE(b.hasValue()) << b.status().toString();
     const Agreement g = compare(a->atlas, b->atlas);
-    std::cout << "dbuffer " << dbuffer << ": coverage agreement " << g.coverage << ", mean colour difference "
+    std::cout << "dbuffer " << dbuffer << " local " << s.local.enabled << ": coverage agreement " << g.coverage << ", mean colour difference "
               << g.mean_diff << "/255 over " << g.both << " texels (" << egl->name() << ")\n";
     EXPECT_GT(a->painted_texels, 20000);
     EXPECT_GE(g.coverage, 0.995);
@@ -91,7 +96,7 @@ TEST(BackendAgreement, RandomOverlappingTrianglesTwoWeightedLayers) {
   auto a = cpu->paint(target, layers);
   auto b = egl->paint(target, layers);
   ASSERT_TRUE(a.hasValue() && b.hasValue());
-  const Agreement g = compare(a->atlas, b->atlas);
+  Agreement g = compare(a->atlas, b->atlas);
   std::cout << "random layers: coverage agreement " << g.coverage << ", mean colour difference " << g.mean_diff
             << "/255 over " << g.both << " texels\n";
   EXPECT_GE(g.coverage, 0.995);
@@ -108,6 +113,33 @@ TEST(BackendAgreement, RandomOverlappingTrianglesTwoWeightedLayers) {
   int differ = 0;
   for (size_t k = 0; k < f.size(); ++k) differ += (*va)[k] != (*vb)[k];
   EXPECT_LE(differ, 25) << "of 5000 points";
+
+  // Local culling and view-angle weights (issue 5): random normals and camera directions per
+  // corner, so that the facing cosine varies across faces and crosses the threshold inside many.
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> unit(-1.0f, 1.0f);
+  for (int k = 0; k < 2; ++k) {
+    Layer& l = layers[k];
+    l.local_cull = true;
+    l.view_weight = true;
+    l.cull_cos = k == 0 ? 0.1f : -0.2f;
+    l.geometry.normal.resize(9 * static_cast<size_t>(l.geometry.numFaces()));
+    l.geometry.toward.resize(l.geometry.normal.size());
+    for (float& x : l.geometry.normal) x = unit(rng);
+    for (float& x : l.geometry.toward) x = unit(rng) + 0.5f;
+  }
+  ASSERT_TRUE(cpu->buildDBuffers(layers).isOk());
+  ASSERT_TRUE(egl->buildDBuffers(layers).isOk());
+  auto c = cpu->paint(target, layers);
+  auto d = egl->paint(target, layers);
+  ASSERT_TRUE(c.hasValue() && d.hasValue()) << (c ? d.status() : c.status()).toString();
+  EXPECT_LT(c->painted_texels, a->painted_texels * 0.9);  // the culling removed texels
+  EXPECT_GT(c->painted_texels, a->painted_texels * 0.2);
+  g = compare(c->atlas, d->atlas);
+  std::cout << "random layers, culled and view-weighted: coverage agreement " << g.coverage
+            << ", mean colour difference " << g.mean_diff << "/255 over " << g.both << " texels\n";
+  EXPECT_GE(g.coverage, 0.995);
+  EXPECT_LT(g.mean_diff, 1.0);
 }
 
 }  // namespace

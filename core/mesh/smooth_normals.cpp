@@ -1,4 +1,4 @@
-#include "core/export/smooth_normals.h"
+#include "core/mesh/smooth_normals.h"
 
 #include <Eigen/Geometry>
 #include <cmath>
