@@ -257,7 +257,7 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
     // The websocket stream runs its own timers; the tcp_stream's must be off.
     beast::get_lowest_layer(ws_).expires_never();
     ws_.set_option(timeouts);
-    ws_.read_message_max(o.max_ws_message_bytes);
+    ws_.read_message_max(0);  // enforced in onRead (see doRead)
     ws_.set_option(websocket::stream_base::decorator([sub = handle_->subprotocol()](websocket::response_type& res) {
       res.set(http::field::server, "flexistickers");
       if (!sub.empty()) res.set(http::field::sec_websocket_protocol, sub);
@@ -310,6 +310,8 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
     if (reason.size() > 123) reason.resize(123);  // a close frame's payload is at most 125 bytes
     startClose(websocket::close_code(code), std::move(reason), /*drain=*/true);
   }
+
+  static constexpr std::size_t kReadChunk = 64 * 1024;
 
   struct Outgoing {
     std::string data;
@@ -364,9 +366,13 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
 
   std::shared_ptr<Connection> handle() const { return handle_; }
 
+  // Messages are read in chunks and the size limit enforced here rather than with Beast's
+  // read_message_max: Beast fails an oversize message by sending 1009 and closing the socket with
+  // the rest of the client's data unread (its teardown stops after one read), so the client gets a
+  // reset instead of the close frame. A regular closing handshake reads up to the client's close.
   void doRead() {
     read_in_flight_ = true;
-    ws_.async_read(buffer_, beast::bind_front_handler(&WebSocketSession::onRead, shared_from_this()));
+    ws_.async_read_some(buffer_, kReadChunk, beast::bind_front_handler(&WebSocketSession::onRead, shared_from_this()));
   }
 
   void onRead(error_code ec, std::size_t) {
@@ -375,8 +381,24 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
       finish(ec);
       return;
     }
-    bump(s_.metrics.ws_messages_in);
     if (close_started_ || close_after_drain_) {  // closing: discard, keep reading until the close completes
+      buffer_.consume(buffer_.size());
+      doRead();
+      return;
+    }
+    if (buffer_.size() > s_.options.max_ws_message_bytes) {
+      buffer_.consume(buffer_.size());
+      bump(s_.metrics.ws_too_big_closes);
+      // No further read: the close operation reads (and drops) the rest until the client's close.
+      startClose(websocket::close_code::too_big, "message too big", /*drain=*/false);
+      return;
+    }
+    if (!ws_.is_message_done()) {
+      doRead();
+      return;
+    }
+    bump(s_.metrics.ws_messages_in);
+    if (rate_closing_) {  // closing for the rate limit: nothing more reaches the handler
       buffer_.consume(buffer_.size());
       doRead();
       return;
@@ -385,7 +407,14 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
       buffer_.consume(buffer_.size());
       bump(s_.metrics.rate_limited_messages);
       if (s_.options.ws_rate_limit_action == RateLimitAction::kClose) {
-        startClose(websocket::close_code::policy_error, "rate limit exceeded", /*drain=*/false);
+        // Through the serial executor: the messages accepted before this one are handled and
+        // their answers queued first; then the queue drains and the close goes out.
+        rate_closing_ = true;
+        net::post(serial_, [self = shared_from_this()] {
+          net::post(self->ws_.get_executor(), [self] {
+            self->startClose(websocket::close_code::policy_error, "rate limit exceeded", /*drain=*/true);
+          });
+        });
       } else {
         toWorker([conn = handle()](WebSocketHandler& h) { h.onRateLimited(conn); });
       }
@@ -500,11 +529,7 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
     queued_bytes_ = 0;
     if (!accepted_) return;
     CloseInfo info;
-    if (ec == websocket::error::message_too_big) {
-      bump(s_.metrics.ws_too_big_closes);
-      info.code = static_cast<std::uint16_t>(websocket::close_code::too_big);
-      info.reason = "message too big";
-    } else if (our_close_) {
+    if (our_close_) {
       info.code = static_cast<std::uint16_t>(our_close_->code);
       info.reason = std::string(our_close_->reason.c_str());
       if (ec != websocket::error::closed) info.error = ec.message();
@@ -543,6 +568,7 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
   bool finished_ = false;           // read loop over; onClose posted
   bool read_in_flight_ = false;
   bool read_paused_ = false;
+  bool rate_closing_ = false;  // over the rate with RateLimitAction::kClose: close pending
   std::size_t pending_in_ = 0;  // messages posted to the handler, not yet handled
   std::optional<websocket::close_reason> our_close_;
 

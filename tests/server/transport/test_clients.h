@@ -171,6 +171,7 @@ class WsClient {
     for (;;) {
       Message m = read();
       if (m.ec == websocket::error::closed) return static_cast<int>(ws.reason().code);
+      last_error = m.ec;
       if (m.ec) return 0;
       if (messages) ++*messages;
     }
@@ -184,6 +185,7 @@ class WsClient {
   net::io_context ioc;
   websocket::stream<beast::tcp_stream> ws{ioc};
   websocket::response_type handshake_response;
+  error_code last_error;  // what ended readUntilClosed when it returned 0
 
  private:
   std::chrono::milliseconds deadline_;
