@@ -6,6 +6,7 @@
 //
 // Any bad input ends with a non-zero exit code and one line on stderr.
 
+#include <algorithm>
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
@@ -160,7 +161,17 @@ int main(int argc, char** argv) {
   tex_cmd->add_option("--renderer", tex.renderer, "auto | egl | cpu (auto: EGL when a context can be made)")
       ->capture_default_str();
   tex_cmd->add_option("--mode", tex.mode, "Mapping mode for every sticker (default: each file's, else similarity)");
-  tex_cmd->add_flag("--no-dbuffer", tex.no_dbuffer, "Paint wherever T lands in the photo (no visibility test)");
+  tex_cmd->add_flag("--no-dbuffer", tex.no_dbuffer, "Paint wherever T lands in the photo (no D-Buffer test)");
+  tex_cmd->add_flag("--no-local-cull", tex.no_local_cull,
+                    "No culling by the local cameras' viewing directions (the paper's D-Buffer alone)");
+  tex_cmd->add_option("--cull-cos", tex.cull_cos,
+                      "Local culling: paint where the surface faces the local camera by more than this cosine")
+      ->capture_default_str();
+  std::vector<std::string> mask_values;
+  CLI::Option* mask_opt = tex_cmd->add_option(
+      "--mask", mask_values,
+      "Mask image of the sticker given just before it (--image or --sticker): alpha, or else grey, "
+      "0 = not painted; same size as its photo (repeatable)");
   tex_cmd->add_flag("--draco", tex.draco, "Compress the GLB's mesh with Draco (KHR_draco_mesh_compression)");
   tex_cmd->add_option("--texture-format", tex.texture_format, "Embedded atlas encoding: png | jpeg")
       ->capture_default_str();
@@ -185,6 +196,26 @@ int main(int argc, char** argv) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
     return fail(e.what());
+  }
+  if (*tex_cmd && mask_opt->count() > 0) {
+    // Each --mask belongs to the sticker given just before it on the command line.
+    tex.masks.clear();
+    const bool first = !tex.image.empty();
+    // parse_order lists an option once per value taken: --sticker's two values are two entries.
+    int entries = 0;
+    for (const CLI::Option* o : tex_cmd->parse_order()) entries += o->get_name() == "--sticker";
+    const int per_sticker = tex.stickers.size() >= 2 ? std::max(1, entries / int(tex.stickers.size() / 2)) : 1;
+    int current = -1, sticker_entries = 0;
+    size_t next_mask = 0;
+    for (const CLI::Option* o : tex_cmd->parse_order()) {
+      if (o->get_name() == "--image") current = 0;
+      if (o->get_name() == "--sticker") current = (first ? 1 : 0) + sticker_entries++ / per_sticker;
+      if (o != mask_opt) continue;
+      if (current < 0) return fail("--mask must follow the --image or --sticker it masks");
+      if (tex.masks.size() <= static_cast<size_t>(current)) tex.masks.resize(current + 1);
+      if (!tex.masks[current].empty()) return fail("--mask: a sticker has two masks");
+      tex.masks[current] = mask_values.at(next_mask++);
+    }
   }
   try {
     if (*map_cmd) return runMap(map);

@@ -72,6 +72,8 @@ int runTexture(const TextureArgs& a) {
   for (size_t k = 0; k + 1 < a.stickers.size(); k += 2) 
     stickers.push_back(Sticker{a.stickers[k], a.stickers[k + 1], {}, MappingMode::kSimilarity, {}});
   if (stickers.empty()) return fail("no sticker: give --image IMG --constraints C.json and/or --sticker IMG C.json");
+  if (a.masks.size() > stickers.size()) return fail("--mask: more masks than stickers");
+  if (Status st = validateLocalCull({true, a.cull_cos, true}); !st) return fail("--cull-cos: " + st.message());
 
   auto mesh = readMesh(a.mesh);
   if (!mesh) return fail(mesh.status().message());
@@ -110,6 +112,12 @@ int runTexture(const TextureArgs& a) {
     s.mapping = **mapping;
     auto photo = readImage(s.image_path, ro);
     if (!photo) return fail(photo.status().message());
+    const size_t index = static_cast<size_t>(&s - stickers.data());
+    if (index < a.masks.size() && !a.masks[index].empty()) {
+      auto mask = readImage(a.masks[index], ro);
+      if (!mask) return fail("--mask: " + mask.status().message());
+      if (Status st = applyMask(*photo, *mask); !st) return fail("--mask " + a.masks[index] + ": " + st.message());
+    }
     s.photo = MipPyramid::build(std::move(photo).value());
   }
 
@@ -124,7 +132,12 @@ int runTexture(const TextureArgs& a) {
   auto painter = AtlasPainter::create(*mesh, layout, std::move(base), po);
   if (!painter) return fail(painter.status().message());
   std::vector<StickerLayerInput> inputs;
-  for (const Sticker& s : stickers) inputs.push_back({&s.photo, &s.mapping, !a.no_dbuffer, {}});
+  for (const Sticker& s : stickers) {
+    StickerLayerInput in{&s.photo, &s.mapping, !a.no_dbuffer, {}};
+    in.local.enabled = !a.no_local_cull;
+    in.local.min_cos = a.cull_cos;
+    inputs.push_back(in);
+  }
   const auto t_paint = std::chrono::steady_clock::now();
   auto painted = painter->paint(**renderer, inputs);
   if (!painted) return fail(painted.status().message());

@@ -18,6 +18,11 @@ struct TextureArgs {
   int atlas_size = 1024;
   int dbuffer_max_side = 2048;
   long long max_image_pixels = 1LL << 28;
+  // masks[k]: the mask image of sticker k (the --image sticker first, then each --sticker), ""
+  // for none; main.cpp fills it from the order of the --mask options on the command line.
+  std::vector<std::string> masks;
+  double cull_cos = 0.1;  // local culling threshold (cosine of the grazing angle)
+  bool no_local_cull = false;
   bool no_dbuffer = false;
   bool draco = false;
   bool regenerate_atlas = false;

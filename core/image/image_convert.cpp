@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 #include <string>
+#include <vector>
 
 #include "core/common/status.h"
 
@@ -189,6 +190,35 @@ LinearImage resizeLinear(const LinearImage& image, int width, int height) {
     for (size_t v = 0; v < row_values; ++v) dst[v] = static_cast<uint16_t>(std::clamp(acc[v], 0.0f, 65535.0f) + 0.5f);
   }
   return out;
+}
+
+Status applyMask(LinearImage& image, const LinearImage& mask) {
+  if (mask.empty()) return invalidArgument("the mask image is empty");
+  if (mask.width != image.width || mask.height != image.height)
+    return invalidArgument("the mask is " + std::to_string(mask.width) + "x" + std::to_string(mask.height) +
+                           ", the photo " + std::to_string(image.width) + "x" + std::to_string(image.height) +
+                           " (they must be the same size)");
+  const size_t n = static_cast<size_t>(image.width) * image.height;
+  bool cutout = false;
+  for (size_t k = 0; k < n && !cutout; ++k) cutout = mask.rgba[4 * k + 3] != 65535;
+  std::vector<float> coded;  // linearToSrgb of every 16-bit value (3 pow per pixel would dominate)
+  if (!cutout) {
+    coded.resize(65536);
+    for (int v = 0; v < 65536; ++v) coded[v] = linearToSrgb(v / 65535.0f);
+  }
+  for (size_t k = 0; k < n; ++k) {
+    const uint16_t* q = &mask.rgba[4 * k];
+    float m;
+    if (cutout) {
+      m = q[3] / 65535.0f;
+    } else {
+      m = (coded[q[0]] + coded[q[1]] + coded[q[2]]) / 3.0f;
+      m = m < 0.0f ? 0.0f : (m > 1.0f ? 1.0f : m);
+    }
+    uint16_t* p = &image.rgba[4 * k];
+    for (int c = 0; c < 4; ++c) p[c] = static_cast<uint16_t>(std::lround(p[c] * m));
+  }
+  return Status::ok();
 }
 
 }  // namespace flexi

@@ -6,6 +6,7 @@
 // non-empty and their pixel vectors hold exactly width * height * 4 values; target sizes are
 // positive. All functions are pure and thread-safe.
 
+#include "core/common/status.h"
 #include "core/image/image.h"
 
 namespace flexi {
@@ -30,5 +31,13 @@ Image8 toImage8(const LinearImage& image);
 ///     position (i + 0.5) * s - 0.5 clamped to the edge (same size: an exact copy).
 /// Rounds to nearest 16-bit. Memory: the result plus a few rows of floats.
 LinearImage resizeLinear(const LinearImage& image, int width, int height);
+
+/// A sticker mask applied to its photo: every pixel of `image` (all four premultiplied channels)
+/// is multiplied by the mask's value m in [0, 1] at the same pixel, so that transparent parts are
+/// not painted and partial ones weigh less in the blend. m is the mask's alpha when the mask has
+/// any pixel that is not opaque (a cut-out), else its grey level as stored (the mean of the
+/// sRGB-coded R, G, B: white paints, black does not). Errors: a mask of another size than the
+/// image, or an empty one.
+Status applyMask(LinearImage& image, const LinearImage& mask);
 
 }  // namespace flexi

@@ -62,8 +62,11 @@ TEST_F(TextureCli, WritesAGlbTheReaderLoadsAndAnAtlasWithCoverage) {
 }
 
 TEST_F(TextureCli, NoDBufferPaintsMore) {
-  ASSERT_EQ(run(base() + " --out " + path("a.glb") + " --atlas-out " + path("on.png")).exit_code, 0);
-  ASSERT_EQ(run(base() + " --no-dbuffer --out " + path("b.glb") + " --atlas-out " + path("off.png")).exit_code, 0);
+  // The paper's D-Buffer on its own (local culling off in both runs).
+  ASSERT_EQ(run(base() + " --no-local-cull --out " + path("a.glb") + " --atlas-out " + path("on.png")).exit_code, 0);
+  ASSERT_EQ(run(base() + " --no-local-cull --no-dbuffer --out " + path("b.glb") + " --atlas-out " + path("off.png"))
+                .exit_code,
+            0);
   auto on = readImage(path("on.png")), off = readImage(path("off.png"));
   ASSERT_TRUE(on.hasValue() && off.hasValue());
   int64_t n_on = 0, n_off = 0;
@@ -72,6 +75,47 @@ TEST_F(TextureCli, NoDBufferPaintsMore) {
     n_off += off->rgba[k] > 0;
   }
   EXPECT_GT(n_off, n_on * 3 / 2);  // the back of the cylinder maps into the photo too
+}
+
+int64_t paintedTexels(const Image8& atlas) {
+  int64_t n = 0;
+  for (size_t k = 3; k < atlas.rgba.size(); k += 4) n += atlas.rgba[k] > 0;
+  return n;
+}
+
+TEST_F(TextureCli, LocalCullingAndMasksChangeWhatIsPainted) {
+  // The demo photo without D-Buffer: culling by the local cameras alone still keeps the back off;
+  // --no-local-cull paints it. A mask that is black on the left half leaves that half unpainted.
+  ASSERT_EQ(run(base() + " --no-dbuffer --out " + path("a.glb") + " --atlas-out " + path("cull.png")).exit_code, 0);
+  ASSERT_EQ(run(base() + " --no-dbuffer --no-local-cull --out " + path("b.glb") + " --atlas-out " + path("all.png"))
+                .exit_code,
+            0);
+  auto photo = readImage(path("photo.png"));
+  ASSERT_TRUE(photo.hasValue());
+  Image8 mask;
+  mask.width = photo->width;
+  mask.height = photo->height;
+  mask.rgba.assign(static_cast<size_t>(mask.width) * mask.height * 4, 255);
+  for (int j = 0; j < mask.height; ++j)
+    for (int i = 0; i < mask.width / 2; ++i)
+      for (int c = 0; c < 3; ++c) mask.rgba[4 * (static_cast<size_t>(j) * mask.width + i) + c] = 0;
+  ASSERT_TRUE(writeImage(mask, path("mask.png")).isOk());
+  const CliRun m = run(base() + " --mask " + path("mask.png") + " --out " + path("c.glb") + " --atlas-out " +
+                       path("masked.png"));
+  ASSERT_EQ(m.exit_code, 0) << m.stderr_text;
+  ASSERT_EQ(run(base() + " --out " + path("d.glb") + " --atlas-out " + path("plain.png")).exit_code, 0);
+  auto cull = readImage(path("cull.png")), all = readImage(path("all.png"));
+  auto masked = readImage(path("masked.png")), plain = readImage(path("plain.png"));
+  ASSERT_TRUE(cull.hasValue() && all.hasValue() && masked.hasValue() && plain.hasValue());
+  const int64_t n_cull = paintedTexels(toImage8(*cull)), n_all = paintedTexels(toImage8(*all));
+  const int64_t n_masked = paintedTexels(toImage8(*masked)), n_plain = paintedTexels(toImage8(*plain));
+  EXPECT_GT(n_all, n_cull * 3 / 2) << n_cull << " " << n_all;
+  EXPECT_LT(n_masked, n_plain * 4 / 5) << n_masked << " " << n_plain;
+  EXPECT_GT(n_masked, n_plain / 5) << n_masked << " " << n_plain;
+  // A mask for the second sticker, given after its --sticker, is accepted.
+  const CliRun two = run(base() + " --sticker " + path("photo.png") + " " + path("constraints.json") + " --mask " +
+                         path("mask.png") + " --out " + path("e.glb"));
+  EXPECT_EQ(two.exit_code, 0) << two.stderr_text;
 }
 
 TEST_F(TextureCli, TwoStickersObjOutputAndDraco) {
@@ -104,7 +148,18 @@ TEST_F(TextureCli, BadInputEndsWithOneLineAndExitCode1) {
       {"texture" + mesh + " --image " + path("photo.png") + c + " --out " + path("x.fbx"), "--out"},
       {"texture" + mesh + " --image " + path("photo.png") + c + out + " --max-image-pixels 1000", "1000"},
       {"texture" + mesh + out, "no sticker"},
+      {"texture" + mesh + " --image " + path("photo.png") + c + out + " --cull-cos 1.5", "--cull-cos"},
+      {"texture" + mesh + " --mask " + path("photo.png") + " --image " + path("photo.png") + c + out, "--mask must follow"},
+      {"texture" + mesh + " --image " + path("photo.png") + c + " --mask " + path("small.png") + out, "must be the same size"},
+      {"texture" + mesh + " --image " + path("photo.png") + c + " --mask " + path("missing_mask.png") + out,
+       "missing_mask.png"},
   };
+  {
+    Image8 small;
+    small.width = small.height = 8;
+    small.rgba.assign(256, 255);
+    ASSERT_TRUE(writeImage(small, path("small.png")).isOk());
+  }
   for (const auto& [args, needle] : cases) {
     const CliRun r = run(args);
     EXPECT_EQ(r.exit_code, 1) << args;

@@ -162,5 +162,47 @@ TEST(ImageConvert, EnlargingIsBilinearWithPixelCentres) {
   }
 }
 
+TEST(ApplyMask, GreyMaskScalesAllPremultipliedChannels) {
+  LinearImage photo;
+  photo.width = 3;
+  photo.height = 1;
+  photo.rgba = {40000, 20000, 10000, 65535, 40000, 20000, 10000, 65535, 30000, 30000, 30000, 50000};
+  LinearImage mask;  // opaque: white, black, sRGB mid grey
+  mask.width = 3;
+  mask.height = 1;
+  const uint16_t grey = static_cast<uint16_t>(std::lround(srgbToLinear(0.5f) * 65535.0f));
+  mask.rgba = {65535, 65535, 65535, 65535, 0, 0, 0, 65535, grey, grey, grey, 65535};
+  ASSERT_TRUE(applyMask(photo, mask).isOk());
+  EXPECT_EQ(photo.rgba[0], 40000);
+  EXPECT_EQ(photo.rgba[3], 65535);
+  for (int c = 4; c < 8; ++c) EXPECT_EQ(photo.rgba[c], 0);
+  EXPECT_NEAR(photo.rgba[8], 15000, 2);  // half of a premultiplied value
+  EXPECT_NEAR(photo.rgba[11], 25000, 2);
+}
+
+TEST(ApplyMask, ACutOutMaskUsesItsAlphaAndSizesMustMatch) {
+  LinearImage photo;
+  photo.width = 2;
+  photo.height = 1;
+  photo.rgba = {1000, 2000, 3000, 65535, 1000, 2000, 3000, 65535};
+  LinearImage mask;  // black everywhere, alpha 0 and 1/4: alpha decides, not the colour
+  mask.width = 2;
+  mask.height = 1;
+  mask.rgba = {0, 0, 0, 0, 0, 0, 0, 16384};
+  ASSERT_TRUE(applyMask(photo, mask).isOk());
+  EXPECT_EQ(photo.rgba[0], 0);
+  EXPECT_EQ(photo.rgba[3], 0);
+  EXPECT_NEAR(photo.rgba[5], 500, 1);
+  EXPECT_NEAR(photo.rgba[7], 16384, 1);
+  LinearImage other;
+  other.width = 3;
+  other.height = 1;
+  other.rgba.assign(12, 65535);
+  Status st = applyMask(photo, other);
+  ASSERT_FALSE(st.isOk());
+  EXPECT_NE(st.message().find("3x1"), std::string::npos) << st.message();
+  EXPECT_FALSE(applyMask(photo, LinearImage{}).isOk());
+}
+
 }  // namespace
 }  // namespace flexi

@@ -29,6 +29,7 @@
 #include <string>
 
 #include "core/atlas/atlas.h"
+#include "core/image/image_convert.h"
 #include "core/image/mip_pyramid.h"
 #include "core/mapping/mapping_solver.h"
 #include "core/paint/atlas_painter.h"
@@ -565,6 +566,70 @@ TEST(PaintGroundTruth, TwoStickersBlendByViewAngleAndFeathering) {
     }
   }
   std::printf("%.2f s\n", secondsSince(t0));
+}
+
+TEST(PaintGroundTruth, ACutOutPhotoOrAMaskPaintsNoBackground) {
+  // The photo of the warped object on its green background (PhotoRenderOptions: a green the
+  // texture never contains), painted with neither D-Buffer nor culling, so that every texel T
+  // maps inside the photo is painted, the background around the silhouettes included. The same
+  // photo as a cut-out (background alpha 0), and the opaque photo with a mask image (the object
+  // rendered white on black), must paint no background colour.
+  Bench b = makeBench({});
+  auto mapping = b.solver->solve(MappingMode::kAffine);
+  ASSERT_TRUE(mapping.hasValue());
+  const Mesh& m = b.scene.model;
+  const MipPyramid texture = MipPyramid::build(b.texture);
+  PhotoRenderOptions cut{b.scene.image_width, b.scene.image_height, 2};
+  cut.background[3] = 0.0f;
+  auto cutout = SyntheticPhoto::render(b.scene.object, m.uvs, m.face_uvs, texture, b.scene.camera, cut);
+  ASSERT_TRUE(cutout.hasValue());
+  LinearImage white;
+  white.width = white.height = 4;
+  white.rgba.assign(64, 65535);
+  PhotoRenderOptions black{b.scene.image_width, b.scene.image_height, 2};
+  black.background = {0.0f, 0.0f, 0.0f, 1.0f};
+  auto silhouette = SyntheticPhoto::render(b.scene.object, m.uvs, m.face_uvs, MipPyramid::build(white),
+                                           b.scene.camera, black);
+  ASSERT_TRUE(silhouette.hasValue());
+  LinearImage masked = b.photo->image();
+  ASSERT_TRUE(applyMask(masked, silhouette->image()).isOk());
+
+  auto paintWith = [&](const MipPyramid& photo) {
+    auto renderer = render::createCpuRenderer();
+    const AtlasLayout layout{b.atlas_w, b.atlas_h, &b.atlas_uvs, &b.atlas_face_uvs};
+    StickerLayerInput s{&photo, &**mapping, false, {}};
+    s.local.enabled = false;
+    auto r = paintAtlas(*renderer, m, layout, {&s, 1});
+    EXPECT_TRUE(r.hasValue()) << r.status().toString();
+    return r.hasValue() ? std::move(r->atlas) : Image8{};
+  };
+  // Background-coloured texels: within 60 (sRGB 8-bit, Euclidean) of the background green.
+  auto count = [&](const Image8& atlas, int64_t& painted) {
+    int64_t green = 0;
+    painted = 0;
+    for (size_t k = 0; k < b.texels.face.size(); ++k) {
+      if (b.texels.face[k] < 0 || atlas.rgba[4 * k + 3] == 0) continue;
+      ++painted;
+      const double dr = atlas.rgba[4 * k], dg = atlas.rgba[4 * k + 1] - 204.0, db = atlas.rgba[4 * k + 2] - 51.0;
+      green += dr * dr + dg * dg + db * db < 60.0 * 60.0;
+    }
+    return green;
+  };
+  int64_t painted_opaque = 0, painted_cutout = 0, painted_masked = 0;
+  const int64_t green_opaque = count(paintWith(b.pyramid), painted_opaque);
+  const int64_t green_cutout = count(paintWith(MipPyramid::build(cutout->image())), painted_cutout);
+  const int64_t green_masked = count(paintWith(MipPyramid::build(std::move(masked))), painted_masked);
+  std::printf("background-green texels: opaque photo %lld of %lld painted, cut-out %lld of %lld, masked %lld of %lld\n",
+              static_cast<long long>(green_opaque), static_cast<long long>(painted_opaque),
+              static_cast<long long>(green_cutout), static_cast<long long>(painted_cutout),
+              static_cast<long long>(green_masked), static_cast<long long>(painted_masked));
+  EXPECT_GT(green_opaque, 5000);  // the control: without a mask the background is painted
+  EXPECT_EQ(green_cutout, 0);
+  EXPECT_EQ(green_masked, 0);
+  // What T maps onto the background is left unpainted, the object itself still is.
+  EXPECT_LT(painted_cutout, painted_opaque - green_opaque / 2);
+  EXPECT_GT(painted_cutout, painted_opaque / 3);
+  EXPECT_NEAR(double(painted_masked), double(painted_cutout), 0.01 * painted_cutout);
 }
 
 }  // namespace
