@@ -20,6 +20,8 @@ const char* toString(StatusCode code) {
       return "resource exhausted";
     case StatusCode::kUnimplemented:
       return "unimplemented";
+    case StatusCode::kNotFound:
+      return "not found";
   }
   return "unknown";
 }

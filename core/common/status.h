@@ -17,6 +17,7 @@ enum class StatusCode {
   kFailedPrecondition,  // the input is well-formed but cannot be used (too few constraints, ...)
   kResourceExhausted,   // a configured limit was exceeded
   kUnimplemented,       // a valid feature this build does not support
+  kNotFound,            // a named thing (session, asset, ...) does not exist
 };
 
 /// Human-readable name of a status code ("invalid argument", ...).
@@ -46,6 +47,7 @@ inline Status ioError(std::string msg) { return {StatusCode::kIoError, std::move
 inline Status failedPrecondition(std::string msg) { return {StatusCode::kFailedPrecondition, std::move(msg)}; }
 inline Status resourceExhausted(std::string msg) { return {StatusCode::kResourceExhausted, std::move(msg)}; }
 inline Status unimplemented(std::string msg) { return {StatusCode::kUnimplemented, std::move(msg)}; }
+inline Status notFound(std::string msg) { return {StatusCode::kNotFound, std::move(msg)}; }
 
 /// Thrown only for broken internal invariants (a bug), never for bad user input.
 class InvariantError : public std::logic_error {
