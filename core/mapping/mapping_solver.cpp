@@ -42,6 +42,19 @@ Expected<MappingSolver> MappingSolver::create(const Mesh& mesh, const MappingOpt
   return s;
 }
 
+MappingSolver MappingSolver::fork() const {
+  MappingSolver s;
+  s.options_ = options_;
+  s.faces_ = faces_;
+  s.welded_ = welded_;
+  s.adjacency_ = adjacency_;
+  s.heat_ = heat_;
+  s.distances_ = std::make_unique<ConstraintDistances>(*s.heat_);
+  s.points_.resize(0, 3);
+  s.q_.resize(0, 2);
+  return s;
+}
+
 Status MappingSolver::checkIndex(int i) const {
   if (i < 0 || i >= numConstraints())
     return invalidArgument("constraint " + std::to_string(i) + " does not exist (there are " +

@@ -43,6 +43,10 @@ class MappingSolver {
   /// Validates the mesh, welds it by position and factors the heat-method systems.
   static Expected<MappingSolver> create(const Mesh& mesh, const MappingOptions& options = {});
 
+  /// A solver for the same mesh and options, with no constraints, sharing this one's welded mesh
+  /// and heat-method factorization (no refactoring): one per sticker of a session. The two must
+  /// not be used from different threads at the same time.
+  MappingSolver fork() const;
   /// Replaces all constraints; computes every distance column in one solve. Mesh points are in
   /// the input mesh's indexing (vertex order of the file, triangle order after triangulation).
   Status setConstraints(const std::vector<Constraint>& constraints);

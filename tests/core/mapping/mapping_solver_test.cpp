@@ -142,6 +142,26 @@ TEST(MappingSolver, CachedDragUpdateEqualsFullRecompute) {
   }
 }
 
+TEST(MappingSolver, AForkSharesTheFactorizationAndKeepsItsOwnConstraints) {
+  const PhotoScene scene = makePhotoScene();
+  auto solver = MappingSolver::create(scene.model);
+  ASSERT_TRUE(solver.hasValue());
+  MappingSolver other = solver->fork();
+  EXPECT_EQ(&other.geodesics(), &solver->geodesics());  // one factorization
+  EXPECT_EQ(other.numConstraints(), 0);
+  std::vector<Constraint> half(scene.constraints.begin(), scene.constraints.begin() + 6);
+  ASSERT_TRUE(solver->setConstraints(scene.constraints).isOk());
+  ASSERT_TRUE(other.setConstraints(half).isOk());
+  const Mapping a = **solver->solve(MappingMode::kAffine);
+  const Mapping b = **other.solve(MappingMode::kAffine);
+  auto fresh_a = computeMapping(scene.model, scene.constraints, MappingMode::kAffine);
+  auto fresh_b = computeMapping(scene.model, half, MappingMode::kAffine);
+  ASSERT_TRUE(fresh_a.hasValue() && fresh_b.hasValue());
+  EXPECT_LT((a.image - fresh_a->image).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_LT((b.image - fresh_b->image).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_GT((a.image - b.image).cwiseAbs().maxCoeff(), 1.0);  // they really differ
+}
+
 TEST(MappingSolver, MeshSideEditsMatchAFreshSolver) {
   const PhotoScene scene = makePhotoScene();
   auto solver = MappingSolver::create(scene.model);
