@@ -657,6 +657,11 @@ class HttpSession final : public SessionBase, public std::enable_shared_from_thi
   void onReadHeader(error_code ec, std::size_t) {
     if (read_timed_out_) return onTimedOut();
     if (ec) return onReadError(ec);
+    if (overloaded_) {  // answer without reading a body that may be large
+      stopReading();
+      bump(s_.metrics.rejected_503);
+      return sendFinal(problem(parser_->get().version(), http::status::service_unavailable, "too many connections"));
+    }
     if (parser_->is_done()) return onRequest();
     const auto& req = parser_->get();
     if (iequals(ssv(req[http::field::expect]), "100-continue")) {
@@ -721,10 +726,6 @@ class HttpSession final : public SessionBase, public std::enable_shared_from_thi
     bump(s_.metrics.total_requests);
     Request req = parser_->release();
     parser_.reset();
-    if (overloaded_) {
-      bump(s_.metrics.rejected_503);
-      return sendFinal(problem(req.version(), http::status::service_unavailable, "too many connections"));
-    }
     if (s_.ws && websocket::is_upgrade(req)) return onUpgradeRequest(std::move(req));
 
     const bool head = req.method() == http::verb::head;

@@ -11,6 +11,7 @@
 #include <future>
 #include <stdexcept>
 
+#include <csignal>
 #include <unistd.h>
 
 namespace flexi::server {
@@ -248,6 +249,48 @@ TEST_F(HttpServerTest, StopDeliversTheResponseBeingComputed) {
   EXPECT_FALSE(res.keep_alive());
   HttpClient after(p);
   EXPECT_TRUE(after.connect_error);  // no longer listening
+}
+
+TEST_F(HttpServerTest, StopClosesIdleKeepAliveConnectionsAtOnce) {
+  startServer(testOptions());  // header_timeout 10 s: only stop() can end the idle connection soon
+  HttpClient c(port());
+  c.request(http::verb::get, "/first");
+  ASSERT_FALSE(c.error);
+  const auto t0 = std::chrono::steady_clock::now();
+  server_->stop();
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, 1000ms);
+  EXPECT_TRUE(c.closedByServer());
+  EXPECT_EQ(metrics().open_connections, 0u);
+}
+
+TEST_F(HttpServerTest, ExpectContinueGets100BeforeTheBody) {
+  startServer(testOptions());
+  HttpClient c(port());
+  ASSERT_FALSE(c.writeRaw("POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 5\r\nExpect: 100-continue\r\n\r\n"));
+  http::response<http::string_body> interim;
+  ASSERT_FALSE(c.read(interim));
+  EXPECT_EQ(interim.result(), http::status::continue_);
+  ASSERT_FALSE(c.writeRaw("hello"));
+  http::response<http::string_body> res;
+  ASSERT_FALSE(c.read(res));
+  EXPECT_EQ(res.result(), http::status::ok);
+  EXPECT_EQ(res.body(), "hello");
+}
+
+TEST_F(HttpServerTest, SignalsAndRequestStopWakeWait) {
+  startServer(testOptions());
+  server_->stopOnSignals();
+  auto waiter = std::async(std::launch::async, [&] { server_->wait(); });
+  EXPECT_EQ(waiter.wait_for(50ms), std::future_status::timeout);
+  ASSERT_EQ(::kill(::getpid(), SIGTERM), 0);  // caught by the server's signal_set, not fatal
+  ASSERT_EQ(waiter.wait_for(2000ms), std::future_status::ready);
+  server_->stop();
+
+  Server other(testOptions(), app_.handler());
+  ASSERT_TRUE(other.start().isOk());
+  auto waiter2 = std::async(std::launch::async, [&] { other.wait(); });
+  other.requestStop();
+  EXPECT_EQ(waiter2.wait_for(2000ms), std::future_status::ready);
 }
 
 TEST_F(HttpServerTest, StartReportsAddressInUseAndUnusableAddresses) {

@@ -191,7 +191,7 @@ TEST_F(WebSocketServerTest, NegotiatesTheSubprotocol) {
     EXPECT_EQ(c.connect(port(), "/elsewhere"), websocket::error::upgrade_declined);
     EXPECT_EQ(c.handshake_response.result(), http::status::not_found);
   }
-  EXPECT_EQ(ws_->opens, 3);
+  EXPECT_TRUE(waitFor([&] { return ws_->opens == 3; }));  // onOpen runs on a worker, after the handshake
 }
 
 TEST_F(WebSocketServerTest, OriginNotOnTheAllowListGets403) {
@@ -212,7 +212,7 @@ TEST_F(WebSocketServerTest, OriginNotOnTheAllowListGets403) {
     EXPECT_FALSE(c.connect(port(), "/ws", "flexistickers.v1", ""));
   }
   EXPECT_EQ(metrics().rejected_403, 1u);
-  EXPECT_EQ(ws_->opens, 2);
+  EXPECT_TRUE(waitFor([&] { return ws_->opens == 2; }));  // onOpen runs on a worker, after the handshake
 }
 
 TEST_F(WebSocketServerTest, MessageOverTheLimitClosesWith1009) {
@@ -327,9 +327,10 @@ TEST_F(WebSocketServerTest, StopSendsQueuedMessagesThenGoingAway) {
   ASSERT_FALSE(a.connect(port()));
   ASSERT_FALSE(b.connect(port()));
   ASSERT_TRUE(waitFor([&] { return ws_->opens == 2; }));
-  ASSERT_FALSE(a.write("flood:200:1000"));
+  ASSERT_FALSE(a.write("flood:200:65536"));  // 12.5 MiB: more than the socket buffers hold
   ASSERT_TRUE(waitFor([&] { return ws_->floods_done == 1; }));
-  // The 200 messages are queued (the client has not read any); stop() must still deliver them.
+  // Most of the 200 messages are still queued (the client has not read any); stop() must still
+  // deliver them before its close frame.
   auto stopped = std::async(std::launch::async, [&] { server_->stop(); });
   std::size_t received = 0;
   EXPECT_EQ(a.readUntilClosed(&received), 1001);
@@ -379,7 +380,7 @@ TEST_F(WebSocketServerTest, HttpStillServedOnTheSamePortAndConnectionsCountedBot
   ASSERT_FALSE(h.error);
   EXPECT_EQ(res.body(), "http");
   EXPECT_EQ(metrics().open_connections, 2u);
-  EXPECT_EQ(metrics().open_websockets, 1u);
+  EXPECT_TRUE(waitFor([&] { return metrics().open_websockets == 1; }));
 }
 
 TEST(SubprotocolNegotiation, FollowsThePolicy) {

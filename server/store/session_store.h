@@ -1,0 +1,143 @@
+#pragma once
+// SessionStore: the durable state of the server behind one interface, so that the embedded SQLite
+// store (server/store/sqlite_store.h) can later be replaced by a shared database for multi-node
+// deployments. The store knows nothing of meshes, stickers or HTTP: it keeps bytes (assets) and
+// JSON strings (session metadata, journal entries, snapshots) and never parses them.
+//
+// Model:
+//  - Assets (meshes, images, ...) are content-addressed: the id of an asset is the lowercase hex
+//    SHA-256 of its bytes, so the same bytes are stored once however many sessions use them.
+//    Assets are not owned by sessions: deleteSession leaves them in place (they may be shared).
+//  - A session is a metadata document plus an append-only journal of edits. Every entry has a
+//    revision: 1 for the first edit, then +1 per edit, without gaps. append() is a compare-and-set
+//    on the session's last revision (optimistic concurrency), so two writers that both saw
+//    revision r cannot both become r + 1.
+//  - A snapshot is the application's own serialized state at some revision, stored to make reloads
+//    fast: replay the journal entries after the snapshot's revision on top of it.
+//
+// Durability (the contract the application builds "acknowledged means durable" on): when a
+// mutating method returns OK, its effect survives a crash of the process (kill -9) and of the
+// machine (power loss), as far as the storage device honours fsync.
+//
+// Thread-safety: every method may be called from any thread, concurrently with any other method
+// on the same store (the server calls it from its worker pool). Each method is atomic: a reader
+// sees an append or a snapshot entirely or not at all. Implementations document their own
+// throughput characteristics (e.g. writes serialized behind one lock).
+//
+// Errors: every method reports bad input and storage failures as a Status, never by throwing:
+//  - kInvalidArgument: a malformed id (see the rules below), an empty media type;
+//  - kNotFound: the named session or asset does not exist;
+//  - kFailedPrecondition: the session already exists (createSession), the expected revision is not
+//    the current one (append; the message states the current revision), a snapshot past the end
+//    of the journal or older than the stored one (putSnapshot);
+//  - kResourceExhausted: a configured size limit was exceeded, or the disk is full;
+//  - kIoError / kParseError: the storage failed or is corrupt (the message says what was being
+//    done and what the storage layer said).
+//
+// Ids: asset ids are exactly 64 lowercase hex digits (what putAsset returns). Session ids are
+// chosen by the application (random 128-bit, hex); the store accepts any non-empty string of at
+// most kMaxSessionIdBytes bytes.
+
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/common/status.h"
+
+namespace flexi::server {
+
+/// Longest session id the store accepts, in bytes.
+inline constexpr std::size_t kMaxSessionIdBytes = 256;
+
+/// One stored asset.
+struct Asset {
+  std::string id;          ///< lowercase hex SHA-256 of `bytes` (64 characters)
+  std::string media_type;  ///< as given to the first putAsset of these bytes, e.g. "model/gltf-binary"
+  std::string bytes;       ///< the content (may be large: hundreds of MB)
+};
+
+/// One journal entry of a session.
+struct JournalEntry {
+  std::uint64_t revision = 0;  ///< 1, 2, 3, ... in order, without gaps
+  std::string edit_json;       ///< the application's edit, as given to append()
+  std::int64_t unix_ms = 0;    ///< when the entry was written (milliseconds since the Unix epoch, UTC)
+};
+
+/// The application's state at one revision (see putSnapshot).
+struct SessionSnapshot {
+  std::uint64_t revision = 0;  ///< the journal revision the state reflects (1..last_revision)
+  std::string state_json;      ///< as given to putSnapshot()
+  std::int64_t unix_ms = 0;    ///< when the snapshot was written (ms since the Unix epoch)
+};
+
+/// Everything stored for one session (loadSession).
+struct SessionRecord {
+  std::string id;
+  std::string meta_json;             ///< as given to createSession()
+  std::int64_t created_ms = 0;       ///< creation time (ms since the Unix epoch)
+  std::int64_t last_activity_ms = 0; ///< last create / append / snapshot / touch (ms since the epoch)
+  std::uint64_t last_revision = 0;   ///< revision of the last journal entry; 0 when the journal is empty
+  /// Every journal entry, in revision order (1..last_revision). The whole journal is returned even
+  /// when there is a snapshot; an application that restores from `snapshot` needs only the entries
+  /// with revision > snapshot->revision.
+  std::vector<JournalEntry> journal;
+  /// The latest snapshot (highest revision), if any was stored.
+  std::optional<SessionSnapshot> snapshot;
+};
+
+/// One line of listSessions().
+struct SessionSummary {
+  std::string id;
+  std::int64_t created_ms = 0;        ///< ms since the Unix epoch
+  std::uint64_t last_revision = 0;    ///< 0 when no edit was appended yet
+  std::int64_t last_activity_ms = 0;  ///< ms since the Unix epoch (for idle eviction)
+};
+
+class SessionStore {
+ public:
+  virtual ~SessionStore() = default;
+
+  // ---- Assets -------------------------------------------------------------------------------------
+
+  /// Stores `bytes` under their SHA-256 and returns that id (64 lowercase hex digits). When the
+  /// asset already exists this writes nothing and returns the same id (the first media type
+  /// stays). `media_type` must be non-empty. Durable on return.
+  virtual Expected<std::string> putAsset(std::string_view bytes, std::string_view media_type) = 0;
+  /// The asset with this id; kNotFound when there is none, kInvalidArgument for a malformed id.
+  virtual Expected<Asset> getAsset(const std::string& id) = 0;
+  /// True when getAsset(id) would find the asset (false for a malformed id or a storage error).
+  virtual bool hasAsset(const std::string& id) = 0;
+
+  // ---- Sessions -----------------------------------------------------------------------------------
+
+  /// Creates an empty session (no journal entry, last_revision 0). kFailedPrecondition when a
+  /// session with this id exists. Durable on return.
+  virtual Status createSession(const std::string& id, std::string_view meta_json) = 0;
+  /// The session's metadata, journal and latest snapshot (see SessionRecord); kNotFound.
+  virtual Expected<SessionRecord> loadSession(const std::string& id) = 0;
+  /// Every session, oldest first (by creation time, then id). Journals are not read.
+  virtual Expected<std::vector<SessionSummary>> listSessions() = 0;
+  /// Deletes the session with its journal and snapshots (not the assets); kNotFound. Durable on return.
+  virtual Status deleteSession(const std::string& id) = 0;
+  /// Sets the session's last activity to now (e.g. when a client joins without editing); kNotFound.
+  virtual Status touch(const std::string& id) = 0;
+
+  // ---- Journal and snapshots ----------------------------------------------------------------------
+
+  /// Appends one edit as revision expected_revision + 1, only when the session's last revision is
+  /// exactly `expected_revision`; returns the new revision. Otherwise nothing is written and the
+  /// result is kFailedPrecondition with the current revision in the message ("... current revision
+  /// is 7"). kNotFound for an unknown session. Returns only once the entry is durable: the
+  /// application acknowledges an edit to its client only after this returned OK.
+  virtual Expected<std::uint64_t> append(const std::string& session_id, std::uint64_t expected_revision,
+                                         std::string_view edit_json) = 0;
+  /// Stores the application's state at `revision` (1..last_revision) as the session's snapshot,
+  /// replacing older ones. Putting a snapshot at the stored snapshot's revision replaces it; at an
+  /// older revision, or past the last revision, is kFailedPrecondition. Durable on return.
+  virtual Status putSnapshot(const std::string& session_id, std::uint64_t revision, std::string_view state_json) = 0;
+};
+
+}  // namespace flexi::server
