@@ -14,3 +14,28 @@ target_link_libraries(flexi_server_transport
   PRIVATE flexi_warnings)
 # Asio without the deprecated interfaces (io_context::work, ...).
 target_compile_definitions(flexi_server_transport PUBLIC BOOST_ASIO_NO_DEPRECATED)
+
+# flexi::server_app — the application: session state and edits, the engine per session. No sockets.
+add_library(flexi_server_app STATIC
+  ${CMAKE_CURRENT_SOURCE_DIR}/app/session_state.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/app/texturing_session.cpp)
+add_library(flexi::server_app ALIAS flexi_server_app)
+target_compile_features(flexi_server_app PUBLIC cxx_std_20)
+target_include_directories(flexi_server_app PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(flexi_server_app PUBLIC flexi::render flexi::protocol PRIVATE flexi_warnings)
+
+# flexi::server_store — the durable sessions: the SessionStore interface (assets by content hash,
+# append-only session journals, snapshots) and its embedded implementation on SQLite (WAL,
+# synchronous=FULL) with assets as files. Stores bytes and JSON strings; knows nothing of meshes
+# or HTTP. SQLite and libcrypto (SHA-256) stay private: the interface exposes neither.
+find_package(SQLite3 REQUIRED)
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
+add_library(flexi_server_store STATIC
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/sha256.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/sqlite_store.cpp)
+add_library(flexi::server_store ALIAS flexi_server_store)
+target_compile_features(flexi_server_store PUBLIC cxx_std_20)
+target_include_directories(flexi_server_store PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(flexi_server_store
+  PUBLIC flexi::core Threads::Threads
+  PRIVATE SQLite::SQLite3 OpenSSL::Crypto flexi_warnings)

@@ -27,7 +27,7 @@
 //    checkpoints: a commit survives a crash of the process (the bytes are in the OS page cache) but
 //    NOT a power loss or kernel crash, which can roll back the last acknowledged edits. "An edit is
 //    acknowledged only after it is durable" therefore needs FULL. (A kill -9 test cannot tell the
-//    two apart; the setting is checked by the tests through PRAGMA synchronous.)
+//    two apart: only a power cut can, so this comment and the code review are the guard.)
 //  - foreign_keys=ON: journal and snapshot rows die with their session (ON DELETE CASCADE).
 //  - busy_timeout: another process on the same directory (a second server by mistake, the sqlite3
 //    shell) makes us wait that long for its lock instead of failing at once.
