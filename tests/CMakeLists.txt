@@ -46,6 +46,15 @@ endif()
 
 # The server transport over real sockets on 127.0.0.1 (ephemeral ports) and its static files.
 file(GLOB_RECURSE FLEXI_SERVER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*_test.cpp)
+# The application (sessions, edits, engine per session, REST, WebSocket protocol) has its own
+# executable: it links the engine.
+file(GLOB_RECURSE FLEXI_SERVER_APP_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/app/*_test.cpp)
+list(REMOVE_ITEM FLEXI_SERVER_TESTS ${FLEXI_SERVER_APP_TESTS})
+if(FLEXI_SERVER_APP_TESTS)
+  add_executable(flexi_server_app_tests ${FLEXI_SERVER_APP_TESTS})
+  target_link_libraries(flexi_server_app_tests PRIVATE flexi::server_app flexi_test_support flexi_warnings)
+  gtest_discover_tests(flexi_server_app_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+endif()
 if(FLEXI_SERVER_TESTS)
   add_executable(flexi_server_tests ${FLEXI_SERVER_TESTS})
   target_link_libraries(flexi_server_tests PRIVATE flexi::server_transport flexi_test_support flexi_warnings)

@@ -1,0 +1,161 @@
+// Session state and edits (server/app/session_state.h): pure, replayable, with exact errors.
+#include "server/app/session_state.h"
+
+#include <gtest/gtest.h>
+
+namespace flexi::server {
+namespace {
+
+using nlohmann::json;
+
+const MeshSize kMesh{100, 150};
+
+SessionState applyOk(const SessionState& s, const json& edit, std::string* created = nullptr) {
+  auto r = applyEdit(s, edit, kMesh);
+  EXPECT_TRUE(r.hasValue()) << edit.dump() << ": " << r.status().toString();
+  if (!r) return s;
+  if (created) *created = r->created;
+  return r->state;
+}
+
+std::string error(const SessionState& s, const json& edit) {
+  auto r = applyEdit(s, edit, kMesh, {2, 3});
+  EXPECT_FALSE(r.hasValue()) << edit.dump();
+  return r ? std::string() : r.status().message();
+}
+
+TEST(SessionState, EditsCreateStickersAndConstraintsWithUniqueIds) {
+  SessionState s;
+  std::string sticker, c1, c2;
+  s = applyOk(s, {{"op", "add_sticker"}, {"image", "abc"}, {"mode", "similarity"}}, &sticker);
+  EXPECT_EQ(sticker, "s1");
+  s = applyOk(s, {{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", 7}}}, {"image", {10.5, 20}}}, &c1);
+  s = applyOk(s,
+            {{"op", "add_constraint"},
+             {"sticker", "s1"},
+             {"mesh", {{"face", 3}, {"bary", {0.2, 0.3, 0.5}}}},
+             {"image", {1, 2}}},
+            &c2);
+  EXPECT_EQ(c1, "c2");
+  EXPECT_EQ(c2, "c3");
+  ASSERT_EQ(s.stickers.size(), 1u);
+  EXPECT_EQ(s.stickers[0].mode, MappingMode::kSimilarity);
+  ASSERT_EQ(s.stickers[0].constraints.size(), 2u);
+  EXPECT_EQ(s.stickers[0].constraints[1].constraint.mesh.face, 3);
+  // Moving in the image keeps the mesh point, and the other way round.
+  s = applyOk(s, {{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", "c2"}, {"image", {50, 60}}});
+  EXPECT_EQ(s.stickers[0].constraints[0].constraint.image, Eigen::Vector2d(50, 60));
+  EXPECT_EQ(s.stickers[0].constraints[0].constraint.mesh.vertex, 7);
+  s = applyOk(s, {{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", "c2"}, {"mesh", {{"vertex", 9}}}});
+  EXPECT_EQ(s.stickers[0].constraints[0].constraint.mesh.vertex, 9);
+  EXPECT_EQ(s.stickers[0].constraints[0].constraint.image, Eigen::Vector2d(50, 60));
+  // Deleted ids are never given again.
+  s = applyOk(s, {{"op", "delete_constraint"}, {"sticker", "s1"}, {"constraint", "c3"}});
+  std::string c4;
+  s = applyOk(s, {{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", 1}}}, {"image", {0, 0}}}, &c4);
+  EXPECT_EQ(c4, "c4");
+  // Options and order.
+  std::string second;
+  s = applyOk(s, {{"op", "add_sticker"}, {"image", "def"}, {"name", "back"}}, &second);
+  s = applyOk(s, {{"op", "update_sticker"}, {"sticker", "s1"}, {"dbuffer", false}, {"cull_cos", 0.3}, {"mask", "m"}});
+  EXPECT_FALSE(s.stickers[0].use_dbuffer);
+  EXPECT_DOUBLE_EQ(s.stickers[0].local.min_cos, 0.3);
+  EXPECT_EQ(s.stickers[0].mask, "m");
+  s = applyOk(s, {{"op", "move_sticker"}, {"sticker", second}, {"index", 0}});
+  EXPECT_EQ(s.stickers[0].id, second);
+  s = applyOk(s, {{"op", "update_sticker"}, {"sticker", "s1"}, {"mask", nullptr}});
+  EXPECT_TRUE(s.stickers[1].mask.empty());
+  s = applyOk(s, {{"op", "remove_sticker"}, {"sticker", "s1"}});
+  ASSERT_EQ(s.stickers.size(), 1u);
+  EXPECT_EQ(s.stickers[0].name, "back");
+}
+
+TEST(SessionState, BadEditsNameTheProblemAndChangeNothing) {
+  SessionState s = applyOk({}, {{"op", "add_sticker"}, {"image", "abc"}});
+  const json before = toJson(s);
+  EXPECT_NE(error(s, json::array()).find("JSON object"), std::string::npos);
+  EXPECT_NE(error(s, {{"op", "explode"}}).find("unknown op \"explode\""), std::string::npos);
+  EXPECT_NE(error(s, {{"op", 3}}).find("op"), std::string::npos);
+  EXPECT_NE(error(s, {{"op", "add_sticker"}}).find("image: required"), std::string::npos);
+  EXPECT_NE(error(s, {{"op", "add_sticker"}, {"image", "x"}, {"colour", 1}}).find("unknown field \"colour\""),
+            std::string::npos);
+  EXPECT_NE(error(s, {{"op", "add_sticker"}, {"image", "x"}, {"mode", "cubist"}}).find("mode"), std::string::npos);
+  EXPECT_NE(error(s, {{"op", "remove_sticker"}, {"sticker", "s9"}}).find("no sticker \"s9\""), std::string::npos);
+  const json c = {{"op", "add_constraint"}, {"sticker", "s1"}, {"image", {1, 2}}};
+  json far = c;
+  far["mesh"] = {{"vertex", 100}};
+  EXPECT_NE(error(s, far).find("vertex 100 does not exist"), std::string::npos);
+  json face = c;
+  face["mesh"] = {{"face", 150}, {"bary", {1, 0, 0}}};
+  EXPECT_NE(error(s, face).find("face 150 does not exist"), std::string::npos);
+  json bary = c;
+  bary["mesh"] = {{"face", 1}, {"bary", {0.5, 0.1, 0.1}}};
+  EXPECT_NE(error(s, bary).find("sum to 1"), std::string::npos);
+  json text = c;
+  text["mesh"] = {{"vertex", 1}};
+  text["image"] = {"a", 2};
+  EXPECT_NE(error(s, text).find("image"), std::string::npos);
+  EXPECT_NE(error(s, {{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", "c7"}, {"image", {1, 1}}})
+                .find("no constraint \"c7\""),
+            std::string::npos);
+  EXPECT_NE(error(s, {{"op", "update_sticker"}, {"sticker", "s1"}, {"cull_cos", 1.0}}).find("cull_cos"),
+            std::string::npos);
+  EXPECT_NE(error(s, {{"op", "move_sticker"}, {"sticker", "s1"}, {"index", 5}}).find("index"), std::string::npos);
+  // Limits (2 stickers, 3 constraints in error()).
+  SessionState full = applyOk(s, {{"op", "add_sticker"}, {"image", "b"}});
+  EXPECT_NE(error(full, {{"op", "add_sticker"}, {"image", "c"}}).find("at most 2 stickers"), std::string::npos);
+  json ok = c;
+  ok["mesh"] = {{"vertex", 1}};
+  for (int k = 0; k < 3; ++k) full = applyOk(full, ok);
+  EXPECT_NE(error(full, ok).find("at most 3 constraints"), std::string::npos);
+  EXPECT_EQ(toJson(s), before);
+}
+
+TEST(SessionState, JsonRoundTripAndReplayAreExact) {
+  const std::vector<json> edits = {
+      {{"op", "add_sticker"}, {"image", "p1"}, {"local_cull", false}},
+      {{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", 4}}}, {"image", {0.1, 1e-7}}},
+      {{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"face", 2}, {"bary", {0.25, 0.25, 0.5}}}}, {"image", {3, 4}}},
+      {{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", "c2"}, {"image", {1.0 / 3.0, 2.0 / 3.0}}},
+  };
+  SessionState a, b;
+  for (const json& e : edits) a = applyOk(a, e);
+  for (const json& e : edits) b = applyOk(b, json::parse(e.dump()));  // as read back from a journal
+  EXPECT_EQ(toJson(a), toJson(b));
+  auto back = sessionStateFromJson(json::parse(toJson(a).dump()));
+  ASSERT_TRUE(back.hasValue()) << back.status().toString();
+  EXPECT_EQ(toJson(*back), toJson(a));
+  EXPECT_EQ(back->stickers[0].constraints[0].constraint.image.x(), 1.0 / 3.0);  // doubles survive exactly
+  EXPECT_FALSE(sessionStateFromJson(json::array()).hasValue());
+  EXPECT_FALSE(sessionStateFromJson({{"stickers", {{{"id", 1}}}}, {"next_id", 2}}).hasValue());
+}
+
+TEST(SessionState, HistoryUndoesAndRedoesAndCountsRevisions) {
+  EditHistory h;
+  EXPECT_FALSE(h.undo());
+  EXPECT_EQ(h.revision(), 0u);
+  SessionState one = applyOk({}, {{"op", "add_sticker"}, {"image", "a"}});
+  SessionState two = applyOk(one, {{"op", "add_sticker"}, {"image", "b"}});
+  h.push(one);
+  h.push(two);
+  EXPECT_EQ(h.revision(), 2u);
+  ASSERT_TRUE(h.undo());
+  EXPECT_EQ(h.current().stickers.size(), 1u);
+  EXPECT_EQ(h.revision(), 3u);
+  ASSERT_TRUE(h.redo());
+  EXPECT_EQ(h.current().stickers.size(), 2u);
+  EXPECT_FALSE(h.redo());
+  ASSERT_TRUE(h.undo());
+  h.push(applyOk(one, {{"op", "remove_sticker"}, {"sticker", "s1"}}));  // a new edit drops the redo
+  EXPECT_FALSE(h.redo());
+  EXPECT_EQ(h.current().stickers.size(), 0u);
+  EXPECT_EQ(h.revision(), 6u);
+  EditHistory bounded({}, 3);
+  for (int k = 0; k < 10; ++k) bounded.push(one);
+  int undos = 0;
+  while (bounded.undo()) ++undos;
+  EXPECT_EQ(undos, 2);
+}
+
+}  // namespace
+}  // namespace flexi::server
