@@ -464,6 +464,7 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
       teardown();  // the peer is gone or timed out; the read side finishes the session
       return;
     }
+    if (queue_.empty()) return;  // finished meanwhile
     bump(s_.metrics.ws_messages_out);
     queued_bytes_ -= queue_.front().data.size();
     queue_.pop_front();
@@ -476,13 +477,17 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
     }
   }
 
-  void tooSlow() {
-    bump(s_.metrics.slow_client_closes);
-    // Drop everything not yet on the wire (the message being written must stay until it completes).
+  /// Drops everything not yet on the wire (the message being written stays until its write completes).
+  void dropQueued() {
     while (queue_.size() > (writing_ ? 1u : 0u)) {
       queued_bytes_ -= queue_.back().data.size();
       queue_.pop_back();
     }
+  }
+
+  void tooSlow() {
+    bump(s_.metrics.slow_client_closes);
+    dropQueued();
     startClose(websocket::close_code::policy_error, "client is too slow", /*drain=*/false);
   }
 
@@ -525,8 +530,7 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
     finished_ = true;
     handle_->open_.store(false, std::memory_order_release);
     close_timer_.cancel();
-    queue_.clear();
-    queued_bytes_ = 0;
+    dropQueued();
     if (!accepted_) return;
     CloseInfo info;
     if (our_close_) {

@@ -86,8 +86,9 @@ struct ServerOptions {
   /// With no data from the client for half of this, the server pings; with none for all of it the
   /// connection is dropped (Beast timeout::idle_timeout with keep_alive_pings). 0 = never.
   std::chrono::milliseconds ws_idle_timeout{60'000};
-  /// After the server starts a close (too slow, stop(), Connection::close), the socket is torn down
-  /// if the close has not completed within this (e.g. a client that never reads).
+  /// Once the server decides to close (too slow, stop(), Connection::close, limits), the socket is
+  /// torn down if the queue has not drained and the close handshake completed within this (e.g.
+  /// a client that never reads).
   std::chrono::milliseconds ws_close_timeout{5'000};
 
   // --- Shutdown ---
