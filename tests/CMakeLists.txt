@@ -60,3 +60,9 @@ if(FLEXI_SERVER_TESTS)
   target_link_libraries(flexi_server_tests PRIVATE flexi::server_transport flexi_test_support flexi_warnings)
   gtest_discover_tests(flexi_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 endif()
+# The session store (tests/server/store): the store, and SQLite itself to forge the databases other
+# builds or other programs would leave (newer schema version, foreign tables).
+if(TARGET flexi_server_tests)
+  find_package(SQLite3 REQUIRED)
+  target_link_libraries(flexi_server_tests PRIVATE flexi::server_store SQLite::SQLite3)
+endif()

@@ -1,0 +1,176 @@
+// "Acknowledged means durable" under kill -9: a child process appends (or stores assets) and
+// reports each acknowledgement through a pipe; the parent SIGKILLs it at a random point, reopens the
+// store and checks that everything acknowledged is there, and that the journal has no gap.
+
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <cerrno>
+#include <cstdint>
+#include <filesystem>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "server/store/sha256.h"
+#include "server/store/sqlite_store.h"
+#include "tests/server/store/store_test_util.h"
+
+namespace flexi::server {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::cat;
+using testing::TempDir;
+
+std::string editFor(std::uint64_t revision) { return cat({R"({"op":"move","rev":)", std::to_string(revision)}) + "}"; }
+
+std::string assetBytes(std::uint64_t i) {
+  std::mt19937_64 rng(i);
+  std::string s(64 * 1024 + i, '\0');
+  for (char& c : s) c = static_cast<char>(rng());
+  return s;
+}
+
+bool writeAll(int fd, const void* data, std::size_t n) {
+  const char* p = static_cast<const char*>(data);
+  while (n > 0) {
+    const ssize_t w = ::write(fd, p, n);
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0) return false;
+    p += w;
+    n -= static_cast<std::size_t>(w);
+  }
+  return true;
+}
+
+/// Reads one uint64; false at end of file.
+bool readValue(int fd, std::uint64_t* value) {
+  char* p = reinterpret_cast<char*>(value);
+  std::size_t got = 0;
+  while (got < sizeof(*value)) {
+    const ssize_t r = ::read(fd, p + got, sizeof(*value) - got);
+    if (r < 0 && errno == EINTR) continue;
+    if (r <= 0) return false;
+    got += static_cast<std::size_t>(r);
+  }
+  return true;
+}
+
+/// Forks a child that runs `work(write_fd)` and _exits with its result; the parent reads
+/// acknowledgements until `kill_after` of them arrived, SIGKILLs the child, then drains what the
+/// child had already written (those were acknowledged too). Returns every acknowledged value.
+template <typename Work>
+std::vector<std::uint64_t> runAndKill(std::size_t kill_after, Work work) {
+  int fds[2];
+  if (::pipe(fds) != 0) {
+    ADD_FAILURE() << "pipe failed";
+    return {};
+  }
+  const pid_t pid = ::fork();
+  if (pid < 0) {
+    ADD_FAILURE() << "fork failed";
+    return {};
+  }
+  if (pid == 0) {  // child: no gtest, no exit handlers
+    ::close(fds[0]);
+    ::_exit(work(fds[1]));
+  }
+  ::close(fds[1]);
+  std::vector<std::uint64_t> acked;
+  std::uint64_t v = 0;
+  while (acked.size() < kill_after && readValue(fds[0], &v)) acked.push_back(v);
+  ::kill(pid, SIGKILL);
+  while (readValue(fds[0], &v)) acked.push_back(v);  // EOF once the child is gone
+  ::close(fds[0]);
+  int wstatus = 0;
+  ::waitpid(pid, &wstatus, 0);
+  EXPECT_TRUE(WIFSIGNALED(wstatus) && WTERMSIG(wstatus) == SIGKILL)
+      << "the child ended on its own (exit code " << (WIFEXITED(wstatus) ? WEXITSTATUS(wstatus) : -1)
+      << ") after " << acked.size() << " acknowledgements";
+  return acked;
+}
+
+TEST(SqliteStoreCrash, AcknowledgedAppendsSurviveKill9) {
+  TempDir dir;
+  {
+    auto store = openSqliteStore(dir.str());
+    ASSERT_TRUE(store) << store.status().toString();
+    ASSERT_TRUE((*store)->createSession("s", "{}"));
+  }
+  std::random_device rd;
+  const unsigned seed = rd();
+  SCOPED_TRACE(cat({"seed ", std::to_string(seed)}));
+  std::mt19937 rng(seed);
+  std::uniform_int_distribution<std::size_t> kill_after(20, 200);
+
+  std::uint64_t start = 0;  // the revision the child continues from
+  for (int round = 0; round < 3; ++round) {
+    const std::size_t n = kill_after(rng);
+    SCOPED_TRACE(cat({"round ", std::to_string(round)}) + cat({", kill after ", std::to_string(n)}));
+    const std::vector<std::uint64_t> acked = runAndKill(n, [&](int out) {
+      auto store = openSqliteStore(dir.str());
+      if (!store) return 2;
+      for (std::uint64_t r = start;; ++r) {
+        Expected<std::uint64_t> rev = (*store)->append("s", r, editFor(r + 1));
+        if (!rev || *rev != r + 1) return 3;
+        if (!writeAll(out, &*rev, sizeof(*rev))) return 4;  // acknowledged only now
+      }
+    });
+    ASSERT_GE(acked.size(), n);
+    for (std::size_t i = 0; i < acked.size(); ++i) ASSERT_EQ(acked[i], start + i + 1);
+
+    auto store = openSqliteStore(dir.str());
+    ASSERT_TRUE(store) << store.status().toString();
+    Expected<SessionRecord> rec = (*store)->loadSession("s");
+    ASSERT_TRUE(rec) << rec.status().toString();
+    // Every acknowledged revision is there; at most the one in flight at the kill is extra.
+    ASSERT_GE(rec->last_revision, acked.back());
+    EXPECT_LE(rec->last_revision, acked.back() + 1);
+    ASSERT_EQ(rec->journal.size(), rec->last_revision);  // a prefix without gaps
+    for (std::size_t i = 0; i < rec->journal.size(); ++i) {
+      ASSERT_EQ(rec->journal[i].revision, i + 1);
+      ASSERT_EQ(rec->journal[i].edit_json, editFor(i + 1));
+    }
+    start = rec->last_revision;
+  }
+}
+
+TEST(SqliteStoreCrash, AcknowledgedAssetsSurviveKill9) {
+  TempDir dir;
+  { ASSERT_TRUE(openSqliteStore(dir.str())); }
+  std::random_device rd;
+  const unsigned seed = rd();
+  SCOPED_TRACE(cat({"seed ", std::to_string(seed)}));
+  std::mt19937 rng(seed);
+  const std::size_t n = std::uniform_int_distribution<std::size_t>(10, 40)(rng);
+  const std::vector<std::uint64_t> acked = runAndKill(n, [&](int out) {
+    auto store = openSqliteStore(dir.str());
+    if (!store) return 2;
+    for (std::uint64_t i = 0;; ++i) {
+      if (!(*store)->putAsset(assetBytes(i), "application/octet-stream")) return 3;
+      if (!writeAll(out, &i, sizeof(i))) return 4;
+    }
+  });
+  ASSERT_GE(acked.size(), n);
+  auto store = openSqliteStore(dir.str());
+  ASSERT_TRUE(store) << store.status().toString();
+  for (std::uint64_t i : acked) {
+    const std::string bytes = assetBytes(i);
+    const std::string id = sha256Hex(bytes);
+    ASSERT_TRUE((*store)->hasAsset(id)) << i;
+    Expected<Asset> a = (*store)->getAsset(id);
+    ASSERT_TRUE(a) << a.status().toString();
+    ASSERT_TRUE(a->bytes == bytes) << i;
+    EXPECT_EQ(a->media_type, "application/octet-stream") << i;  // the child's put came first
+  }
+  // The temp file of the write the kill interrupted (if any) was cleaned up by the reopen.
+  for (const auto& e : fs::directory_iterator(dir.path() / "assets"))
+    EXPECT_NE(e.path().filename().string().rfind(".tmp-", 0), 0u) << e.path();
+}
+
+}  // namespace
+}  // namespace flexi::server
