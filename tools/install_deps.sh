@@ -14,6 +14,8 @@ packages=(
   libtbb-dev               # work-stealing parallel loops of the CPU renderer
   libegl-dev libopengl-dev libegl-mesa0 libgl1-mesa-dri  # headless OpenGL 4.5 (EGL surfaceless, llvmpipe)
   libboost1.74-dev libboost-system1.74-dev  # Beast/Asio: HTTP and WebSocket server
+  libsqlite3-dev           # the server's embedded session store (WAL, one file per data directory)
+  libssl-dev               # libcrypto's SHA-256: content ids of the stored assets
   libgtest-dev libgmock-dev libbenchmark-dev  # tests and benchmarks
   nodejs npm               # the JSON Schema reference validator (ajv) used by the protocol tests
 )
