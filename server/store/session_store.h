@@ -23,6 +23,7 @@
 // on the same store (the server calls it from its worker pool). Each method is atomic: a reader
 // sees an append or a snapshot entirely or not at all. Implementations document their own
 // throughput characteristics (e.g. writes serialized behind one lock).
+// The store itself must outlive every call in flight: destroy it after the worker pool stopped.
 //
 // Errors: every method reports bad input and storage failures as a Status, never by throwing:
 //  - kInvalidArgument: a malformed id (see the rules below), an empty media type;
