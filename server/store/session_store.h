@@ -77,10 +77,10 @@ struct SessionSnapshot {
 /// Everything stored for one session (loadSession).
 struct SessionRecord {
   std::string id;
-  std::string meta_json;             ///< as given to createSession()
-  std::int64_t created_ms = 0;       ///< creation time (ms since the Unix epoch)
-  std::int64_t last_activity_ms = 0; ///< last create / append / snapshot / touch (ms since the epoch)
-  std::uint64_t last_revision = 0;   ///< revision of the last journal entry; 0 when the journal is empty
+  std::string meta_json;              ///< as given to createSession()
+  std::int64_t created_ms = 0;        ///< creation time (ms since the Unix epoch)
+  std::int64_t last_activity_ms = 0;  ///< last create / append / snapshot / touch (ms since the epoch)
+  std::uint64_t last_revision = 0;    ///< revision of the last journal entry; 0 when the journal is empty
   /// Every journal entry, in revision order (1..last_revision). The whole journal is returned even
   /// when there is a snapshot; an application that restores from `snapshot` needs only the entries
   /// with revision > snapshot->revision.

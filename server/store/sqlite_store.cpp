@@ -352,8 +352,8 @@ Status checkSessionId(const std::string& id) {
 
 Status checkJsonSize(std::string_view json, std::size_t limit, std::string_view what) {
   if (json.size() > limit)
-    return resourceExhausted(std::string(what) + " of " + std::to_string(json.size()) + " bytes exceeds max_json_bytes (" +
-                             std::to_string(limit) + ")");
+    return resourceExhausted(std::string(what) + " of " + std::to_string(json.size()) +
+                             " bytes exceeds max_json_bytes (" + std::to_string(limit) + ")");
   return Status::ok();
 }
 
@@ -394,7 +394,8 @@ CREATE TABLE snapshots(               -- the latest snapshot of each session
 ) STRICT;
 )sql",
 };
-static_assert(std::size(kMigrations) == static_cast<std::size_t>(kSqliteSchemaVersion), "one migration per schema version");
+static_assert(std::size(kMigrations) == static_cast<std::size_t>(kSqliteSchemaVersion),
+              "one migration per schema version");
 
 Status migrate(Connection& db, const std::string& path) {
   const std::string what = "migrating the schema of " + path;
@@ -430,7 +431,8 @@ Status checkSchema(Connection& db, const std::string& path) {
     FLEXI_ASSIGN_OR_RETURN(const std::int64_t tables,
                            db.queryInt("SELECT COUNT(*) FROM sqlite_schema", "reading the schema of " + path));
     if (tables > 0)
-      return failedPrecondition(path + " is an SQLite database with tables but no FlexiStickers schema version; "
+      return failedPrecondition(path +
+                                " is an SQLite database with tables but no FlexiStickers schema version; "
                                 "refusing to modify it");
   }
   return Status::ok();
@@ -438,8 +440,7 @@ Status checkSchema(Connection& db, const std::string& path) {
 
 /// WAL, synchronous=FULL, foreign keys: see the header for why each one.
 Status configureWriter(Connection& db, const std::string& path) {
-  FLEXI_ASSIGN_OR_RETURN(const std::string mode,
-                         db.queryText("PRAGMA journal_mode = WAL", "enabling WAL on " + path));
+  FLEXI_ASSIGN_OR_RETURN(const std::string mode, db.queryText("PRAGMA journal_mode = WAL", "enabling WAL on " + path));
   if (mode != "wal") return ioError("enabling WAL on " + path + ": SQLite kept journal mode '" + mode + "'");
   FLEXI_RETURN_IF_ERROR(db.exec("PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON", "configuring " + path));
   // Both pragmas are silently ignored in some builds or states; durability depends on them.
@@ -456,7 +457,10 @@ class SqliteStore final : public SessionStore {
  public:
   SqliteStore(std::string db_path, fs::path assets_dir, const SqliteStoreOptions& options,
               std::unique_ptr<Connection> writer)
-      : db_path_(std::move(db_path)), assets_dir_(std::move(assets_dir)), options_(options), writer_(std::move(writer)) {}
+      : db_path_(std::move(db_path)),
+        assets_dir_(std::move(assets_dir)),
+        options_(options),
+        writer_(std::move(writer)) {}
 
   ~SqliteStore() override {
     // Readers first: the last connection to close checkpoints the WAL into the database.
@@ -483,10 +487,9 @@ class SqliteStore final : public SessionStore {
     if (!row) {
       std::lock_guard lock(write_mu_);
       FLEXI_ASSIGN_OR_RETURN(
-          Stmt insert,
-          writer_->prepare("INSERT INTO assets(id, media_type, size, created_ms) VALUES(?1, ?2, ?3, ?4) "
-                           "ON CONFLICT(id) DO NOTHING",
-                           what));
+          Stmt insert, writer_->prepare("INSERT INTO assets(id, media_type, size, created_ms) VALUES(?1, ?2, ?3, ?4) "
+                                        "ON CONFLICT(id) DO NOTHING",
+                                        what));
       FLEXI_RETURN_IF_ERROR(insert.bind(1, std::string_view(id))
                                 .bind(2, media_type)
                                 .bind(3, static_cast<std::int64_t>(bytes.size()))
@@ -526,7 +529,8 @@ class SqliteStore final : public SessionStore {
                                             "VALUES(?1, ?2, ?3, ?3) ON CONFLICT(id) DO NOTHING",
                                             what));
     FLEXI_RETURN_IF_ERROR(insert.bind(1, std::string_view(id)).bind(2, meta_json).bind(3, nowMs()).run(what));
-    if (sqlite3_changes(writer_->handle()) == 0) return failedPrecondition("session " + quoteId(id) + " already exists");
+    if (sqlite3_changes(writer_->handle()) == 0)
+      return failedPrecondition("session " + quoteId(id) + " already exists");
     return Status::ok();
   }
 
@@ -541,8 +545,9 @@ class SqliteStore final : public SessionStore {
     SessionRecord rec;
     {
       FLEXI_ASSIGN_OR_RETURN(
-          Stmt s, db.prepare("SELECT meta_json, created_ms, last_activity_ms, last_revision FROM sessions WHERE id = ?1",
-                             what));
+          Stmt s,
+          db.prepare("SELECT meta_json, created_ms, last_activity_ms, last_revision FROM sessions WHERE id = ?1",
+                     what));
       s.bind(1, std::string_view(id));
       FLEXI_ASSIGN_OR_RETURN(const bool found, s.step(what));
       if (!found) return notFound("no session " + quoteId(id));
@@ -579,8 +584,9 @@ class SqliteStore final : public SessionStore {
     const std::string what = "listing sessions";
     FLEXI_ASSIGN_OR_RETURN(ReaderLease reader, acquireReader(what));
     FLEXI_ASSIGN_OR_RETURN(
-        Stmt s, reader.conn().prepare(
-                    "SELECT id, created_ms, last_revision, last_activity_ms FROM sessions ORDER BY created_ms, id", what));
+        Stmt s,
+        reader.conn().prepare(
+            "SELECT id, created_ms, last_revision, last_activity_ms FROM sessions ORDER BY created_ms, id", what));
     std::vector<SessionSummary> out;
     while (true) {
       FLEXI_ASSIGN_OR_RETURN(const bool row, s.step(what));
@@ -629,8 +635,8 @@ class SqliteStore final : public SessionStore {
     const std::int64_t now = nowMs();
     {
       FLEXI_ASSIGN_OR_RETURN(
-          Stmt ins,
-          writer_->prepare("INSERT INTO journal(session_id, revision, edit_json, unix_ms) VALUES(?1, ?2, ?3, ?4)", what));
+          Stmt ins, writer_->prepare(
+                        "INSERT INTO journal(session_id, revision, edit_json, unix_ms) VALUES(?1, ?2, ?3, ?4)", what));
       FLEXI_RETURN_IF_ERROR(
           ins.bind(1, std::string_view(session_id)).bind(2, revision).bind(3, edit_json).bind(4, now).run(what));
     }
@@ -668,12 +674,12 @@ class SqliteStore final : public SessionStore {
     }
     const std::int64_t now = nowMs();
     {
-      FLEXI_ASSIGN_OR_RETURN(
-          Stmt up, writer_->prepare("INSERT INTO snapshots(session_id, revision, state_json, unix_ms) "
-                                    "VALUES(?1, ?2, ?3, ?4) ON CONFLICT(session_id) DO UPDATE SET "
-                                    "revision = excluded.revision, state_json = excluded.state_json, "
-                                    "unix_ms = excluded.unix_ms",
-                                    what));
+      FLEXI_ASSIGN_OR_RETURN(Stmt up,
+                             writer_->prepare("INSERT INTO snapshots(session_id, revision, state_json, unix_ms) "
+                                              "VALUES(?1, ?2, ?3, ?4) ON CONFLICT(session_id) DO UPDATE SET "
+                                              "revision = excluded.revision, state_json = excluded.state_json, "
+                                              "unix_ms = excluded.unix_ms",
+                                              what));
       FLEXI_RETURN_IF_ERROR(up.bind(1, std::string_view(session_id))
                                 .bind(2, static_cast<std::int64_t>(revision))
                                 .bind(3, state_json)
@@ -779,7 +785,8 @@ class SqliteStore final : public SessionStore {
 
 }  // namespace
 
-Expected<std::unique_ptr<SessionStore>> openSqliteStore(const std::string& data_dir, const SqliteStoreOptions& options) {
+Expected<std::unique_ptr<SessionStore>> openSqliteStore(const std::string& data_dir,
+                                                        const SqliteStoreOptions& options) {
   if (data_dir.empty()) return invalidArgument("openSqliteStore: empty data directory");
   if (options.busy_timeout_ms < 0) return invalidArgument("openSqliteStore: busy_timeout_ms < 0");
   if (options.reader_connections < 1) return invalidArgument("openSqliteStore: reader_connections < 1");

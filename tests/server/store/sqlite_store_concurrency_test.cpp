@@ -104,7 +104,8 @@ TEST(SqliteStoreConcurrency, ExactlyOneOfTwoRacersWins) {
     const Expected<std::uint64_t>& loser = results[0] ? results[1] : results[0];
     EXPECT_EQ(*winner, round + 1);
     EXPECT_EQ(loser.status().code(), StatusCode::kFailedPrecondition);
-    EXPECT_NE(loser.status().message().find(cat({"current revision is ", std::to_string(round + 1)})), std::string::npos)
+    EXPECT_NE(loser.status().message().find(cat({"current revision is ", std::to_string(round + 1)})),
+              std::string::npos)
         << loser.status().toString();
   }
   Expected<SessionRecord> rec = store.loadSession("race");

@@ -2,11 +2,10 @@
 // reports each acknowledgement through a pipe; the parent SIGKILLs it at a random point, reopens the
 // store and checks that everything acknowledged is there, and that the journal has no gap.
 
+#include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
-
-#include <gtest/gtest.h>
 
 #include <cerrno>
 #include <cstdint>
@@ -89,8 +88,8 @@ std::vector<std::uint64_t> runAndKill(std::size_t kill_after, Work work) {
   int wstatus = 0;
   ::waitpid(pid, &wstatus, 0);
   EXPECT_TRUE(WIFSIGNALED(wstatus) && WTERMSIG(wstatus) == SIGKILL)
-      << "the child ended on its own (exit code " << (WIFEXITED(wstatus) ? WEXITSTATUS(wstatus) : -1)
-      << ") after " << acked.size() << " acknowledgements";
+      << "the child ended on its own (exit code " << (WIFEXITED(wstatus) ? WEXITSTATUS(wstatus) : -1) << ") after "
+      << acked.size() << " acknowledgements";
   return acked;
 }
 

@@ -5,8 +5,8 @@
 
 #include <atomic>
 #include <filesystem>
-#include <random>
 #include <initializer_list>
+#include <random>
 #include <string>
 #include <string_view>
 
@@ -26,8 +26,8 @@ class TempDir {
   explicit TempDir(const std::string& tag = "store") {
     static std::atomic<int> counter{0};
     std::random_device rd;
-    path_ = std::filesystem::temp_directory_path() /
-            cat({"flexi_", tag, "_", std::to_string(::getpid()), "_", std::to_string(counter++), "_", std::to_string(rd())});
+    path_ = std::filesystem::temp_directory_path() / cat({"flexi_", tag, "_", std::to_string(::getpid()), "_",
+                                                          std::to_string(counter++), "_", std::to_string(rd())});
     std::filesystem::create_directories(path_);
   }
   TempDir(const TempDir&) = delete;
