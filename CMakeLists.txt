@@ -46,8 +46,8 @@ target_compile_options(flexi_warnings INTERFACE -Wall -Wextra -Wno-unused-parame
 
 add_subdirectory(core)
 add_subdirectory(protocol)
-add_subdirectory(cli)
 add_subdirectory(server)
+add_subdirectory(cli)
 
 if(FLEXI_BUILD_TESTS)
   enable_testing()

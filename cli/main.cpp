@@ -15,6 +15,7 @@
 #include <iostream>
 #include <string>
 
+#include "cli/serve_command.h"
 #include "cli/texture_command.h"
 #include "core/io/mesh_reader.h"
 #include "core/io/obj_writer.h"
@@ -184,6 +185,43 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   tex_cmd->add_flag("--quiet", tex.quiet, "No summary on stderr");
 
+  cli::ServeArgs serve;
+  CLI::App* serve_cmd = app.add_subcommand(
+      "serve", "Run the texturing server: REST API, WebSocket protocol and web client on one port");
+  serve_cmd->add_option("--host", serve.host, "Address to listen on")->envname("FLEXI_HOST")->capture_default_str();
+  serve_cmd->add_option("--port", serve.port, "TCP port (0: any free one)")->envname("FLEXI_PORT")->capture_default_str();
+  serve_cmd->add_option("--data", serve.data, "Directory of the embedded session store (SQLite)")
+      ->envname("FLEXI_DATA")
+      ->capture_default_str();
+  serve_cmd->add_option("--web", serve.web, "Directory of the web client's files (default: the build's web_client/dist)")
+      ->envname("FLEXI_WEB");
+  serve_cmd->add_option("--token", serve.token, "Bearer token required by the REST API (default: none)")
+      ->envname("FLEXI_TOKEN");
+  serve_cmd->add_option("--allow-origin", serve.origins, "Origin allowed to open a WebSocket (repeatable; default: any)")
+      ->envname("FLEXI_ALLOW_ORIGINS")
+      ->delimiter(',');
+  serve_cmd->add_option("--renderer", serve.renderer, "auto | egl | cpu")->envname("FLEXI_RENDERER")->capture_default_str();
+  serve_cmd->add_option("--atlas-size", serve.atlas_size, "Atlas size of new sessions")
+      ->envname("FLEXI_ATLAS_SIZE")
+      ->capture_default_str();
+  serve_cmd->add_option("--workers", serve.workers, "Request handler threads")->envname("FLEXI_WORKERS")->capture_default_str();
+  serve_cmd->add_option("--render-threads", serve.render_threads, "Painter threads shared by all sessions")
+      ->envname("FLEXI_RENDER_THREADS")
+      ->capture_default_str();
+  serve_cmd->add_option("--max-upload-bytes", serve.max_upload_bytes, "Largest request body")
+      ->envname("FLEXI_MAX_UPLOAD_BYTES")
+      ->capture_default_str();
+  serve_cmd->add_option("--max-faces", serve.max_faces, "Largest mesh accepted, in faces")
+      ->envname("FLEXI_MAX_FACES")
+      ->capture_default_str();
+  serve_cmd->add_option("--max-sessions", serve.max_sessions, "Sessions kept in memory (others reload on demand)")
+      ->envname("FLEXI_MAX_SESSIONS")
+      ->capture_default_str();
+  serve_cmd->add_option("--messages-per-second", serve.messages_per_second, "WebSocket messages per second per connection")
+      ->envname("FLEXI_MESSAGES_PER_SECOND")
+      ->capture_default_str();
+  serve_cmd->add_flag("--no-demo", serve.no_demo, "Do not create the demo session on an empty store")->envname("FLEXI_NO_DEMO");
+
   std::string demo_dir;
   CLI::App* demo_cmd = app.add_subcommand("demo", "Write a generated demo case (mesh + constraints) to map");
   demo_cmd->add_option("--out", demo_dir, "Output directory")->required();
@@ -221,6 +259,7 @@ int main(int argc, char** argv) {
     if (*map_cmd) return runMap(map);
     if (*demo_cmd) return runDemo(demo_dir);
     if (*tex_cmd) return cli::runTexture(tex);
+    if (*serve_cmd) return cli::runServe(serve);
   } catch (const std::exception& e) {
     // Only broken invariants throw; report them as one line rather than aborting.
     return fail(std::string("internal error: ") + e.what());

@@ -1,0 +1,31 @@
+#pragma once
+// `flexistickers serve`: the product's main job. One process, one port: the REST API, the
+// WebSocket protocol and the web client's files (server/app/api.h), sessions journaled in the
+// embedded SQLite store under --data (server/store), a demo session on the first start.
+
+#include <string>
+#include <vector>
+
+namespace flexi::cli {
+
+struct ServeArgs {
+  std::string host = "127.0.0.1";
+  int port = 8080;
+  std::string data = "flexistickers-data";  // the store's directory
+  std::string web;                          // web client files ("" = the build's web_client/dist if any)
+  std::string token;                        // bearer token for /v1 ("" = none)
+  std::vector<std::string> origins;         // allowed WebSocket Origins ("" = any)
+  std::string renderer = "auto";
+  int atlas_size = 1024;
+  int workers = 4;
+  int render_threads = 1;
+  long long max_upload_bytes = 256LL << 20;
+  long long max_faces = 2'000'000;
+  int max_sessions = 64;
+  double messages_per_second = 200;
+  bool no_demo = false;
+};
+
+int runServe(const ServeArgs& args);
+
+}  // namespace flexi::cli

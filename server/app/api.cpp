@@ -1,0 +1,475 @@
+// WebSocket protocol flexistickers.v1 (protocol/README.md):
+//   server → client, on join: {"op": "hello", "session": ..., "revision": r, "state": ...,
+//     "mesh": {...}, "atlas": {...}, "renderer": ...}; then a binary mesh frame (GLB with Draco:
+//     positions, normals, atlas UVs); then atlas frames as they are painted.
+//   client → server: any edit of session_state.h, {"op": "undo"}, {"op": "redo"},
+//     {"op": "get_mapping", "sticker": s}, {"op": "ping"}; each may carry "seq" (a number the
+//     reply repeats).
+//   server → client replies: {"op": "ack", "seq", "revision", "created"?} to the sender;
+//     {"op": "state", "revision", "state", "by"} to every client of the session (collaborators
+//     see each other's edits); {"op": "mapping", ...}; {"op": "pong"}; {"op": "error", "seq",
+//     "status", "message"} (an HTTP-like status: 400 malformed, 404 unknown, 409 conflict,
+//     413/422 rejected) — the connection and the session stay usable.
+//   Binary frames from the server start with Api::frameHeader.
+#include "server/app/api.h"
+
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <sstream>
+
+#include "core/image/image_convert.h"
+#include "core/image/image_io.h"
+
+namespace flexi::server {
+namespace {
+
+using nlohmann::json;
+
+http::status httpStatus(StatusCode code) {
+  switch (code) {
+    case StatusCode::kOk: return http::status::ok;
+    case StatusCode::kParseError: return http::status::bad_request;
+    case StatusCode::kInvalidArgument: return http::status::unprocessable_entity;
+    case StatusCode::kNotFound: return http::status::not_found;
+    case StatusCode::kFailedPrecondition: return http::status::conflict;
+    case StatusCode::kResourceExhausted: return http::status::payload_too_large;
+    case StatusCode::kUnimplemented: return http::status::not_implemented;
+    case StatusCode::kIoError: return http::status::internal_server_error;
+  }
+  return http::status::internal_server_error;
+}
+
+Response jsonResponse(const Request& req, http::status status, const json& body) {
+  return makeTextResponse(req, status, body.dump(), "application/json");
+}
+
+Response binaryResponse(const Request& req, std::string body, std::string_view type) {
+  Response r = makeTextResponse(req, http::status::ok, std::move(body), type);
+  return r;
+}
+
+std::string_view sv(boost::beast::string_view s) { return {s.data(), s.size()}; }
+
+std::vector<std::string> splitPath(std::string_view target) {
+  const size_t q = target.find('?');
+  std::string_view path = target.substr(0, q);
+  std::vector<std::string> parts;
+  size_t start = 1;
+  while (start <= path.size()) {
+    const size_t end = path.find('/', start);
+    const std::string_view part = path.substr(start, end == std::string_view::npos ? std::string_view::npos : end - start);
+    if (!part.empty()) parts.emplace_back(part);
+    if (end == std::string_view::npos) break;
+    start = end + 1;
+  }
+  return parts;
+}
+
+std::string queryParam(std::string_view target, const std::string& name) {
+  const size_t q = target.find('?');
+  if (q == std::string_view::npos) return {};
+  std::string_view query = target.substr(q + 1);
+  while (!query.empty()) {
+    const size_t amp = query.find('&');
+    const std::string_view kv = query.substr(0, amp);
+    const size_t eq = kv.find('=');
+    if (kv.substr(0, eq) == name) return std::string(eq == std::string_view::npos ? "" : kv.substr(eq + 1));
+    if (amp == std::string_view::npos) break;
+    query = query.substr(amp + 1);
+  }
+  return {};
+}
+
+Expected<json> parseBody(const Request& req) {
+  json body = json::parse(req.body(), nullptr, false);
+  if (body.is_discarded()) return parseError("the request body is not valid JSON");
+  if (!body.is_object()) return parseError("the request body must be a JSON object");
+  return body;
+}
+
+std::string statusName(StatusCode code) { return toString(code); }
+
+}  // namespace
+
+Response problemResponse(const Request& req, http::status code, const std::string& detail) {
+  const json body = {{"type", "about:blank"},
+                     {"title", std::string(http::obsolete_reason(code))},
+                     {"status", static_cast<int>(code)},
+                     {"detail", detail}};
+  return makeTextResponse(req, code, body.dump(), "application/problem+json");
+}
+
+Response problemResponse(const Request& req, const Status& status) {
+  return problemResponse(req, httpStatus(status.code()), status.message());
+}
+
+std::string Api::frameHeader(uint8_t opcode, uint8_t format, uint8_t flags, uint64_t revision, int width, int height) {
+  std::string h(16, '\0');
+  h[0] = static_cast<char>(opcode);
+  h[1] = static_cast<char>(format);
+  h[2] = static_cast<char>(flags);
+  for (int k = 0; k < 8; ++k) h[4 + k] = static_cast<char>((revision >> (8 * k)) & 0xff);
+  h[12] = static_cast<char>(width & 0xff);
+  h[13] = static_cast<char>((width >> 8) & 0xff);
+  h[14] = static_cast<char>(height & 0xff);
+  h[15] = static_cast<char>((height >> 8) & 0xff);
+  return h;
+}
+
+// ---------------------------------------------------------------------------------------------
+// WebSocket
+
+namespace {
+
+class SessionSocket final : public WebSocketHandler {
+ public:
+  SessionSocket(SessionManager& sessions, const ApiOptions& options) : sessions_(sessions), options_(options) {}
+
+  UpgradeDecision onUpgrade(const Request& upgrade) override {
+    const std::vector<std::string> p = splitPath(sv(upgrade.target()));
+    if (p.size() != 4 || p[0] != "v1" || p[1] != "sessions" || p[3] != "ws")
+      return UpgradeDecision::reject(http::status::not_found, "no WebSocket here: use /v1/sessions/{id}/ws");
+    auto s = sessions_.get(p[2]);
+    if (!s) return UpgradeDecision::reject(http::status::not_found, s.status().message());
+    return negotiateSubprotocol(upgrade, "flexistickers.v1", false);
+  }
+
+  void onOpen(const std::shared_ptr<Connection>& conn) override {
+    const std::vector<std::string> p = splitPath(sv(conn->upgradeRequest().target()));
+    auto s = sessions_.get(p.size() > 2 ? p[2] : "");
+    if (!s) {
+      conn->close(1008, "no such session");
+      return;
+    }
+    std::shared_ptr<LiveSession> session = *s;
+    const int png_level = options_.frame_png_compression;
+    std::weak_ptr<Connection> weak = conn;
+    Subscriber sub;
+    sub.on_frame = [weak, png_level](const FrameEvent& e) {
+      auto c = weak.lock();
+      if (!c) return;
+      ImageWriteOptions wo;
+      wo.png_compression = png_level;
+      auto png = encodeImage(e.frame->atlas, wo);
+      if (!png) return;
+      std::string msg = Api::frameHeader(1, 1, e.frame->preview ? 1 : 0, e.revision, e.frame->width, e.frame->height);
+      msg.append(reinterpret_cast<const char*>(png->data()), png->size());
+      c->send(std::move(msg), true);
+      json problems = json::array();
+      for (const StickerStatus& st : e.frame->stickers)
+        if (!st.painted) problems.push_back({{"sticker", st.id}, {"problem", st.problem}});
+      c->send(json{{"op", "frame"},
+                   {"revision", e.revision},
+                   {"preview", e.frame->preview},
+                   {"painted_texels", e.frame->painted_texels},
+                   {"seconds", e.frame->seconds},
+                   {"unpainted", problems}}
+                  .dump());
+    };
+    sub.on_event = [weak](const json& event) {
+      if (auto c = weak.lock()) c->send(event.dump());
+    };
+    const uint64_t token = session->subscribe(std::move(sub));
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      joined_[conn->id()] = {session, token};
+    }
+    json hello = session->describe();
+    hello["op"] = "hello";
+    hello["session"] = session->id();
+    conn->send(hello.dump());
+    if (auto glb = session->meshGlb(); glb) {
+      std::string msg = Api::frameHeader(2, 3, 0, session->revision(), 0, 0);
+      msg.append(reinterpret_cast<const char*>(glb->data()), glb->size());
+      conn->send(std::move(msg), true);
+    }
+    session->requestFrame();
+  }
+
+  void onMessage(const std::shared_ptr<Connection>& conn, std::string payload, bool binary) override {
+    std::shared_ptr<LiveSession> session;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      auto it = joined_.find(conn->id());
+      if (it != joined_.end()) session = it->second.session;
+    }
+    auto error = [&](int status, const std::string& message, const json& seq) {
+      json e = {{"op", "error"}, {"status", status}, {"message", message}};
+      if (!seq.is_null()) e["seq"] = seq;
+      conn->send(e.dump());
+    };
+    if (!session) return error(410, "this connection has no session", nullptr);
+    if (binary) return error(400, "binary messages are not accepted from clients", nullptr);
+    json msg = json::parse(payload, nullptr, false);
+    if (msg.is_discarded() || !msg.is_object()) return error(400, "not a JSON object", nullptr);
+    json seq = nullptr;
+    if (auto it = msg.find("seq"); it != msg.end()) {
+      seq = *it;
+      msg.erase("seq");
+      if (!seq.is_number_integer()) return error(400, "seq: expected an integer", nullptr);
+    }
+    if (!msg.contains("op") || !msg["op"].is_string()) return error(400, "op: required string field missing", seq);
+    const std::string op = msg["op"].get<std::string>();
+    if (op == "ping") {
+      json pong = {{"op", "pong"}, {"revision", session->revision()}};
+      if (!seq.is_null()) pong["seq"] = seq;
+      return conn->send(pong.dump());
+    }
+    if (op == "get_mapping") {
+      auto m = session->mappingJson(msg.value("sticker", ""));
+      if (!m) return error(static_cast<int>(httpStatus(m.status().code())), m.status().message(), seq);
+      json out = std::move(*m);
+      out["op"] = "mapping";
+      if (!seq.is_null()) out["seq"] = seq;
+      return conn->send(out.dump());
+    }
+    auto ack = session->edit(msg);
+    if (!ack) return error(static_cast<int>(httpStatus(ack.status().code())), ack.status().message(), seq);
+    json reply = {{"op", "ack"}, {"revision", ack->revision}};
+    if (!ack->created.empty()) reply["created"] = ack->created;
+    if (!seq.is_null()) reply["seq"] = seq;
+    conn->send(reply.dump());
+    session->broadcast({{"op", "state"},
+                        {"revision", ack->revision},
+                        {"state", toJson(session->state())},
+                        {"by", conn->id()}});
+  }
+
+  void onClose(const std::shared_ptr<Connection>& conn, const CloseInfo&) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = joined_.find(conn->id());
+    if (it == joined_.end()) return;
+    it->second.session->unsubscribe(it->second.token);
+    joined_.erase(it);
+  }
+
+ private:
+  struct Joined {
+    std::shared_ptr<LiveSession> session;
+    uint64_t token = 0;
+  };
+  SessionManager& sessions_;
+  ApiOptions options_;
+  std::mutex mu_;
+  std::map<uint64_t, Joined> joined_;
+};
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// HTTP
+
+Api::Api(SessionManager& sessions, ApiOptions options) : sessions_(sessions), options_(std::move(options)) {
+  if (!options_.web_root.empty()) {
+    auto files = StaticFiles::open(options_.web_root);
+    if (files) static_files_.emplace(std::move(*files));
+  }
+  if (!options_.openapi_path.empty()) {
+    std::ifstream in(options_.openapi_path, std::ios::binary);
+    std::ostringstream text;
+    text << in.rdbuf();
+    openapi_ = text.str();
+  }
+  ws_ = std::make_shared<SessionSocket>(sessions_, options_);
+}
+
+std::shared_ptr<WebSocketHandler> Api::webSocketHandler() { return ws_; }
+
+HttpResponse Api::handle(Request req) {
+  requests_.fetch_add(1);
+  const std::vector<std::string> p = splitPath(sv(req.target()));
+  const bool api = !p.empty() && p[0] == "v1";
+  if (!api && p != std::vector<std::string>{"healthz"} && p != std::vector<std::string>{"readyz"} &&
+      p != std::vector<std::string>{"metrics"}) {
+    if (static_files_) return static_files_->serve(req);
+    return problemResponse(req, http::status::not_found, "no such resource: " + std::string(sv(req.target())));
+  }
+  if (api && !options_.bearer_token.empty()) {
+    const auto auth = req[http::field::authorization];
+    if (auth != "Bearer " + options_.bearer_token) {
+      Response r = problemResponse(req, http::status::unauthorized, "this server needs a bearer token");
+      r.set(http::field::www_authenticate, "Bearer");
+      return r;
+    }
+  }
+  Response r = route(req);
+  if (r.result_int() >= 400) errors_.fetch_add(1);
+  return r;
+}
+
+Response Api::route(const Request& req) {
+  const std::vector<std::string> p = splitPath(sv(req.target()));
+  const auto method = req.method();
+  auto bad_method = [&] { return problemResponse(req, http::status::method_not_allowed, "method not allowed here"); };
+  if (p.size() == 1 && p[0] == "healthz") return makeTextResponse(req, http::status::ok, "ok\n");
+  if (p.size() == 1 && p[0] == "readyz") {
+    auto list = sessions_.store().listSessions();
+    if (!list) return problemResponse(req, http::status::service_unavailable, "store: " + list.status().message());
+    return makeTextResponse(req, http::status::ok, "ready\n");
+  }
+  if (p.size() == 1 && p[0] == "metrics") return metrics(req);
+  if (p.size() == 2 && p[1] == "openapi.json") {
+    if (openapi_.empty()) return problemResponse(req, http::status::not_found, "no OpenAPI document configured");
+    return makeTextResponse(req, http::status::ok, openapi_, "application/json");
+  }
+  if (p.size() < 2 || p[1] != "sessions")
+    return problemResponse(req, http::status::not_found, "no such resource: " + std::string(sv(req.target())));
+  if (p.size() == 2) {
+    if (method != http::verb::post) return bad_method();
+    std::string format = queryParam(sv(req.target()), "format");
+    auto s = sessions_.create(req.body(), format.empty() ? std::string(sv(req["X-Filename"])) : format);
+    if (!s) return problemResponse(req, s.status());
+    return jsonResponse(req, http::status::created, (*s)->describe());
+  }
+  auto found = sessions_.get(p[2]);
+  if (!found) return problemResponse(req, found.status());
+  LiveSession& session = **found;
+  auto editResponse = [&](const json& edit, http::status ok_status) {
+    auto ack = session.edit(edit);
+    if (!ack) return problemResponse(req, ack.status());
+    edits_.fetch_add(1);
+    json body = {{"revision", ack->revision}};
+    if (!ack->created.empty()) body["created"] = ack->created;
+    session.broadcast({{"op", "state"}, {"revision", ack->revision}, {"state", toJson(session.state())}, {"by", "rest"}});
+    return jsonResponse(req, ok_status, body);
+  };
+  if (p.size() == 3) {
+    if (method != http::verb::get) return bad_method();
+    return jsonResponse(req, http::status::ok, session.describe());
+  }
+  const std::string& what = p[3];
+  if (p.size() == 4 && what == "images") {
+    if (method != http::verb::post) return bad_method();
+    auto image = sessions_.putImage(req.body(), "image");
+    if (!image) return problemResponse(req, image.status());
+    return jsonResponse(req, http::status::created, {{"image", image->id}, {"width", image->width}, {"height", image->height}});
+  }
+  if (p.size() == 4 && (what == "edits" || what == "undo" || what == "redo")) {
+    if (method != http::verb::post) return bad_method();
+    if (what != "edits") return editResponse({{"op", what}}, http::status::ok);
+    auto body = parseBody(req);
+    if (!body) return problemResponse(req, body.status());
+    return editResponse(*body, http::status::ok);
+  }
+  if (what == "stickers" && p.size() >= 4 && p.size() <= 7) {
+    auto body = req.body().empty() ? Expected<json>(json::object()) : parseBody(req);
+    if (!body) return problemResponse(req, body.status());
+    json edit = *body;
+    if (p.size() == 4) {
+      if (method != http::verb::post) return bad_method();
+      edit["op"] = "add_sticker";
+      return editResponse(edit, http::status::created);
+    }
+    edit["sticker"] = p[4];
+    if (p.size() == 5) {
+      if (method == http::verb::patch) {
+        edit["op"] = "update_sticker";
+        return editResponse(edit, http::status::ok);
+      }
+      if (method == http::verb::delete_) return editResponse({{"op", "remove_sticker"}, {"sticker", p[4]}}, http::status::ok);
+      return bad_method();
+    }
+    if (p[5] == "constraints") {
+      if (p.size() == 6) {
+        if (method != http::verb::post) return bad_method();
+        edit["op"] = "add_constraint";
+        return editResponse(edit, http::status::created);
+      }
+      edit["constraint"] = p[6];
+      if (method == http::verb::patch) {
+        edit["op"] = "move_constraint";
+        return editResponse(edit, http::status::ok);
+      }
+      if (method == http::verb::delete_)
+        return editResponse({{"op", "delete_constraint"}, {"sticker", p[4]}, {"constraint", p[6]}}, http::status::ok);
+      return bad_method();
+    }
+  }
+  if (p.size() == 4 && what == "atlas") {
+    if (method != http::verb::get && method != http::verb::head) return bad_method();
+    auto frame = session.renderNow();
+    if (!frame) return problemResponse(req, frame.status());
+    const std::string format = queryParam(sv(req.target()), "format");
+    if (!format.empty() && format != "png" && format != "jpeg")
+      return problemResponse(req, http::status::bad_request, "format: expected png or jpeg");
+    Image8 atlas = std::move(frame->atlas);
+    if (const std::string size = queryParam(sv(req.target()), "size"); !size.empty()) {
+      const int n = std::atoi(size.c_str());
+      if (n < 1 || n > atlas.width || size.find_first_not_of("0123456789") != std::string::npos)
+        return problemResponse(req, http::status::bad_request,
+                               "size: expected 1.." + std::to_string(atlas.width));
+      atlas = toImage8(resizeLinear(toLinear(atlas), n, std::max(1, int(int64_t(atlas.height) * n / atlas.width))));
+    }
+    ImageWriteOptions wo;
+    wo.format = format == "jpeg" ? ImageFileFormat::kJpeg : ImageFileFormat::kPng;
+    auto bytes = encodeImage(atlas, wo);
+    if (!bytes) return problemResponse(req, bytes.status());
+    Response r = binaryResponse(req, std::string(bytes->begin(), bytes->end()), format == "jpeg" ? "image/jpeg" : "image/png");
+    r.set("X-Revision", std::to_string(session.revision()));
+    return r;
+  }
+  if (p.size() == 4 && what == "model.glb") {
+    if (method != http::verb::get) return bad_method();
+    auto glb = session.exportGlb(queryParam(sv(req.target()), "draco") == "1");
+    if (!glb) return problemResponse(req, glb.status());
+    return binaryResponse(req, std::string(glb->begin(), glb->end()), "model/gltf-binary");
+  }
+  if (p.size() == 4 && what == "mapping") {
+    if (method != http::verb::get) return bad_method();
+    auto m = session.mappingJson(queryParam(sv(req.target()), "sticker"));
+    if (!m) return problemResponse(req, m.status());
+    return jsonResponse(req, http::status::ok, *m);
+  }
+  return problemResponse(req, http::status::not_found, "no such resource: " + std::string(sv(req.target())));
+}
+
+Response Api::metrics(const Request& req) {
+  std::ostringstream out;
+  auto counter = [&](const char* name, const char* help, uint64_t v) {
+    out << "# HELP " << name << ' ' << help << "\n# TYPE " << name << " counter\n" << name << ' ' << v << '\n';
+  };
+  auto gauge = [&](const char* name, const char* help, double v) {
+    out << "# HELP " << name << ' ' << help << "\n# TYPE " << name << " gauge\n" << name << ' ' << v << '\n';
+  };
+  counter("flexi_http_requests_total", "HTTP requests handled by the application", requests_.load());
+  counter("flexi_http_errors_total", "HTTP answers with status >= 400", errors_.load());
+  counter("flexi_edits_total", "edits applied through REST", edits_.load());
+  counter("flexi_frames_total", "atlas frames painted for WebSocket clients", sessions_.framesRendered());
+  gauge("flexi_live_sessions", "sessions in memory", double(sessions_.liveSessions()));
+  // Paint latency histogram (seconds) over the frames since the last scrape, cumulative buckets.
+  static std::mutex hist_mu;
+  static std::vector<uint64_t> buckets(8, 0);
+  static uint64_t count = 0;
+  static double sum = 0;
+  const double bounds[8] = {0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0};
+  {
+    std::lock_guard<std::mutex> lock(hist_mu);
+    for (double s : sessions_.takeRenderSeconds()) {
+      for (int k = 0; k < 8; ++k)
+        if (s <= bounds[k]) ++buckets[k];
+      ++count;
+      sum += s;
+    }
+    out << "# HELP flexi_paint_seconds time to sync the engine and paint one frame\n"
+        << "# TYPE flexi_paint_seconds histogram\n";
+    for (int k = 0; k < 8; ++k) out << "flexi_paint_seconds_bucket{le=\"" << bounds[k] << "\"} " << buckets[k] << '\n';
+    out << "flexi_paint_seconds_bucket{le=\"+Inf\"} " << count << '\n'
+        << "flexi_paint_seconds_sum " << sum << '\n'
+        << "flexi_paint_seconds_count " << count << '\n';
+  }
+  if (transport_) {
+    const TransportMetricsSnapshot t = transport_();
+    gauge("flexi_open_connections", "TCP connections open", double(t.open_connections));
+    gauge("flexi_open_websockets", "WebSockets open", double(t.open_websockets));
+    counter("flexi_transport_requests_total", "HTTP requests read", t.total_requests);
+    counter("flexi_ws_messages_in_total", "WebSocket messages received", t.ws_messages_in);
+    counter("flexi_ws_messages_out_total", "WebSocket messages sent", t.ws_messages_out);
+    counter("flexi_slow_client_closes_total", "WebSockets closed for not reading", t.slow_client_closes);
+    counter("flexi_rate_limited_messages_total", "WebSocket messages over the rate limit", t.rate_limited_messages);
+    gauge("flexi_ws_queue_depth_max", "deepest outbound WebSocket queue seen", double(t.ws_queue_depth_max));
+  }
+  return makeTextResponse(req, http::status::ok, out.str(), "text/plain; version=0.0.4");
+}
+
+}  // namespace flexi::server

@@ -1,0 +1,80 @@
+#pragma once
+// The application's HTTP and WebSocket surface (protocol/openapi.json, protocol/README.md): a
+// request -> response router testable without sockets, and the WebSocket protocol
+// `flexistickers.v1`. The transport (server/transport) calls both on its worker pool.
+//
+// REST (/v1, JSON; errors are RFC 9457 problem details, application/problem+json):
+//   POST   /v1/sessions                         body: mesh file (?format=obj|ply|off|gltf|glb|drc)
+//   GET    /v1/sessions/{id}                    session description and state
+//   POST   /v1/sessions/{id}/images             body: image file → {"image": id, width, height}
+//   POST   /v1/sessions/{id}/edits              body: one edit (session_state.h), or undo / redo
+//   POST   /v1/sessions/{id}/stickers           add_sticker fields → 201
+//   PATCH  /v1/sessions/{id}/stickers/{s}       update_sticker fields
+//   DELETE /v1/sessions/{id}/stickers/{s}
+//   POST   /v1/sessions/{id}/stickers/{s}/constraints       {"mesh", "image"} → 201
+//   PATCH  /v1/sessions/{id}/stickers/{s}/constraints/{c}   {"mesh"?, "image"?}
+//   DELETE /v1/sessions/{id}/stickers/{s}/constraints/{c}
+//   POST   /v1/sessions/{id}/undo | /redo
+//   GET    /v1/sessions/{id}/atlas              ?format=png|jpeg &size=N (≤ the atlas size)
+//   GET    /v1/sessions/{id}/model.glb          ?draco=1
+//   GET    /v1/sessions/{id}/mapping?sticker=s  T per vertex (protocol/schemas/mapping.schema.json)
+//   GET    /v1/openapi.json, /healthz, /readyz, /metrics (Prometheus text)
+// Everything else is a static file of the web client (GET/HEAD), when a web root is set.
+//
+// WebSocket: /v1/sessions/{id}/ws, subprotocol flexistickers.v1 (see api.cpp's header comment
+// and protocol/README.md for the messages and the binary frame header).
+
+#include <memory>
+#include <optional>
+#include <string>
+
+#include "server/app/session_manager.h"
+#include "server/transport/handler.h"
+#include "server/transport/server.h"
+#include "server/transport/static_files.h"
+
+namespace flexi::server {
+
+struct ApiOptions {
+  std::string web_root;      // static files of the web client; empty = none
+  std::string bearer_token;  // when set, /v1 requests need "Authorization: Bearer <token>"
+  std::string openapi_path;  // protocol/openapi.json, served at /v1/openapi.json
+  int frame_png_compression = 1;  // zlib level of streamed atlas frames (speed over size)
+};
+
+class Api {
+ public:
+  Api(SessionManager& sessions, ApiOptions options);
+  /// Where the transport's counters come from (for /metrics); may stay unset.
+  void setTransportMetrics(std::function<TransportMetricsSnapshot()> metrics) { transport_ = std::move(metrics); }
+
+  HttpResponse handle(Request req);
+  std::shared_ptr<WebSocketHandler> webSocketHandler();
+
+  /// The binary frame header of the WebSocket protocol (16 bytes, little endian):
+  ///   [0] opcode (1 = atlas frame, 2 = mesh), [1] format (1 = PNG, 2 = JPEG, 3 = GLB with Draco),
+  ///   [2] flags (bit 0: preview, half resolution), [3] 0, [4..11] revision (uint64),
+  ///   [12..13] width, [14..15] height (uint16; 0 for a mesh); the payload follows.
+  static std::string frameHeader(uint8_t opcode, uint8_t format, uint8_t flags, uint64_t revision, int width,
+                                 int height);
+
+ private:
+  Response route(const Request& req);
+  Response metrics(const Request& req);
+
+  SessionManager& sessions_;
+  ApiOptions options_;
+  std::optional<StaticFiles> static_files_;
+  std::string openapi_;
+  std::function<TransportMetricsSnapshot()> transport_;
+  std::shared_ptr<WebSocketHandler> ws_;
+  std::atomic<uint64_t> requests_{0}, edits_{0}, errors_{0};
+};
+
+/// RFC 9457 problem details for a status: application/problem+json with type, title, status,
+/// detail. Maps StatusCode to HTTP: parse error 400, invalid argument 422, not found 404, failed
+/// precondition 409, resource exhausted 413, unimplemented 501, I/O 500.
+Response problemResponse(const Request& req, const Status& status);
+Response problemResponse(const Request& req, http::status code, const std::string& detail);
+
+}  // namespace flexi::server

@@ -1,0 +1,381 @@
+#include "server/app/session_manager.h"
+
+#include <cstdio>
+#include <random>
+
+#include "core/export/glb_writer.h"
+#include "core/image/image_io.h"
+#include "core/io/mesh_reader.h"
+#include "protocol/mapping_json.h"
+
+namespace flexi::server {
+namespace {
+
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+bool isDrag(const json& edit) {
+  return edit.value("op", "") == "move_constraint" && edit.contains("image") && !edit.contains("mesh");
+}
+
+AssetLoader loaderFor(std::shared_ptr<SessionStore> store) {
+  return [store](const std::string& id) -> Expected<std::string> {
+    auto asset = store->getAsset(id);
+    if (!asset) return asset.status();
+    return std::move(asset->bytes);
+  };
+}
+
+}  // namespace
+
+std::string randomSessionId() {
+  std::random_device rd;  // /dev/urandom on Linux
+  char out[33];
+  for (int k = 0; k < 4; ++k) std::snprintf(out + 8 * k, 9, "%08x", static_cast<unsigned>(rd()));
+  return std::string(out, 32);
+}
+
+SessionManager::SessionManager(std::shared_ptr<SessionStore> store, ManagerOptions options)
+    : store_(std::move(store)), options_(std::move(options)) {
+  for (int k = 0; k < std::max(1, options_.render_threads); ++k) render_threads_.emplace_back([this] { renderLoop(); });
+}
+
+SessionManager::~SessionManager() {
+  {
+    std::lock_guard<std::mutex> lock(queue_mu_);
+    stopping_ = true;
+  }
+  queue_cv_.notify_all();
+  for (std::thread& t : render_threads_) t.join();
+}
+
+size_t SessionManager::liveSessions() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return live_.size();
+}
+
+std::vector<double> SessionManager::takeRenderSeconds() {
+  std::lock_guard<std::mutex> lock(seconds_mu_);
+  return std::exchange(render_seconds_, {});
+}
+
+Expected<SessionManager::StoredImage> SessionManager::putImage(std::string_view bytes, const std::string& name) {
+  if (bytes.empty()) return invalidArgument(name + ": empty upload");
+  ImageReadOptions ro;
+  ro.max_pixels = options_.texturing.max_image_pixels;
+  auto image = readImageFromMemory(
+      std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()), name, ro);
+  if (!image) return image.status();
+  FLEXI_ASSIGN_OR_RETURN(std::string id, store_->putAsset(bytes, "application/octet-stream"));
+  return StoredImage{std::move(id), image->width, image->height};
+}
+
+Expected<std::shared_ptr<LiveSession>> SessionManager::create(std::string_view mesh_bytes,
+                                                              const std::string& format_hint) {
+  if (mesh_bytes.empty()) return invalidArgument("the mesh upload is empty");
+  FLEXI_ASSIGN_OR_RETURN(Mesh mesh, readMeshFromMemory(mesh_bytes, format_hint));
+  if (mesh.numFaces() > options_.max_mesh_faces)
+    return resourceExhausted("the mesh has " + std::to_string(mesh.numFaces()) + " faces; this server takes at most " +
+                             std::to_string(options_.max_mesh_faces));
+  FLEXI_ASSIGN_OR_RETURN(std::string asset, store_->putAsset(mesh_bytes, "application/octet-stream"));
+  std::shared_ptr<LiveSession> s(new LiveSession(this, randomSessionId()));
+  s->mesh_asset_ = asset;
+  FLEXI_ASSIGN_OR_RETURN(s->engine_, TexturingSession::create(std::move(mesh), options_.texturing, loaderFor(store_)));
+  const json meta = {{"mesh", asset}, {"format", format_hint}, {"atlas_size", options_.texturing.atlas_size}};
+  FLEXI_RETURN_IF_ERROR(store_->createSession(s->id_, meta.dump()));
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    live_[s->id_] = s;
+  }
+  evictIfNeeded();
+  return s;
+}
+
+Expected<std::shared_ptr<LiveSession>> SessionManager::get(const std::string& id) {
+  if (id.size() != 32 || id.find_first_not_of("0123456789abcdef") != std::string::npos)
+    return notFound("no session " + id);
+  std::shared_ptr<std::mutex> loading;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (auto it = live_.find(id); it != live_.end()) {
+      it->second->last_used_ = Clock::now();
+      return it->second;
+    }
+    auto& m = loading_[id];
+    if (!m) m = std::make_shared<std::mutex>();
+    loading = m;
+  }
+  std::lock_guard<std::mutex> one_loader(*loading);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (auto it = live_.find(id); it != live_.end()) return it->second;  // loaded while we waited
+  }
+  auto s = load(id);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (s) live_[id] = *s;
+    loading_.erase(id);
+  }
+  if (s) evictIfNeeded();
+  return s;
+}
+
+Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& id) {
+  FLEXI_ASSIGN_OR_RETURN(SessionRecord record, store_->loadSession(id));
+  json meta = json::parse(record.meta_json, nullptr, false);
+  if (!meta.is_object() || !meta.contains("mesh") || !meta["mesh"].is_string())
+    return parseError("session " + id + ": stored metadata is unreadable");
+  FLEXI_ASSIGN_OR_RETURN(Asset mesh_asset, store_->getAsset(meta["mesh"].get<std::string>()));
+  FLEXI_ASSIGN_OR_RETURN(Mesh mesh, readMeshFromMemory(mesh_asset.bytes, meta.value("format", "")));
+  std::shared_ptr<LiveSession> s(new LiveSession(this, id));
+  s->mesh_asset_ = mesh_asset.id;
+  TexturingOptions to = options_.texturing;
+  to.atlas_size = meta.value("atlas_size", to.atlas_size);
+  FLEXI_ASSIGN_OR_RETURN(s->engine_, TexturingSession::create(std::move(mesh), to, loaderFor(store_)));
+  // Replay: the same edits on the same states give the same states (session_state.h).
+  const MeshSize size = s->engine_->meshSize();
+  for (const JournalEntry& e : record.journal) {
+    const json edit = json::parse(e.edit_json, nullptr, false);
+    const std::string op = edit.is_object() ? edit.value("op", "") : "";
+    bool ok = true;
+    std::string why;
+    if (op == "undo" || op == "redo") {
+      ok = op == "undo" ? s->history_.undo() : s->history_.redo();
+      why = "nothing to " + op;
+    } else {
+      auto r = applyEdit(s->history_.current(), edit, size, options_.limits);
+      if (r) {
+        s->history_.push(std::move(r->state));
+      } else {
+        ok = false;
+        why = r.status().message();
+      }
+    }
+    if (!ok || s->history_.revision() != e.revision)
+      return parseError("session " + id + ": journal entry " + std::to_string(e.revision) + " does not replay: " + why);
+  }
+  return s;
+}
+
+void SessionManager::evictIfNeeded() {
+  std::lock_guard<std::mutex> lock(mu_);
+  while (live_.size() > options_.max_live_sessions) {
+    auto victim = live_.end();
+    for (auto it = live_.begin(); it != live_.end(); ++it) {
+      std::lock_guard<std::mutex> subs(it->second->sub_mu_);
+      if (!it->second->subscribers_.empty()) continue;
+      if (victim == live_.end() || it->second->last_used_ < victim->second->last_used_) victim = it;
+    }
+    if (victim == live_.end()) return;  // every session has someone watching
+    live_.erase(victim);                // journaled: it comes back on the next get()
+  }
+}
+
+void SessionManager::requestRender(const std::shared_ptr<LiveSession>& s, Clock::time_point due) {
+  {
+    std::lock_guard<std::mutex> lock(queue_mu_);
+    if (s->queued_) {
+      // Already waiting: an edit makes a delayed (settle) entry due now.
+      for (Pending& p : queue_)
+        if (p.session.lock() == s && due < p.due) p.due = due;
+    } else {
+      s->queued_ = true;
+      queue_.push_back({s, due});
+    }
+  }
+  queue_cv_.notify_one();
+}
+
+void SessionManager::renderLoop() {
+  std::unique_lock<std::mutex> lock(queue_mu_);
+  for (;;) {
+    if (stopping_) return;
+    // The first entry that is due, else wait for the earliest (or for a new one).
+    auto next = queue_.end();
+    Clock::time_point earliest = Clock::time_point::max();
+    const Clock::time_point now = Clock::now();
+    for (auto it = queue_.begin(); it != queue_.end(); ++it) {
+      if (it->due <= now) {
+        next = it;
+        break;
+      }
+      earliest = std::min(earliest, it->due);
+    }
+    if (next == queue_.end()) {
+      if (earliest == Clock::time_point::max()) {
+        queue_cv_.wait(lock);
+      } else {
+        queue_cv_.wait_until(lock, earliest);
+      }
+      continue;
+    }
+    std::shared_ptr<LiveSession> s = next->session.lock();
+    queue_.erase(next);
+    if (!s) continue;
+    s->queued_ = false;  // edits from now on queue it again
+    lock.unlock();
+    s->paintPending();
+    lock.lock();
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+
+Expected<LiveSession::EditAck> LiveSession::edit(const json& edit) {
+  std::lock_guard<std::mutex> lock(mu_);
+  last_used_ = Clock::now();
+  if (!edit.is_object() || !edit.contains("op") || !edit["op"].is_string())
+    return invalidArgument("an edit is a JSON object with a string \"op\"");
+  const std::string op = edit["op"].get<std::string>();
+  SessionStore& store = manager_->store();
+  EditAck ack;
+  if (op == "undo" || op == "redo") {
+    if (edit.size() != 1) return invalidArgument(op + " takes no fields");
+    if (op == "undo" ? !history_.canUndo() : !history_.canRedo()) return failedPrecondition("nothing to " + op);
+    FLEXI_ASSIGN_OR_RETURN(ack.revision, store.append(id_, history_.revision(), json{{"op", op}}.dump()));
+    op == "undo" ? history_.undo() : history_.redo();
+  } else {
+    FLEXI_ASSIGN_OR_RETURN(EditOutcome out,
+                           applyEdit(history_.current(), edit, engine_->meshSize(), manager_->options().limits));
+    FLEXI_ASSIGN_OR_RETURN(ack.revision, store.append(id_, history_.revision(), edit.dump()));
+    history_.push(std::move(out.state));
+    ack.created = out.created;
+    if (isDrag(edit)) last_drag_ = Clock::now();
+  }
+  FLEXI_ASSERT(ack.revision == history_.revision(), "journal and history revisions diverged");
+  manager_->requestRender(shared_from_this());
+  return ack;
+}
+
+uint64_t LiveSession::revision() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return history_.revision();
+}
+
+SessionState LiveSession::state() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return history_.current();
+}
+
+json LiveSession::describe() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  const Atlas& atlas = engine_->atlas();
+  return {{"id", id_},
+          {"revision", history_.revision()},
+          {"state", toJson(history_.current())},
+          {"can_undo", history_.canUndo()},
+          {"can_redo", history_.canRedo()},
+          {"mesh", {{"asset", mesh_asset_}, {"vertices", engine_->mesh().numVertices()}, {"faces", engine_->mesh().numFaces()}}},
+          {"atlas", {{"width", atlas.width}, {"height", atlas.height}, {"charts", atlas.stats.charts}, {"generated", atlas.stats.generated}}},
+          {"renderer", engine_->rendererName()}};
+}
+
+void LiveSession::requestFrame() {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    painted_full_ = painted_any_ = UINT64_MAX;
+  }
+  manager_->requestRender(shared_from_this());
+}
+
+void LiveSession::paintPending() {
+  std::unique_lock<std::mutex> lock(mu_);
+  const uint64_t rev = history_.revision();
+  const bool dragging = Clock::now() - last_drag_ < manager_->options().settle;
+  if (rev == painted_full_ || (dragging && rev == painted_any_)) return;
+  const SessionState state = history_.current();
+  lock.unlock();
+  Expected<AtlasFrame> frame = [&] {
+    std::lock_guard<std::mutex> engine(engine_mu_);
+    return engine_->render(state, dragging);
+  }();
+  lock.lock();
+  painted_any_ = rev;
+  if (frame && !frame->preview) painted_full_ = rev;
+  lock.unlock();
+  if (!frame) {
+    const json event = {{"op", "error"}, {"status", 500}, {"message", "painting failed: " + frame.status().message()}};
+    std::lock_guard<std::mutex> subs(sub_mu_);
+    for (auto& [token, s] : subscribers_)
+      if (s.on_event) s.on_event(event);
+    return;
+  }
+  manager_->frames_.fetch_add(1);
+  {
+    std::lock_guard<std::mutex> l(manager_->seconds_mu_);
+    if (manager_->render_seconds_.size() < 100000) manager_->render_seconds_.push_back(frame->seconds);
+  }
+  {
+    std::lock_guard<std::mutex> subs(sub_mu_);
+    const FrameEvent event{rev, &*frame};
+    for (auto& [token, s] : subscribers_)
+      if (s.on_frame) s.on_frame(event);
+  }
+  // A full-resolution frame once the drag settles (unless an edit comes first).
+  if (dragging) manager_->requestRender(shared_from_this(), Clock::now() + manager_->options().settle);
+}
+
+Expected<AtlasFrame> LiveSession::renderNow() {
+  const SessionState s = state();
+  std::lock_guard<std::mutex> engine(engine_mu_);
+  return engine_->render(s, false);
+}
+
+Expected<std::vector<uint8_t>> LiveSession::exportGlb(bool draco) {
+  const SessionState s = state();
+  std::lock_guard<std::mutex> engine(engine_mu_);
+  return engine_->exportGlb(s, draco);
+}
+
+Expected<std::vector<uint8_t>> LiveSession::meshGlb() {
+  Image8 grey;
+  grey.width = grey.height = 1;
+  grey.rgba = {128, 128, 128, 255};
+  FLEXI_ASSIGN_OR_RETURN(std::vector<uint8_t> png, encodeImage(grey));
+  GlbOptions go;
+  go.draco = true;
+  const Atlas& atlas = engine_->atlas();
+  return writeTexturedGlb(engine_->mesh(), atlas.uvs, atlas.face_uvs, EncodedImage{std::move(png), "image/png"}, go);
+}
+
+Expected<json> LiveSession::mappingJson(const std::string& sticker) {
+  uint64_t rev = 0;
+  SessionState s;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    rev = history_.revision();
+    s = history_.current();
+  }
+  bool known = false;
+  for (const StickerSpec& x : s.stickers) known = known || x.id == sticker;
+  if (!known) return notFound("no sticker \"" + sticker + "\" in this session");
+  std::lock_guard<std::mutex> engine(engine_mu_);
+  // The engine's mappings are those of the last state it painted: bring it to this one.
+  FLEXI_RETURN_IF_ERROR(engine_->render(s, true).status());
+  const Mapping* m = engine_->mapping(sticker);
+  if (!m) return failedPrecondition("sticker \"" + sticker + "\" has no mapping yet (too few constraints?)");
+  json out = json::parse(protocol::toJson(*m).dump());
+  out["revision"] = rev;
+  out["sticker"] = sticker;
+  return out;
+}
+
+void LiveSession::broadcast(const json& event) {
+  std::lock_guard<std::mutex> lock(sub_mu_);
+  for (auto& [token, s] : subscribers_)
+    if (s.on_event) s.on_event(event);
+}
+
+uint64_t LiveSession::subscribe(Subscriber s) {
+  std::lock_guard<std::mutex> lock(sub_mu_);
+  const uint64_t token = next_token_++;
+  subscribers_[token] = std::move(s);
+  return token;
+}
+
+void LiveSession::unsubscribe(uint64_t token) {
+  std::lock_guard<std::mutex> lock(sub_mu_);
+  subscribers_.erase(token);
+}
+
+}  // namespace flexi::server

@@ -1,0 +1,174 @@
+#pragma once
+// The live sessions of a server: created from an uploaded mesh, kept in memory while used,
+// journaled in the store (server/store/session_store.h) edit by edit, reloaded by replaying the
+// journal after a restart or once idle ones were unloaded.
+//
+// Edits. An edit is validated against the current state (session_state.h), appended to the store
+// as revision r + 1, and only then applied and acknowledged: an acknowledged edit survives kill -9.
+// Undo and redo are edits too ({"op": "undo"}): replaying the journal gives the same states.
+//
+// Frames. Painting runs on the manager's own render threads, never in the edit's call: an edit
+// marks its session dirty and returns; a render thread paints the newest state and hands the
+// frame to the session's subscribers (WebSocket connections). Edits arriving during a paint are
+// coalesced into the next one, so a client dragging faster than the painter never builds a
+// backlog; the frame carries the revision it shows. During a drag (image-side moves) frames are
+// half resolution; once edits settle a full-resolution frame follows.
+//
+// Thread-safety: every member may be called from any thread.
+
+#include <nlohmann/json.hpp>
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "server/app/session_state.h"
+#include "server/app/texturing_session.h"
+#include "server/store/session_store.h"
+
+namespace flexi::server {
+
+struct ManagerOptions {
+  TexturingOptions texturing;       // atlas size, renderer, paint options
+  SessionLimits limits;             // stickers, constraints per sticker
+  size_t max_live_sessions = 64;    // in memory at once; the least recently used idle one is unloaded
+  int64_t max_mesh_faces = 2'000'000;
+  int render_threads = 1;           // painters shared by all sessions
+  std::chrono::milliseconds settle{150};  // after the last drag edit, a full-resolution frame
+};
+
+/// What a subscriber receives.
+struct FrameEvent {
+  uint64_t revision = 0;
+  const AtlasFrame* frame = nullptr;  // valid during the call
+};
+struct Subscriber {
+  std::function<void(const FrameEvent&)> on_frame;
+  std::function<void(const nlohmann::json&)> on_event;  // state changes, errors of the painter
+};
+
+class LiveSession;
+
+class SessionManager {
+ public:
+  SessionManager(std::shared_ptr<SessionStore> store, ManagerOptions options);
+  ~SessionManager();  // stops the render threads
+
+  /// Creates a session from mesh bytes (format by content, else `format_hint`: a file name or
+  /// extension). Stores the mesh as an asset. Errors: bad mesh (kParseError / kInvalidArgument),
+  /// too many faces, store failure.
+  Expected<std::shared_ptr<LiveSession>> create(std::string_view mesh_bytes, const std::string& format_hint);
+  /// The live session, loaded from the store when not in memory. kNotFound for an unknown id.
+  Expected<std::shared_ptr<LiveSession>> get(const std::string& id);
+  /// Stores an image for sessions to use (decoded once to check it); returns its asset id and size.
+  struct StoredImage {
+    std::string id;
+    int width = 0, height = 0;
+  };
+  Expected<StoredImage> putImage(std::string_view bytes, const std::string& name_for_errors);
+
+  SessionStore& store() { return *store_; }
+  const ManagerOptions& options() const { return options_; }
+  size_t liveSessions() const;
+  uint64_t framesRendered() const { return frames_.load(); }
+  /// Seconds each paint took (for /metrics), drained by the caller.
+  std::vector<double> takeRenderSeconds();
+
+ private:
+  friend class LiveSession;
+  void requestRender(const std::shared_ptr<LiveSession>& s,
+                     std::chrono::steady_clock::time_point due = std::chrono::steady_clock::now());
+  void renderLoop();
+  Expected<std::shared_ptr<LiveSession>> load(const std::string& id);
+  void evictIfNeeded();
+
+  std::shared_ptr<SessionStore> store_;
+  ManagerOptions options_;
+  mutable std::mutex mu_;
+  std::map<std::string, std::shared_ptr<LiveSession>> live_;
+  std::map<std::string, std::shared_ptr<std::mutex>> loading_;  // one loader per id
+  // Render queue: sessions waiting for a paint, each at most once.
+  std::mutex queue_mu_;
+  std::condition_variable queue_cv_;
+  struct Pending {
+    std::weak_ptr<LiveSession> session;
+    std::chrono::steady_clock::time_point due;  // not painted before (the settle frame)
+  };
+  std::deque<Pending> queue_;
+  bool stopping_ = false;
+  std::vector<std::thread> render_threads_;
+  std::atomic<uint64_t> frames_{0};
+  std::mutex seconds_mu_;
+  std::vector<double> render_seconds_;
+};
+
+/// One session in memory.
+class LiveSession : public std::enable_shared_from_this<LiveSession> {
+ public:
+  const std::string& id() const { return id_; }
+  struct EditAck {
+    uint64_t revision = 0;
+    std::string created;
+  };
+  /// Validates, journals (durable), applies; then schedules a frame. Errors leave the session as
+  /// it was: kInvalidArgument / kResourceExhausted for a bad edit, kFailedPrecondition for an undo
+  /// with nothing to undo, store errors.
+  Expected<EditAck> edit(const nlohmann::json& edit);
+  uint64_t revision() const;
+  SessionState state() const;
+  nlohmann::json describe() const;  // id, revision, state, mesh size, atlas size, renderer, undo/redo
+
+  /// Paints the current state now, on the calling thread (REST downloads), full resolution.
+  Expected<AtlasFrame> renderNow();
+  Expected<std::vector<uint8_t>> exportGlb(bool draco);
+  /// The mesh with the atlas UVs and an empty texture, Draco-compressed GLB (what a client joining
+  /// needs to show the model before the first frame).
+  Expected<std::vector<uint8_t>> meshGlb();
+  /// The mapping of a sticker for overlays (T per vertex), at the current revision.
+  Expected<nlohmann::json> mappingJson(const std::string& sticker);
+
+  /// Subscriptions (WebSocket connections); the token unsubscribes.
+  uint64_t subscribe(Subscriber s);
+  void unsubscribe(uint64_t token);
+  /// Asks for a new frame even without an edit (a client joined).
+  void requestFrame();
+  /// Sends an event to every subscriber (e.g. the new state after an edit).
+  void broadcast(const nlohmann::json& event);
+
+ private:
+  friend class SessionManager;
+  LiveSession(SessionManager* manager, std::string id) : manager_(manager), id_(std::move(id)) {}
+  void paintPending();  // render thread
+
+  SessionManager* manager_;
+  std::string id_;
+  std::string mesh_asset_;
+  mutable std::mutex mu_;  // history_, painted_*, last_drag_, last_used_
+  EditHistory history_;
+  // The engine paints under engine_mu_ alone, so that edits (mu_) go on while a frame is painted
+  // and are coalesced into the next one. Its mesh, atlas and renderer name never change after
+  // creation and are read without the lock.
+  std::mutex engine_mu_;
+  std::unique_ptr<TexturingSession> engine_;
+  // Painting state (under mu_): the revision last painted at full and at preview resolution.
+  uint64_t painted_full_ = UINT64_MAX, painted_any_ = UINT64_MAX;
+  bool queued_ = false;
+  std::chrono::steady_clock::time_point last_drag_{};
+  std::mutex sub_mu_;
+  std::map<uint64_t, Subscriber> subscribers_;
+  uint64_t next_token_ = 1;
+  std::chrono::steady_clock::time_point last_used_ = std::chrono::steady_clock::now();
+};
+
+/// 32 lowercase hex digits from the OS's random source: 128-bit, unguessable session ids.
+std::string randomSessionId();
+
+}  // namespace flexi::server
