@@ -19,6 +19,7 @@ target_compile_definitions(flexi_server_transport PUBLIC BOOST_ASIO_NO_DEPRECATE
 add_library(flexi_server_app STATIC
   ${CMAKE_CURRENT_SOURCE_DIR}/app/api.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/demo_session.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/app/multipart.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/session_manager.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/session_state.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/texturing_session.cpp)

@@ -18,6 +18,9 @@
 //   GET    /v1/sessions/{id}/atlas              ?format=png|jpeg &size=N (≤ the atlas size)
 //   GET    /v1/sessions/{id}/model.glb          ?draco=1
 //   GET    /v1/sessions/{id}/mapping?sticker=s  T per vertex (protocol/schemas/mapping.schema.json)
+//   POST   /v1/texture                          one shot, no session: multipart/form-data with
+//          "mesh" (a mesh file), one or more "image" and as many "constraints" (constraint-set
+//          JSON, paired in order), optional "atlas_size", "mode", "draco" → model/gltf-binary
 //   GET    /v1/openapi.json, /healthz, /readyz, /metrics (Prometheus text)
 // Everything else is a static file of the web client (GET/HEAD), when a web root is set.
 //
@@ -61,6 +64,7 @@ class Api {
  private:
   Response route(const Request& req);
   Response metrics(const Request& req);
+  Response textureOneShot(const Request& req);
 
   SessionManager& sessions_;
   ApiOptions options_;
