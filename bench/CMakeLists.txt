@@ -6,3 +6,8 @@ foreach(src ${FLEXI_BENCHES})
   target_link_libraries(${name} PRIVATE flexi::render benchmark::benchmark flexi_warnings)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
 endforeach()
+
+# Scripted load clients (not Google Benchmark): the server end to end over loopback.
+add_executable(edit_latency_load ${CMAKE_CURRENT_SOURCE_DIR}/edit_latency_load.cpp)
+target_link_libraries(edit_latency_load PRIVATE flexi::server_app flexi_warnings)
+set_target_properties(edit_latency_load PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)

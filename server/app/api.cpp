@@ -146,18 +146,14 @@ class SessionSocket final : public WebSocketHandler {
       return;
     }
     std::shared_ptr<LiveSession> session = *s;
-    const int png_level = options_.frame_png_compression;
     std::weak_ptr<Connection> weak = conn;
     Subscriber sub;
-    sub.on_frame = [weak, png_level](const FrameEvent& e) {
+    sub.on_frame = [weak](const FrameEvent& e) {
       auto c = weak.lock();
       if (!c) return;
-      ImageWriteOptions wo;
-      wo.png_compression = png_level;
-      auto png = encodeImage(e.frame->atlas, wo);
-      if (!png) return;
-      std::string msg = Api::frameHeader(1, 1, e.frame->preview ? 1 : 0, e.revision, e.frame->width, e.frame->height);
-      msg.append(reinterpret_cast<const char*>(png->data()), png->size());
+      std::string msg = Api::frameHeader(1, e.jpeg ? 2 : 1, e.frame->preview ? 1 : 0, e.revision, e.frame->width,
+                                         e.frame->height);
+      msg.append(e.encoded);
       c->send(std::move(msg), true);
       json problems = json::array();
       for (const StickerStatus& st : e.frame->stickers)

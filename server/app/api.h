@@ -42,7 +42,6 @@ struct ApiOptions {
   std::string web_root;      // static files of the web client; empty = none
   std::string bearer_token;  // when set, /v1 requests need "Authorization: Bearer <token>"
   std::string openapi_path;  // protocol/openapi.json, served at /v1/openapi.json
-  int frame_png_compression = 1;  // zlib level of streamed atlas frames (speed over size)
 };
 
 class Api {
@@ -55,7 +54,8 @@ class Api {
   std::shared_ptr<WebSocketHandler> webSocketHandler();
 
   /// The binary frame header of the WebSocket protocol (16 bytes, little endian):
-  ///   [0] opcode (1 = atlas frame, 2 = mesh), [1] format (1 = PNG, 2 = JPEG, 3 = GLB with Draco),
+  ///   [0] opcode (1 = atlas frame, 2 = mesh), [1] format (1 = PNG: full frames, RGBA with the
+  ///   coverage in alpha; 2 = JPEG: preview frames during drags, RGB; 3 = GLB with Draco),
   ///   [2] flags (bit 0: preview, half resolution), [3] 0, [4..11] revision (uint64),
   ///   [12..13] width, [14..15] height (uint16; 0 for a mesh); the payload follows.
   static std::string frameHeader(uint8_t opcode, uint8_t format, uint8_t flags, uint64_t revision, int width,

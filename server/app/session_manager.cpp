@@ -307,9 +307,20 @@ void LiveSession::paintPending() {
   }
   {
     std::lock_guard<std::mutex> subs(sub_mu_);
-    const FrameEvent event{rev, &*frame};
-    for (auto& [token, s] : subscribers_)
-      if (s.on_frame) s.on_frame(event);
+    if (!subscribers_.empty()) {
+      ImageWriteOptions wo;
+      wo.format = frame->preview ? ImageFileFormat::kJpeg : ImageFileFormat::kPng;
+      wo.png_compression = manager_->options().frame_png_compression;
+      wo.jpeg_quality = manager_->options().preview_jpeg_quality;
+      auto bytes = encodeImage(frame->atlas, wo);
+      if (bytes) {
+        const FrameEvent event{rev, &*frame,
+                               std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()),
+                               frame->preview};
+        for (auto& [token, s] : subscribers_)
+          if (s.on_frame) s.on_frame(event);
+      }
+    }
   }
   // A full-resolution frame once the drag settles (unless an edit comes first).
   if (dragging) manager_->requestRender(shared_from_this(), Clock::now() + manager_->options().settle);

@@ -43,12 +43,18 @@ struct ManagerOptions {
   int64_t max_mesh_faces = 2'000'000;
   int render_threads = 1;           // painters shared by all sessions
   std::chrono::milliseconds settle{150};  // after the last drag edit, a full-resolution frame
+  int frame_png_compression = 1;          // zlib level of full frames (speed over size)
+  int preview_jpeg_quality = 85;          // JPEG quality of preview frames
 };
 
 /// What a subscriber receives.
 struct FrameEvent {
   uint64_t revision = 0;
   const AtlasFrame* frame = nullptr;  // valid during the call
+  // The atlas encoded once for every subscriber: PNG (RGBA, coverage in alpha) for full frames,
+  // JPEG (RGB: the composite a viewer shows; 10x faster to encode) for previews during drags.
+  std::string_view encoded;
+  bool jpeg = false;
 };
 struct Subscriber {
   std::function<void(const FrameEvent&)> on_frame;

@@ -47,7 +47,12 @@ Expected<std::unique_ptr<TexturingSession>> TexturingSession::create(Mesh mesh, 
   if (options.preview_half) {
     const AtlasLayout half{std::max(1, s->atlas_.width / 2), std::max(1, s->atlas_.height / 2), &s->atlas_.uvs,
                            &s->atlas_.face_uvs};
-    FLEXI_ASSIGN_OR_RETURN(AtlasPainter small, AtlasPainter::create(mesh, half, std::nullopt, options.paint));
+    PaintOptions preview = options.paint;
+    if (options.preview_dbuffer_max_side > 0)
+      preview.dbuffer_max_side = preview.dbuffer_max_side > 0
+                                     ? std::min(preview.dbuffer_max_side, options.preview_dbuffer_max_side)
+                                     : options.preview_dbuffer_max_side;
+    FLEXI_ASSIGN_OR_RETURN(AtlasPainter small, AtlasPainter::create(mesh, half, std::nullopt, preview));
     s->half_.emplace(std::move(small));
   }
   s->mesh_ = std::move(mesh);
