@@ -1,0 +1,67 @@
+// Fuzz target for everything the server parses from clients (issue 4: "a libFuzzer target for the
+// message parser"): one input is tried as a WebSocket/REST edit message (JSON → applyEdit on a
+// session with stickers and constraints, and as a stored session state), as a constraint set, and
+// as a multipart/form-data body. Nothing may crash, hang, leak or trip a sanitizer; errors are
+// fine. Invariant checked: an edit that is accepted gives a state that round-trips through JSON.
+//
+// With clang: cmake -DFLEXI_BUILD_FUZZ=ON -DCMAKE_CXX_COMPILER=clang++ builds `message_parser_fuzzer`
+// (libFuzzer + ASan/UBSan): build/tests/message_parser_fuzzer protocol/examples -max_total_time=60.
+// Any compiler: `message_parser_fuzz_smoke` runs the same target over the golden examples and
+// random mutations of them for a bounded time (a ctest test).
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <cstdlib>
+#include <string_view>
+
+#include "protocol/constraints_json.h"
+#include "server/app/multipart.h"
+#include "server/app/session_state.h"
+
+namespace {
+
+using namespace flexi;
+using namespace flexi::server;
+
+const SessionState& seededState() {
+  static const SessionState s = [] {
+    SessionState st;
+    const MeshSize mesh{1000, 2000};
+    for (int k = 0; k < 2; ++k) {
+      auto r = applyEdit(st, {{"op", "add_sticker"}, {"image", "img"}}, mesh);
+      st = r->state;
+      for (int c = 0; c < 4; ++c)
+        st = applyEdit(st,
+                       {{"op", "add_constraint"}, {"sticker", r->created}, {"mesh", {{"vertex", 10 * c}}}, {"image", {c, c}}},
+                       mesh)
+                 ->state;
+    }
+    return st;
+  }();
+  return s;
+}
+
+void check(bool ok) {
+  if (!ok) std::abort();
+}
+
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  const std::string_view in(reinterpret_cast<const char*>(data), size);
+  const nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
+  if (!j.is_discarded()) {
+    auto r = applyEdit(seededState(), j, {1000, 2000}, {4, 8});
+    if (r) {
+      auto back = sessionStateFromJson(nlohmann::json::parse(toJson(r->state).dump()));
+      check(back.hasValue() && toJson(*back) == toJson(r->state));
+    }
+    (void)sessionStateFromJson(j);
+    (void)protocol::constraintSetFromJson(j);
+  }
+  (void)protocol::parseConstraintSet(in);
+  (void)parseMultipart(in, "B", 16);
+  if (size > 0) (void)multipartBoundary(in);
+  return 0;
+}
