@@ -98,7 +98,7 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::get(const std::string& id
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (auto it = live_.find(id); it != live_.end()) {
-      it->second->last_used_ = Clock::now();
+      it->second->touch();
       return it->second;
     }
     auto& m = loading_[id];
@@ -159,12 +159,23 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& i
 
 void SessionManager::evictIfNeeded() {
   std::lock_guard<std::mutex> lock(mu_);
+  // Idle ones first: journaled, they come back on the next get().
+  const int64_t idle_before =
+      (Clock::now() - options_.idle_unload).time_since_epoch().count();
+  for (auto it = live_.begin(); it != live_.end();) {
+    bool watched;
+    {
+      std::lock_guard<std::mutex> subs(it->second->sub_mu_);
+      watched = !it->second->subscribers_.empty();
+    }
+    it = !watched && it->second->last_used_.load() < idle_before ? live_.erase(it) : std::next(it);
+  }
   while (live_.size() > options_.max_live_sessions) {
     auto victim = live_.end();
     for (auto it = live_.begin(); it != live_.end(); ++it) {
       std::lock_guard<std::mutex> subs(it->second->sub_mu_);
       if (!it->second->subscribers_.empty()) continue;
-      if (victim == live_.end() || it->second->last_used_ < victim->second->last_used_) victim = it;
+      if (victim == live_.end() || it->second->last_used_.load() < victim->second->last_used_.load()) victim = it;
     }
     if (victim == live_.end()) return;  // every session has someone watching
     live_.erase(victim);                // journaled: it comes back on the next get()
@@ -223,7 +234,7 @@ void SessionManager::renderLoop() {
 
 Expected<LiveSession::EditAck> LiveSession::edit(const json& edit) {
   std::lock_guard<std::mutex> lock(mu_);
-  last_used_ = Clock::now();
+  touch();
   if (!edit.is_object() || !edit.contains("op") || !edit["op"].is_string())
     return invalidArgument("an edit is a JSON object with a string \"op\"");
   const std::string op = edit["op"].get<std::string>();

@@ -40,6 +40,7 @@ struct ManagerOptions {
   TexturingOptions texturing;       // atlas size, renderer, paint options
   SessionLimits limits;             // stickers, constraints per sticker
   size_t max_live_sessions = 64;    // in memory at once; the least recently used idle one is unloaded
+  std::chrono::seconds idle_unload{600};  // a session nobody watches or edits for this long leaves memory
   int64_t max_mesh_faces = 2'000'000;
   int render_threads = 1;           // painters shared by all sessions
   std::chrono::milliseconds settle{150};  // after the last drag edit, a full-resolution frame
@@ -157,7 +158,7 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   SessionManager* manager_;
   std::string id_;
   std::string mesh_asset_;
-  mutable std::mutex mu_;  // history_, painted_*, last_drag_, last_used_
+  mutable std::mutex mu_;  // history_, painted_*, last_drag_
   EditHistory history_;
   // The engine paints under engine_mu_ alone, so that edits (mu_) go on while a frame is painted
   // and are coalesced into the next one. Its mesh, atlas and renderer name never change after
@@ -171,7 +172,9 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   std::mutex sub_mu_;
   std::map<uint64_t, Subscriber> subscribers_;
   uint64_t next_token_ = 1;
-  std::chrono::steady_clock::time_point last_used_ = std::chrono::steady_clock::now();
+  // steady_clock ticks of the last get() or edit, read by the eviction without the session lock.
+  std::atomic<int64_t> last_used_{std::chrono::steady_clock::now().time_since_epoch().count()};
+  void touch() { last_used_ = std::chrono::steady_clock::now().time_since_epoch().count(); }
 };
 
 /// 32 lowercase hex digits from the OS's random source: 128-bit, unguessable session ids.
