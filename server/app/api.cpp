@@ -125,6 +125,14 @@ std::string Api::frameHeader(uint8_t opcode, uint8_t format, uint8_t flags, uint
 
 namespace {
 
+// A joining connection's subscription before and after its hello (SessionSocket::onOpen).
+struct JoinGate {
+  std::mutex mu;
+  bool open = false;      // the hello and the mesh frame are queued
+  uint64_t revision = 0;  // the hello's
+  std::vector<json> held; // events that arrived before
+};
+
 class SessionSocket final : public WebSocketHandler {
  public:
   SessionSocket(SessionManager& sessions, const ApiOptions& options) : sessions_(sessions), options_(options) {}
@@ -147,10 +155,16 @@ class SessionSocket final : public WebSocketHandler {
     }
     std::shared_ptr<LiveSession> session = *s;
     std::weak_ptr<Connection> weak = conn;
+    // Nothing reaches the client before its hello and mesh frame, and no frame older than the
+    // hello's revision after them (a paint in flight when it joined): events are held until the
+    // hello is out, frames dropped (requestFrame below paints the current revision).
+    auto gate = std::make_shared<JoinGate>();
     Subscriber sub;
-    sub.on_frame = [weak](const FrameEvent& e) {
+    sub.on_frame = [weak, gate](const FrameEvent& e) {
       auto c = weak.lock();
       if (!c) return;
+      std::lock_guard<std::mutex> lock(gate->mu);
+      if (!gate->open || e.revision < gate->revision) return;
       std::string msg = Api::frameHeader(1, e.jpeg ? 2 : 1, e.frame->preview ? 1 : 0, e.revision, e.frame->width,
                                          e.frame->height);
       msg.append(e.encoded);
@@ -166,22 +180,38 @@ class SessionSocket final : public WebSocketHandler {
                    {"unpainted", problems}}
                   .dump());
     };
-    sub.on_event = [weak](const json& event) {
-      if (auto c = weak.lock()) c->send(event.dump());
+    sub.on_event = [weak, gate](const json& event) {
+      auto c = weak.lock();
+      if (!c) return;
+      std::lock_guard<std::mutex> lock(gate->mu);
+      if (!gate->open) {
+        gate->held.push_back(event);
+        return;
+      }
+      c->send(event.dump());
     };
     const uint64_t token = session->subscribe(std::move(sub));
     {
       std::lock_guard<std::mutex> lock(mu_);
       joined_[conn->id()] = {session, token};
     }
+    auto glb = session->meshGlb();
     json hello = session->describe();
     hello["op"] = "hello";
     hello["session"] = session->id();
-    conn->send(hello.dump());
-    if (auto glb = session->meshGlb(); glb) {
-      std::string msg = Api::frameHeader(2, 3, 0, session->revision(), 0, 0);
-      msg.append(reinterpret_cast<const char*>(glb->data()), glb->size());
-      conn->send(std::move(msg), true);
+    {
+      std::lock_guard<std::mutex> lock(gate->mu);
+      gate->open = true;
+      gate->revision = hello["revision"].get<uint64_t>();
+      conn->send(hello.dump());
+      if (glb) {
+        std::string msg = Api::frameHeader(2, 3, 0, gate->revision, 0, 0);
+        msg.append(reinterpret_cast<const char*>(glb->data()), glb->size());
+        conn->send(std::move(msg), true);
+      }
+      for (const json& event : gate->held)  // what happened after the hello's state
+        if (!event.contains("revision") || event["revision"].get<uint64_t>() > gate->revision) conn->send(event.dump());
+      gate->held.clear();
     }
     session->requestFrame();
   }
