@@ -1,0 +1,380 @@
+// The REST API end to end over real sockets on 127.0.0.1 (server/app/api.h on the real transport):
+// the flow from a mesh upload to an atlas, a GLB that passes the Khronos glTF Validator, a Draco
+// GLB that Debian's draco_decoder decodes, the mapping, edits with undo/redo; then one case per
+// kind of bad input, each answered with its status and an RFC 9457 body naming the problem,
+// the session and the server unharmed afterwards.
+#include <gtest/gtest.h>
+
+#include "tests/server/app/e2e_test_util.h"
+
+namespace flexi::server::e2e {
+namespace {
+
+json sessionJson(std::uint16_t port, const std::string& id) {
+  const HttpRes res = httpCall(port, http::verb::get, "/v1/sessions/" + id);
+  EXPECT_EQ(res.result_int(), 200u) << describe(res);
+  return jsonBody(res);
+}
+
+const json* findConstraint(const json& state, const std::string& sticker, const std::string& constraint) {
+  for (const json& s : state["stickers"])
+    if (s["id"] == sticker)
+      for (const json& c : s["constraints"])
+        if (c["id"] == constraint) return &c;
+  return nullptr;
+}
+
+TEST(ServerE2E, RestFlowFromUploadToValidatedGlb) {
+  ServerFixture f;
+  const std::uint16_t port = f.port();
+  RestSession s;
+  ASSERT_NO_FATAL_FAILURE(createRestSession(port, &s, 12));
+  EXPECT_EQ(s.revision, 13u);
+  const std::string base = "/v1/sessions/" + s.id;
+  const SceneData& scene = sceneData();
+
+  json described = sessionJson(port, s.id);
+  EXPECT_EQ(described["revision"], 13);
+  EXPECT_EQ(described["mesh"]["faces"], scene.scene.model.numFaces());
+  EXPECT_EQ(described["mesh"]["vertices"], scene.scene.model.numVertices());
+  EXPECT_EQ(described["atlas"]["width"], 256);
+  ASSERT_EQ(described["state"]["stickers"].size(), 1u);
+  EXPECT_EQ(described["state"]["stickers"][0]["constraints"].size(), 12u);
+
+  // Atlas, PNG at full size: the photo covers a decent share of the texels.
+  HttpRes res = httpCall(port, http::verb::get, base + "/atlas");
+  ASSERT_EQ(res.result_int(), 200u) << describe(res);
+  EXPECT_EQ(res[http::field::content_type], "image/png");
+  EXPECT_EQ(res["X-Revision"], "13");
+  const LinearImage atlas = decodeImage(res.body(), "atlas.png");
+  ASSERT_EQ(atlas.width, 256);
+  ASSERT_EQ(atlas.height, 256);
+  const double share = alphaShare(atlas);
+  std::printf("[ e2e ] atlas 256x256: %.1f%% of the texels painted\n", 100 * share);
+  EXPECT_GT(share, 0.10);
+
+  // JPEG, resized.
+  res = httpCall(port, http::verb::get, base + "/atlas?format=jpeg&size=128");
+  ASSERT_EQ(res.result_int(), 200u) << describe(res);
+  EXPECT_EQ(res[http::field::content_type], "image/jpeg");
+  ASSERT_GE(res.body().size(), 3u);
+  EXPECT_EQ(res.body().substr(0, 3), "\xFF\xD8\xFF");
+  const LinearImage small = decodeImage(res.body(), "atlas.jpg");
+  EXPECT_EQ(small.width, 128);
+  EXPECT_EQ(small.height, 128);
+
+  // GLB, plain and Draco: both pass the Khronos glTF Validator; the Draco one decodes.
+  const TempDir dir("rest_glb");
+  res = httpCall(port, http::verb::get, base + "/model.glb");
+  ASSERT_EQ(res.result_int(), 200u) << describe(res);
+  EXPECT_EQ(res[http::field::content_type], "model/gltf-binary");
+  const std::string plain = res.body();
+  res = httpCall(port, http::verb::get, base + "/model.glb?draco=1");
+  ASSERT_EQ(res.result_int(), 200u) << describe(res);
+  const std::string draco = res.body();
+  const GlbChunks plain_chunks = parseGlb(plain), draco_chunks = parseGlb(draco);
+  ASSERT_TRUE(plain_chunks.gltf.is_object()) << "model.glb is not a GLB";
+  ASSERT_TRUE(draco_chunks.gltf.is_object()) << "model.glb?draco=1 is not a GLB";
+  EXPECT_FALSE(plain_chunks.gltf.contains("extensionsUsed") &&
+               plain_chunks.gltf["extensionsUsed"].dump().find("KHR_draco") != std::string::npos);
+  EXPECT_NE(draco_chunks.gltf.value("extensionsRequired", json::array()).dump().find("KHR_draco_mesh_compression"),
+            std::string::npos);
+  EXPECT_LT(draco.size(), plain.size());
+  // The engine reads both back with the mesh's faces.
+  for (const std::string* glb : {&plain, &draco}) {
+    auto mesh = readMeshFromMemory(*glb, "glb");
+    ASSERT_TRUE(mesh) << mesh.status().toString();
+    EXPECT_EQ(mesh->numFaces(), scene.scene.model.numFaces());
+  }
+  writeFile(dir.path() / "model.glb", plain);
+  writeFile(dir.path() / "model_draco.glb", draco);
+  std::string skip, output;
+  const json report = validateGltf({dir.path() / "model.glb", dir.path() / "model_draco.glb"}, &skip, &output);
+  if (skip.empty()) {
+    ASSERT_TRUE(report.is_object()) << "validator output is not JSON:\n" << output;
+    ASSERT_EQ(report["files"].size(), 2u) << output;
+    for (const json& file : report["files"]) {
+      ASSERT_FALSE(file.contains("failure")) << file.dump(1);
+      EXPECT_EQ(file["errors"], 0) << file["file"] << ": " << file["messages"].dump(1);
+      std::printf("[ gltf-validator %s ] %s: %d errors, %d warnings\n", report.value("validator", "?").c_str(),
+                  std::filesystem::path(file["file"].get<std::string>()).filename().c_str(),
+                  file["errors"].get<int>(), file["warnings"].get<int>());
+    }
+  } else {
+    std::printf("[ e2e ] glTF Validator skipped: %s\n", skip.c_str());
+  }
+  const std::string drc = dracoBuffer(draco_chunks);
+  ASSERT_FALSE(drc.empty()) << "no KHR_draco_mesh_compression buffer in model.glb?draco=1";
+  EXPECT_EQ(drc.substr(0, 5), "DRACO");
+  std::string decoder_output;
+  const int decoded_faces = dracoDecodedFaces(drc, dir.path(), &decoder_output);
+  if (decoded_faces == -2) {
+    std::printf("[ e2e ] draco_decoder not found (Debian package `draco`): Draco decode not checked\n");
+  } else {
+    EXPECT_EQ(decoded_faces, scene.scene.model.numFaces()) << decoder_output;
+  }
+
+  // Mapping: one T(v) per vertex.
+  res = httpCall(port, http::verb::get, base + "/mapping?sticker=s1");
+  ASSERT_EQ(res.result_int(), 200u) << describe(res);
+  const json mapping = jsonBody(res);
+  ASSERT_TRUE(mapping.is_object()) << res.body().substr(0, 200);
+  EXPECT_EQ(mapping["vertices"].size(), static_cast<size_t>(scene.scene.model.numVertices()));
+  EXPECT_EQ(mapping["distanceSum"].size(), static_cast<size_t>(scene.scene.model.numVertices()));
+  EXPECT_EQ(mapping["sticker"], "s1");
+  EXPECT_EQ(mapping["revision"], 13);
+  // A constrained vertex maps (close) to its image point.
+  const Constraint& c0 = scene.scene.constraints[0];
+  const json& t0 = mapping["vertices"][static_cast<size_t>(c0.mesh.vertex)];
+  EXPECT_NEAR(t0[0].get<double>(), c0.image.x() / 2, 2.0);
+  EXPECT_NEAR(t0[1].get<double>(), c0.image.y() / 2, 2.0);
+
+  // PATCH moves a constraint; undo and redo are one revision each and swap the states.
+  const std::string cid = s.constraints[3];
+  const json before = sessionJson(port, s.id)["state"];
+  const json* c = findConstraint(before, "s1", cid);
+  ASSERT_NE(c, nullptr) << before.dump();
+  const double x = (*c)["image"][0], y = (*c)["image"][1];
+  res = httpCall(port, http::verb::patch, base + "/stickers/s1/constraints/" + cid,
+                 json{{"image", {x + 7.5, y - 3.25}}}.dump());
+  ASSERT_EQ(res.result_int(), 200u) << describe(res);
+  EXPECT_EQ(jsonBody(res)["revision"], 14);
+  const json moved = sessionJson(port, s.id);
+  EXPECT_EQ(moved["revision"], 14);
+  c = findConstraint(moved["state"], "s1", cid);
+  ASSERT_NE(c, nullptr);
+  EXPECT_DOUBLE_EQ((*c)["image"][0].get<double>(), x + 7.5);
+  EXPECT_DOUBLE_EQ((*c)["image"][1].get<double>(), y - 3.25);
+  EXPECT_EQ(moved["can_undo"], true);
+  EXPECT_EQ(moved["can_redo"], false);
+
+  res = httpCall(port, http::verb::post, base + "/undo");
+  ASSERT_EQ(res.result_int(), 200u) << describe(res);
+  EXPECT_EQ(jsonBody(res)["revision"], 15);
+  json now = sessionJson(port, s.id);
+  EXPECT_EQ(now["revision"], 15);
+  EXPECT_EQ(now["state"], before);
+  EXPECT_EQ(now["can_redo"], true);
+  res = httpCall(port, http::verb::post, base + "/redo");
+  ASSERT_EQ(res.result_int(), 200u) << describe(res);
+  EXPECT_EQ(jsonBody(res)["revision"], 16);
+  now = sessionJson(port, s.id);
+  EXPECT_EQ(now["revision"], 16);
+  EXPECT_EQ(now["state"], moved["state"]);
+  // The same through POST /edits.
+  res = httpCall(port, http::verb::post, base + "/edits", R"({"op": "undo"})");
+  ASSERT_EQ(res.result_int(), 200u) << describe(res);
+  EXPECT_EQ(jsonBody(res)["revision"], 17);
+  EXPECT_EQ(sessionJson(port, s.id)["state"], before);
+
+  // Operations endpoints.
+  res = httpCall(port, http::verb::get, "/healthz");
+  EXPECT_EQ(res.result_int(), 200u) << describe(res);
+  res = httpCall(port, http::verb::get, "/readyz");
+  EXPECT_EQ(res.result_int(), 200u) << describe(res);
+  res = httpCall(port, http::verb::get, "/metrics");
+  ASSERT_EQ(res.result_int(), 200u) << describe(res);
+  EXPECT_NE(res.body().find("flexi_paint_seconds_bucket{le="), std::string::npos) << res.body();
+  EXPECT_NE(res.body().find("flexi_http_requests_total"), std::string::npos);
+  EXPECT_NE(res.body().find("flexi_open_connections"), std::string::npos) << "transport metrics missing";
+  res = httpCall(port, http::verb::get, "/v1/openapi.json");
+  if (std::filesystem::exists(ServerFixture::openapiPath())) {
+    ASSERT_EQ(res.result_int(), 200u) << describe(res);
+    const json doc = jsonBody(res);
+    ASSERT_TRUE(doc.is_object()) << "openapi.json is not JSON";
+    EXPECT_TRUE(doc.contains("openapi")) << "not an OpenAPI document";
+  } else {
+    EXPECT_TRUE(isProblem(res, 404, "OpenAPI"));
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Bad input
+
+class ServerBadInputE2E : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ASSERT_NO_FATAL_FAILURE(createRestSession(f_.port(), &s_, 3));
+    base_ = "/v1/sessions/" + s_.id;
+  }
+  // The server still answers, the session is where it was.
+  void expectUnharmed() {
+    const HttpRes res = httpCall(f_.port(), http::verb::get, base_);
+    ASSERT_EQ(res.result_int(), 200u) << describe(res);
+    EXPECT_EQ(jsonBody(res)["revision"], s_.revision);
+    EXPECT_EQ(httpCall(f_.port(), http::verb::get, "/healthz").result_int(), 200u);
+  }
+  HttpRes post(const std::string& target, std::string body) {
+    return httpCall(f_.port(), http::verb::post, target, std::move(body));
+  }
+
+  ServerFixture f_;
+  RestSession s_;
+  std::string base_;
+};
+
+TEST_F(ServerBadInputE2E, MalformedJsonEdit400) {
+  EXPECT_TRUE(isProblem(post(base_ + "/edits", R"({"op": "add_constraint", "sticker": )"), 400, "not valid JSON"));
+  EXPECT_TRUE(isProblem(post(base_ + "/edits", "[1, 2]"), 400, "JSON object"));
+  EXPECT_TRUE(isProblem(post(base_ + "/stickers/s1/constraints", "{mesh: 1}"), 400, "JSON"));
+  expectUnharmed();
+}
+
+TEST_F(ServerBadInputE2E, UnknownOp422) {
+  EXPECT_TRUE(isProblem(post(base_ + "/edits", R"({"op": "teleport_sticker", "sticker": "s1"})"), 422,
+                        "teleport_sticker"));
+  expectUnharmed();
+}
+
+TEST_F(ServerBadInputE2E, UnknownSticker422) {
+  EXPECT_TRUE(isProblem(post(base_ + "/stickers/s77/constraints", constraintBody(0).dump()), 422, "s77"));
+  EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::patch, base_ + "/stickers/s1/constraints/c999",
+                                 json{{"image", {1, 2}}}.dump()),
+                        422, "c999"));
+  // The mapping of an unknown sticker is a missing resource.
+  EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::get, base_ + "/mapping?sticker=s77"), 404, "s77"));
+  expectUnharmed();
+}
+
+TEST_F(ServerBadInputE2E, VertexOutOfRange422) {
+  const int vertices = sceneData().scene.model.numVertices();
+  EXPECT_TRUE(isProblem(post(base_ + "/stickers/s1/constraints",
+                             json{{"mesh", {{"vertex", vertices}}}, {"image", {10, 10}}}.dump()),
+                        422, "vertex"));
+  EXPECT_TRUE(isProblem(post(base_ + "/stickers/s1/constraints",
+                             json{{"mesh", {{"vertex", -1}}}, {"image", {10, 10}}}.dump()),
+                        422, "vertex"));
+  EXPECT_TRUE(isProblem(post(base_ + "/stickers/s1/constraints",
+                             json{{"mesh", {{"face", 1 << 20}, {"bary", {0.2, 0.3, 0.5}}}}, {"image", {1, 1}}}.dump()),
+                        422, "face"));
+  expectUnharmed();
+}
+
+TEST_F(ServerBadInputE2E, UploadsThatAreNotMeshesOrImages) {
+  const size_t sessions_before = f_.store().listSessions()->size();
+  // Not a mesh (an OBJ-hinted text that is no OBJ, and bytes with no format at all).
+  HttpRes res = post("/v1/sessions?format=obj", "this is not a mesh\n\x01\x02\x03");
+  EXPECT_TRUE(res.result_int() == 400u || res.result_int() == 422u) << describe(res);
+  EXPECT_TRUE(isProblem(res, res.result_int(), "")) << describe(res);
+  std::printf("[ e2e ] not-a-mesh upload: %s\n", describe(res).c_str());
+  res = post("/v1/sessions", std::string("\x89PNG\r\n\x1a\n garbage", 17));
+  EXPECT_GE(res.result_int(), 400u);
+  EXPECT_LT(res.result_int(), 500u) << describe(res);
+  EXPECT_TRUE(isProblem(res, res.result_int(), "")) << describe(res);
+  // Empty.
+  EXPECT_TRUE(isProblem(post("/v1/sessions?format=obj", ""), 422, "empty"));
+  EXPECT_EQ(f_.store().listSessions()->size(), sessions_before) << "a bad upload created a session";
+  // Not an image; an empty image upload.
+  res = post(base_ + "/images", "GIF89a but not really an image at all");
+  EXPECT_GE(res.result_int(), 400u);
+  EXPECT_LT(res.result_int(), 500u) << describe(res);
+  EXPECT_TRUE(isProblem(res, res.result_int(), "")) << describe(res);
+  EXPECT_TRUE(isProblem(post(base_ + "/images", ""), 422, "empty"));
+  expectUnharmed();
+}
+
+TEST_F(ServerBadInputE2E, UploadOverTheBodyLimit413) {
+  // Header only: refused as soon as Content-Length is read, before any body arrives.
+  {
+    server::test::HttpClient client(f_.port());
+    ASSERT_FALSE(client.connect_error);
+    ASSERT_FALSE(client.writeRaw("POST /v1/sessions?format=obj HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: " +
+                                 std::to_string(8ull * 1024 * 1024) + "\r\n\r\n"));
+    HttpRes res;
+    ASSERT_FALSE(client.read(res));
+    EXPECT_TRUE(isProblem(res, 413, ""));
+  }
+  // A whole body one byte over the limit.
+  std::string big(4ull * 1024 * 1024 + 1, 'v');
+  EXPECT_TRUE(isProblem(post("/v1/sessions?format=obj", std::move(big)), 413, ""));
+  EXPECT_GE(f_.server().metrics().rejected_413, 1u);
+  expectUnharmed();
+}
+
+TEST_F(ServerBadInputE2E, UnknownSessionWrongMethodUnknownPath) {
+  EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::get, "/v1/sessions/0123456789abcdef0123456789abcdef"), 404,
+                        "0123456789abcdef0123456789abcdef"));
+  EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::get, "/v1/sessions/not-an-id/atlas"), 404, "not-an-id"));
+  EXPECT_TRUE(isProblem(post("/v1/sessions/0123456789abcdef0123456789abcdef/edits", R"({"op": "undo"})"), 404,
+                        "no session"));
+  EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::delete_, "/v1/sessions"), 405, "method"));
+  EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::put, base_ + "/atlas"), 405, "method"));
+  EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::get, base_ + "/undo"), 405, "method"));
+  EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::get, base_ + "/nothing-here"), 404, "nothing-here"));
+  // A query parameter out of range.
+  EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::get, base_ + "/atlas?size=100000"), 400, "size"));
+  EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::get, base_ + "/atlas?format=gif"), 400, "format"));
+  // Undo with nothing to redo is a conflict.
+  EXPECT_TRUE(isProblem(post(base_ + "/redo", ""), 409, "nothing to redo"));
+  expectUnharmed();
+}
+
+TEST_F(ServerBadInputE2E, TruncatedUploadsDoNotHurtTheServer) {
+  const size_t sessions_before = f_.store().listSessions()->size();
+  const std::string obj = sceneData().obj;
+  // The client promises the whole mesh, sends a tenth of it and hangs up.
+  {
+    server::test::HttpClient client(f_.port());
+    ASSERT_FALSE(client.connect_error);
+    ASSERT_FALSE(client.writeRaw("POST /v1/sessions?format=obj HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: " +
+                                 std::to_string(obj.size()) + "\r\n\r\n" + obj.substr(0, obj.size() / 10)));
+    boost::system::error_code ec;
+    client.stream.socket().shutdown(tcp::socket::shutdown_both, ec);
+    client.stream.socket().close(ec);
+  }
+  EXPECT_EQ(httpCall(f_.port(), http::verb::get, "/healthz").result_int(), 200u);
+  // The same, but the client stays and goes quiet: 408 after body_timeout (1 s here).
+  {
+    server::test::HttpClient client(f_.port());
+    ASSERT_FALSE(client.connect_error);
+    ASSERT_FALSE(client.writeRaw("POST " + base_ + "/images HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 100000\r\n\r\n" +
+                                 sceneData().photo.substr(0, 1000)));
+    HttpRes res;
+    const auto t0 = std::chrono::steady_clock::now();
+    ASSERT_FALSE(client.read(res));
+    EXPECT_TRUE(isProblem(res, 408, ""));
+    EXPECT_LT(std::chrono::steady_clock::now() - t0, 4s);
+  }
+  // Garbage instead of HTTP.
+  {
+    server::test::HttpClient client(f_.port());
+    ASSERT_FALSE(client.connect_error);
+    ASSERT_FALSE(client.writeRaw("\x16\x03\x01 this is TLS, or noise\r\n\r\n"));
+    HttpRes res;
+    if (!client.read(res)) {
+      EXPECT_EQ(res.result_int(), 400u) << describe(res);
+    }
+  }
+  EXPECT_EQ(f_.store().listSessions()->size(), sessions_before) << "a truncated upload created a session";
+  expectUnharmed();
+  // And a complete upload still works.
+  EXPECT_EQ(post("/v1/sessions?format=obj", obj).result_int(), 201u);
+}
+
+TEST(ServerE2E, BearerTokenProtectsTheApi) {
+  FixtureOptions fo;
+  fo.bearer_token = "s3cret-t0ken";
+  ServerFixture f(fo);
+  const Headers right = {{"Authorization", "Bearer s3cret-t0ken"}};
+  HttpRes res = httpCall(f.port(), http::verb::post, "/v1/sessions?format=obj", sceneData().obj);
+  EXPECT_TRUE(isProblem(res, 401, "bearer token"));
+  EXPECT_EQ(res[http::field::www_authenticate], "Bearer");
+  EXPECT_TRUE(isProblem(httpCall(f.port(), http::verb::post, "/v1/sessions?format=obj", sceneData().obj,
+                                 {{"Authorization", "Bearer wrong"}}),
+                        401, "bearer token"));
+  EXPECT_TRUE(isProblem(httpCall(f.port(), http::verb::post, "/v1/sessions?format=obj", sceneData().obj,
+                                 {{"Authorization", "s3cret-t0ken"}}),
+                        401, "bearer token"));
+  EXPECT_EQ(f.store().listSessions()->size(), 0u) << "an unauthorised upload created a session";
+  res = httpCall(f.port(), http::verb::post, "/v1/sessions?format=obj", sceneData().obj, right);
+  ASSERT_EQ(res.result_int(), 201u) << describe(res);
+  const std::string id = jsonBody(res)["id"];
+  res = httpCall(f.port(), http::verb::get, "/v1/sessions/" + id, {}, right);
+  EXPECT_EQ(res.result_int(), 200u) << describe(res);
+  EXPECT_TRUE(isProblem(httpCall(f.port(), http::verb::get, "/v1/sessions/" + id), 401, "bearer token"));
+  // Health probes stay open (load balancers carry no token).
+  EXPECT_EQ(httpCall(f.port(), http::verb::get, "/healthz").result_int(), 200u);
+}
+
+}  // namespace
+}  // namespace flexi::server::e2e
