@@ -5,5 +5,6 @@ cd "$(dirname "$0")/.."
 bash tools/install_deps.sh
 npm ci --prefix tests/protocol --no-audit --no-fund --loglevel=error
 npm ci --prefix tests/export --no-audit --no-fund --loglevel=error
+npm ci --prefix tests/server/app --no-audit --no-fund --loglevel=error
 bash tools/build.sh -DFLEXI_BUILD_TESTS=ON -DFLEXI_BUILD_BENCH=ON
 ctest --test-dir build --output-on-failure -j2
