@@ -293,7 +293,15 @@ void LiveSession::paintPending() {
   std::unique_lock<std::mutex> lock(mu_);
   const uint64_t rev = history_.revision();
   const bool dragging = Clock::now() - last_drag_ < manager_->options().settle;
-  if (rev == painted_full_ || (dragging && rev == painted_any_)) return;
+  if (rev == painted_full_) return;
+  if (dragging && rev == painted_any_) {
+    // Its preview is out, but the settle frame may have been folded into this (earlier) entry
+    // by requestRender: ask for it again, due when the drag counts as settled.
+    const Clock::time_point settled = last_drag_ + manager_->options().settle;
+    lock.unlock();
+    manager_->requestRender(shared_from_this(), settled);
+    return;
+  }
   const SessionState state = history_.current();
   lock.unlock();
   Expected<AtlasFrame> frame = [&] {
