@@ -253,22 +253,24 @@ TEST_F(ServerBadInputE2E, VertexOutOfRange422) {
 TEST_F(ServerBadInputE2E, UploadsThatAreNotMeshesOrImages) {
   const size_t sessions_before = f_.store().listSessions()->size();
   // Not a mesh (an OBJ-hinted text that is no OBJ, and bytes with no format at all).
-  HttpRes res = post("/v1/sessions?format=obj", "this is not a mesh\n\x01\x02\x03");
-  EXPECT_TRUE(res.result_int() == 400u || res.result_int() == 422u) << describe(res);
-  EXPECT_TRUE(isProblem(res, res.result_int(), "")) << describe(res);
-  std::printf("[ e2e ] not-a-mesh upload: %s\n", describe(res).c_str());
-  res = post("/v1/sessions", std::string("\x89PNG\r\n\x1a\n garbage", 17));
-  EXPECT_GE(res.result_int(), 400u);
-  EXPECT_LT(res.result_int(), 500u) << describe(res);
-  EXPECT_TRUE(isProblem(res, res.result_int(), "")) << describe(res);
+  EXPECT_TRUE(isProblem(post("/v1/sessions?format=obj", "this is not a mesh\n\x01\x02\x03"), 400, "no faces"));
+  // Bytes of no mesh format at all: unprocessable.
+  EXPECT_TRUE(isProblem(post("/v1/sessions", std::string("\x89PNG\r\n\x1a\n garbage", 17)), 422, "unknown mesh format"));
+  EXPECT_TRUE(isProblem(post("/v1/sessions?format=ply", "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n"),
+                        400, ""));
   // Empty.
   EXPECT_TRUE(isProblem(post("/v1/sessions?format=obj", ""), 422, "empty"));
   EXPECT_EQ(f_.store().listSessions()->size(), sessions_before) << "a bad upload created a session";
   // Not an image; an empty image upload.
-  res = post(base_ + "/images", "GIF89a but not really an image at all");
-  EXPECT_GE(res.result_int(), 400u);
-  EXPECT_LT(res.result_int(), 500u) << describe(res);
-  EXPECT_TRUE(isProblem(res, res.result_int(), "")) << describe(res);
+  for (const std::string& bytes : {std::string("this is plain text, not an image"),
+                                   std::string("GIF89a but not really an image at all"),  // "claims" 25120 x 29813
+                                   sceneData().photo.substr(0, sceneData().photo.size() / 2)}) {  // truncated PNG
+    const HttpRes res = post(base_ + "/images", bytes);
+    EXPECT_GE(res.result_int(), 400u);
+    EXPECT_LT(res.result_int(), 500u) << describe(res);
+    EXPECT_TRUE(isProblem(res, res.result_int(), "image")) << describe(res);
+    std::printf("[ e2e ] not an image (%zu bytes): %s\n", bytes.size(), describe(res).c_str());
+  }
   EXPECT_TRUE(isProblem(post(base_ + "/images", ""), 422, "empty"));
   expectUnharmed();
 }

@@ -214,14 +214,17 @@ TEST_F(WebSocketE2E, DragIsCoalescedAndSettlesAtFullResolution) {
   // Acks in order, one revision each.
   int expect_seq = 101;
   uint64_t expect_rev = s_.revision + 1;
-  int frames = 0, previews = 0;
+  int frames = 0, previews = 0, stale_after_last_ack = 0;
   uint64_t last_preview = 0;
+  bool last_acked = false;
   for (size_t i = before; i < ws.log.size(); ++i) {
     const Msg& m = ws.log[i];
     if (isOp(m, "ack")) {
       EXPECT_EQ(m.j["seq"], expect_seq++);
       EXPECT_EQ(m.j["revision"], expect_rev++);
+      last_acked = m.j["seq"] == 100 + moves;
     }
+    if (last_acked && isAtlas(m) && m.h.revision < final_revision) ++stale_after_last_ack;
     EXPECT_FALSE(isOp(m, "error")) << m.data;
     if (!isAtlas(m)) continue;
     ++frames;
@@ -237,11 +240,14 @@ TEST_F(WebSocketE2E, DragIsCoalescedAndSettlesAtFullResolution) {
       EXPECT_EQ(m.h.format, 1) << "full frames are PNG";
     }
   }
-  std::printf("[ e2e ] drag: %d edits -> %d frames (%d previews) in %.3f s, settled at revision %llu\n", moves, frames,
-              previews, seconds, static_cast<unsigned long long>(final_revision));
+  std::printf("[ e2e ] drag: %d edits -> %d frames (%d previews, %d older than the last edit after its ack) in %.3f s, "
+              "settled at revision %llu\n",
+              moves, frames, previews, stale_after_last_ack, seconds, static_cast<unsigned long long>(final_revision));
   EXPECT_GE(previews, 1) << "no half-resolution frame during the drag";
-  // Coalescing: at most one frame per revision plus the settle frame, never a backlog.
+  // Coalescing: at most one frame per revision plus the settle frame; and no backlog: once the
+  // last edit is acknowledged, at most the paint then in flight shows an older revision.
   EXPECT_LE(frames, moves + 1);
+  EXPECT_LE(stale_after_last_ack, 1) << "the painter works through a backlog of old revisions";
   EXPECT_TRUE(atlasRevisionsNonDecreasing(ws.log));
   // Nothing more after the settle frame (the final revision is painted once at full size).
   const Msg* extra = ws.readUntil(isAtlas, 600ms);
