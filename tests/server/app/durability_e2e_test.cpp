@@ -133,6 +133,56 @@ TEST(DurabilityE2E, AcknowledgedEditsSurviveKill9) {
   EXPECT_TRUE(second.process->waitExit(5000ms));
 }
 
+// kill -9 in the middle of a burst of WebSocket edits: every acknowledged one is back, and the
+// state is exactly that of the revision the server came back at (no half-applied edit).
+TEST(DurabilityE2E, WebSocketEditsInFlightAtKill9) {
+  const TempDir dir("durability_ws");
+  const std::filesystem::path data = dir.path() / "data";
+  Serve first;
+  ASSERT_NO_FATAL_FAILURE(startServe(data, &first));
+  SessionWs ws;
+  ASSERT_FALSE(ws.connect(first.port, first.demo));
+  const SessionWs::Msg* hello = ws.readOp("hello");
+  ASSERT_NE(hello, nullptr) << ws.last_error.message();
+  const uint64_t base = hello->j["revision"];
+  const std::string cid = hello->j["state"]["stickers"][0]["constraints"][0]["id"];
+  const int burst = 40, kill_after = 12;
+  auto imageOf = [](int k) { return json::array({100.0 + k, 50.0 + 0.5 * k}); };
+  for (int k = 1; k <= burst; ++k)
+    ASSERT_FALSE(ws.send({{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", cid}, {"image", imageOf(k)},
+                          {"seq", k}}));
+  uint64_t acknowledged = base;
+  int acks = 0;
+  ASSERT_NE(ws.readUntil([&](const SessionWs::Msg& m) {
+    if (m.binary || m.j.value("op", "") != "ack") return false;
+    acknowledged = m.j["revision"];
+    return ++acks == kill_after;
+  }),
+            nullptr)
+      << ws.last_error.message();
+  first.process->kill(SIGKILL);
+  ASSERT_TRUE(first.process->waitExit(5000ms));
+  EXPECT_EQ(acknowledged, base + kill_after);
+
+  Serve second;
+  ASSERT_NO_FATAL_FAILURE(startServe(data, &second));
+  const HttpRes res = httpCall(second.port, http::verb::get, "/v1/sessions/" + first.demo);
+  ASSERT_EQ(res.result_int(), 200u) << describe(res);
+  const json session = jsonBody(res);
+  const uint64_t revision = session["revision"];
+  std::printf("[ e2e ] kill -9 after %d of %d edits acknowledged: back at revision %llu (acknowledged %llu)\n",
+              kill_after, burst, static_cast<unsigned long long>(revision),
+              static_cast<unsigned long long>(acknowledged));
+  EXPECT_GE(revision, acknowledged) << "an acknowledged edit was lost";
+  EXPECT_LE(revision, base + burst);
+  // The state is the one of that revision: edit k moved the constraint to imageOf(k).
+  const json& c = session["state"]["stickers"][0]["constraints"][0];
+  EXPECT_EQ(c["id"], cid);
+  EXPECT_EQ(c["image"], imageOf(static_cast<int>(revision - base)));
+  second.process->kill(SIGTERM);
+  EXPECT_TRUE(second.process->waitExit(5000ms));
+}
+
 TEST(DurabilityE2E, SigtermStopsGracefully) {
   const TempDir dir("sigterm");
   Serve serve;
