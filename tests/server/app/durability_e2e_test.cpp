@@ -16,9 +16,9 @@ struct Serve {
 };
 
 void startServe(const std::filesystem::path& data, Serve* out) {
-  out->process = std::make_unique<ChildProcess>(std::vector<std::string>{
-      FLEXI_CLI_PATH, "serve", "--host", "127.0.0.1", "--port", "0", "--data", data.string(), "--renderer", "cpu",
-      "--atlas-size", "256", "--workers", "2", "--render-threads", "1"});
+  out->process = std::make_unique<ChildProcess>(
+      std::vector<std::string>{FLEXI_CLI_PATH, "serve", "--host", "127.0.0.1", "--port", "0", "--data", data.string(),
+                               "--renderer", "cpu", "--atlas-size", "256", "--workers", "2", "--render-threads", "1"});
   const auto serving = out->process->waitForLine("serving on http://127.0.0.1:", 15s);
   ASSERT_TRUE(serving) << "no \"serving on\" line; stderr:\n" << out->process->stderrText();
   out->port = static_cast<std::uint16_t>(std::atoi(serving->c_str()));
@@ -69,8 +69,8 @@ TEST(DurabilityE2E, AcknowledgedEditsSurviveKill9) {
   const auto c_at = [&](size_t k) { return "/stickers/s1/constraints/" + ids[k]; };
   edit(http::verb::patch, c_at(0), {{"image", {111.5, 222.25}}}, 200);
   edit(http::verb::patch, c_at(1), {{"mesh", {{"vertex", 100}}}}, 200);
-  const json added = edit(http::verb::post, "/stickers/s1/constraints",
-                          {{"mesh", {{"vertex", 500}}}, {"image", {600.0, 400.0}}}, 201);
+  const json added =
+      edit(http::verb::post, "/stickers/s1/constraints", {{"mesh", {{"vertex", 500}}}, {"image", {600.0, 400.0}}}, 201);
   const std::string added_id = added.value("created", "");
   EXPECT_FALSE(added_id.empty());
   edit(http::verb::delete_, c_at(2), nullptr, 200);
@@ -149,8 +149,8 @@ TEST(DurabilityE2E, WebSocketEditsInFlightAtKill9) {
   const int burst = 40, kill_after = 12;
   auto imageOf = [](int k) { return json::array({100.0 + k, 50.0 + 0.5 * k}); };
   for (int k = 1; k <= burst; ++k)
-    ASSERT_FALSE(ws.send({{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", cid}, {"image", imageOf(k)},
-                          {"seq", k}}));
+    ASSERT_FALSE(ws.send(
+        {{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", cid}, {"image", imageOf(k)}, {"seq", k}}));
   uint64_t acknowledged = base;
   int acks = 0;
   ASSERT_NE(ws.readUntil([&](const SessionWs::Msg& m) {

@@ -25,8 +25,8 @@
 #include <functional>
 #include <memory>
 #include <mutex>
-#include <optional>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -192,8 +192,8 @@ class ServerFixture {
     so.drain_timeout = 3000ms;
     so.ws_close_timeout = 2000ms;
     Api* api = api_.get();
-    server_ = std::make_unique<Server>(so, [api](Request r) { return api->handle(std::move(r)); },
-                                       api_->webSocketHandler());
+    server_ = std::make_unique<Server>(
+        so, [api](Request r) { return api->handle(std::move(r)); }, api_->webSocketHandler());
     if (Status st = server_->start(); !st) throw std::runtime_error("start: " + st.toString());
     Server* srv = server_.get();
     api_->setTransportMetrics([srv] { return srv->metrics(); });
@@ -265,8 +265,7 @@ inline ::testing::AssertionResult isProblem(const HttpRes& res, int status, cons
   if (res[http::field::content_type] != "application/problem+json")
     return ::testing::AssertionFailure() << "not application/problem+json: " << describe(res);
   const json body = jsonBody(res);
-  if (!body.is_object() || body.value("status", 0) != status || !body.contains("detail") ||
-      !body["detail"].is_string())
+  if (!body.is_object() || body.value("status", 0) != status || !body.contains("detail") || !body["detail"].is_string())
     return ::testing::AssertionFailure() << "not a problem body: " << describe(res);
   if (body["detail"].get<std::string>().find(detail_part) == std::string::npos)
     return ::testing::AssertionFailure() << "detail does not name \"" << detail_part << "\": " << describe(res);
@@ -319,8 +318,8 @@ inline void createRestSession(std::uint16_t port, RestSession* out, int constrai
 // Binary formats
 
 inline LinearImage decodeImage(std::string_view bytes, const std::string& name) {
-  auto image = readImageFromMemory(
-      std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()), name);
+  auto image =
+      readImageFromMemory(std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()), name);
   return image ? std::move(image).value() : LinearImage{};
 }
 
@@ -398,9 +397,8 @@ inline int dracoDecodedFaces(const std::string& drc, const std::filesystem::path
   if (decoder.empty() || !std::filesystem::exists(decoder)) return -2;
   const std::filesystem::path in = dir / "mesh.drc", out = dir / "mesh_decoded.obj";
   writeFile(in, drc);
-  const int rc = runCommand(shellQuote(decoder.string()) + " -i " + shellQuote(in.string()) + " -o " +
-                                shellQuote(out.string()),
-                            output);
+  const int rc = runCommand(
+      shellQuote(decoder.string()) + " -i " + shellQuote(in.string()) + " -o " + shellQuote(out.string()), output);
   if (rc != 0) return -1;
   auto mesh = readMesh(out.string());
   if (!mesh) {
@@ -460,8 +458,7 @@ class SessionWs {
     for (;;) {
       beast::flat_buffer buf;
       beast::get_lowest_layer(ws.ws).expires_at(end);
-      const boost::system::error_code ec =
-          server::test::runOp(ws.ioc, [&](auto h) { ws.ws.async_read(buf, h); });
+      const boost::system::error_code ec = server::test::runOp(ws.ioc, [&](auto h) { ws.ws.async_read(buf, h); });
       if (ec) {
         last_error = ec;
         return nullptr;
@@ -480,8 +477,7 @@ class SessionWs {
   }
   /// The next text message with "op" == op.
   const Msg* readOp(const std::string& op, std::chrono::milliseconds timeout = 10'000ms) {
-    return readUntil([&](const Msg& m) { return !m.binary && m.j.is_object() && m.j.value("op", "") == op; },
-                     timeout);
+    return readUntil([&](const Msg& m) { return !m.binary && m.j.is_object() && m.j.value("op", "") == op; }, timeout);
   }
 
   server::test::WsClient ws;

@@ -97,8 +97,8 @@ TEST(ServerE2E, RestFlowFromUploadToValidatedGlb) {
       ASSERT_FALSE(file.contains("failure")) << file.dump(1);
       EXPECT_EQ(file["errors"], 0) << file["file"] << ": " << file["messages"].dump(1);
       std::printf("[ gltf-validator %s ] %s: %d errors, %d warnings\n", report.value("validator", "?").c_str(),
-                  std::filesystem::path(file["file"].get<std::string>()).filename().c_str(),
-                  file["errors"].get<int>(), file["warnings"].get<int>());
+                  std::filesystem::path(file["file"].get<std::string>()).filename().c_str(), file["errors"].get<int>(),
+                  file["warnings"].get<int>());
     }
   } else {
     std::printf("[ e2e ] glTF Validator skipped: %s\n", skip.c_str());
@@ -221,16 +221,16 @@ TEST_F(ServerBadInputE2E, MalformedJsonEdit400) {
 }
 
 TEST_F(ServerBadInputE2E, UnknownOp422) {
-  EXPECT_TRUE(isProblem(post(base_ + "/edits", R"({"op": "teleport_sticker", "sticker": "s1"})"), 422,
-                        "teleport_sticker"));
+  EXPECT_TRUE(
+      isProblem(post(base_ + "/edits", R"({"op": "teleport_sticker", "sticker": "s1"})"), 422, "teleport_sticker"));
   expectUnharmed();
 }
 
 TEST_F(ServerBadInputE2E, UnknownSticker422) {
   EXPECT_TRUE(isProblem(post(base_ + "/stickers/s77/constraints", constraintBody(0).dump()), 422, "s77"));
-  EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::patch, base_ + "/stickers/s1/constraints/c999",
-                                 json{{"image", {1, 2}}}.dump()),
-                        422, "c999"));
+  EXPECT_TRUE(isProblem(
+      httpCall(f_.port(), http::verb::patch, base_ + "/stickers/s1/constraints/c999", json{{"image", {1, 2}}}.dump()),
+      422, "c999"));
   // The mapping of an unknown sticker is a missing resource.
   EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::get, base_ + "/mapping?sticker=s77"), 404, "s77"));
   expectUnharmed();
@@ -238,12 +238,12 @@ TEST_F(ServerBadInputE2E, UnknownSticker422) {
 
 TEST_F(ServerBadInputE2E, VertexOutOfRange422) {
   const int vertices = sceneData().scene.model.numVertices();
-  EXPECT_TRUE(isProblem(post(base_ + "/stickers/s1/constraints",
-                             json{{"mesh", {{"vertex", vertices}}}, {"image", {10, 10}}}.dump()),
-                        422, "vertex"));
-  EXPECT_TRUE(isProblem(post(base_ + "/stickers/s1/constraints",
-                             json{{"mesh", {{"vertex", -1}}}, {"image", {10, 10}}}.dump()),
-                        422, "vertex"));
+  EXPECT_TRUE(isProblem(
+      post(base_ + "/stickers/s1/constraints", json{{"mesh", {{"vertex", vertices}}}, {"image", {10, 10}}}.dump()), 422,
+      "vertex"));
+  EXPECT_TRUE(
+      isProblem(post(base_ + "/stickers/s1/constraints", json{{"mesh", {{"vertex", -1}}}, {"image", {10, 10}}}.dump()),
+                422, "vertex"));
   EXPECT_TRUE(isProblem(post(base_ + "/stickers/s1/constraints",
                              json{{"mesh", {{"face", 1 << 20}, {"bary", {0.2, 0.3, 0.5}}}}, {"image", {1, 1}}}.dump()),
                         422, "face"));
@@ -255,7 +255,8 @@ TEST_F(ServerBadInputE2E, UploadsThatAreNotMeshesOrImages) {
   // Not a mesh (an OBJ-hinted text that is no OBJ, and bytes with no format at all).
   EXPECT_TRUE(isProblem(post("/v1/sessions?format=obj", "this is not a mesh\n\x01\x02\x03"), 400, "no faces"));
   // Bytes of no mesh format at all: unprocessable.
-  EXPECT_TRUE(isProblem(post("/v1/sessions", std::string("\x89PNG\r\n\x1a\n garbage", 17)), 422, "unknown mesh format"));
+  EXPECT_TRUE(
+      isProblem(post("/v1/sessions", std::string("\x89PNG\r\n\x1a\n garbage", 17)), 422, "unknown mesh format"));
   EXPECT_TRUE(isProblem(post("/v1/sessions?format=ply", "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n"),
                         400, ""));
   // Empty.
@@ -297,8 +298,8 @@ TEST_F(ServerBadInputE2E, UnknownSessionWrongMethodUnknownPath) {
   EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::get, "/v1/sessions/0123456789abcdef0123456789abcdef"), 404,
                         "0123456789abcdef0123456789abcdef"));
   EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::get, "/v1/sessions/not-an-id/atlas"), 404, "not-an-id"));
-  EXPECT_TRUE(isProblem(post("/v1/sessions/0123456789abcdef0123456789abcdef/edits", R"({"op": "undo"})"), 404,
-                        "no session"));
+  EXPECT_TRUE(
+      isProblem(post("/v1/sessions/0123456789abcdef0123456789abcdef/edits", R"({"op": "undo"})"), 404, "no session"));
   EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::delete_, "/v1/sessions"), 405, "method"));
   EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::put, base_ + "/atlas"), 405, "method"));
   EXPECT_TRUE(isProblem(httpCall(f_.port(), http::verb::get, base_ + "/undo"), 405, "method"));
@@ -329,7 +330,8 @@ TEST_F(ServerBadInputE2E, TruncatedUploadsDoNotHurtTheServer) {
   {
     server::test::HttpClient client(f_.port());
     ASSERT_FALSE(client.connect_error);
-    ASSERT_FALSE(client.writeRaw("POST " + base_ + "/images HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 100000\r\n\r\n" +
+    ASSERT_FALSE(client.writeRaw("POST " + base_ +
+                                 "/images HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 100000\r\n\r\n" +
                                  sceneData().photo.substr(0, 1000)));
     HttpRes res;
     const auto t0 = std::chrono::steady_clock::now();

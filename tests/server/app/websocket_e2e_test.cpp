@@ -80,6 +80,7 @@ TEST_F(WebSocketE2E, JoinGetsHelloDracoMeshAndAtlas) {
   ASSERT_TRUE(read) << read.status().toString();
   EXPECT_EQ(read->numFaces(), faces);
   EXPECT_GT(read->uvs.rows(), 0) << "the mesh frame has no atlas UVs";
+  EXPECT_GT(read->normals.rows(), 0) << "the mesh frame has no normals";
   const GlbChunks chunks = parseGlb(glb);
   const std::string drc = dracoBuffer(chunks);
   ASSERT_FALSE(drc.empty()) << "the mesh frame is not Draco-compressed";
@@ -240,9 +241,10 @@ TEST_F(WebSocketE2E, DragIsCoalescedAndSettlesAtFullResolution) {
       EXPECT_EQ(m.h.format, 1) << "full frames are PNG";
     }
   }
-  std::printf("[ e2e ] drag: %d edits -> %d frames (%d previews, %d older than the last edit after its ack) in %.3f s, "
-              "settled at revision %llu\n",
-              moves, frames, previews, stale_after_last_ack, seconds, static_cast<unsigned long long>(final_revision));
+  std::printf(
+      "[ e2e ] drag: %d edits -> %d frames (%d previews, %d older than the last edit after its ack) in %.3f s, "
+      "settled at revision %llu\n",
+      moves, frames, previews, stale_after_last_ack, seconds, static_cast<unsigned long long>(final_revision));
   EXPECT_GE(previews, 1) << "no half-resolution frame during the drag";
   // Coalescing: at most one frame per revision plus the settle frame; and no backlog: once the
   // last edit is acknowledged, at most the paint then in flight shows an older revision.
@@ -314,7 +316,8 @@ TEST_F(WebSocketE2E, BadMessagesGetErrorsAndTheConnectionStaysUsable) {
            .dump(),
        false, 422, 5, "s42"},
       {"vertex out of range",
-       json{{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", vertices}}}, {"image", {1, 2}}, {"seq", 6}}
+       json{
+           {"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", vertices}}}, {"image", {1, 2}}, {"seq", 6}}
            .dump(),
        false, 422, 6, "vertex"},
       {"bad bary",
@@ -393,9 +396,9 @@ TEST_F(WebSocketE2E, NodeWsClientJoinsAndEdits) {
   const std::string url = "ws://127.0.0.1:" + std::to_string(f_.port()) + "/v1/sessions/" + s_.id + "/ws";
   std::string output;
   const auto t0 = std::chrono::steady_clock::now();
-  const int rc = runCommand(shellQuote(node.string()) + " " + shellQuote((dir / "ws_client.mjs").string()) + " " +
-                                shellQuote(url),
-                            &output, 15);
+  const int rc =
+      runCommand(shellQuote(node.string()) + " " + shellQuote((dir / "ws_client.mjs").string()) + " " + shellQuote(url),
+                 &output, 15);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (rc == 77) GTEST_SKIP() << output;
   ASSERT_EQ(rc, 0) << output;
