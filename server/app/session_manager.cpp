@@ -290,6 +290,12 @@ void LiveSession::requestFrame() {
 }
 
 void LiveSession::paintPending() {
+  {
+    // Frames are for subscribers; REST downloads paint their own (renderNow), and a client that
+    // joins asks for one (requestFrame).
+    std::lock_guard<std::mutex> subs(sub_mu_);
+    if (subscribers_.empty()) return;
+  }
   std::unique_lock<std::mutex> lock(mu_);
   const uint64_t rev = history_.revision();
   const bool dragging = Clock::now() - last_drag_ < manager_->options().settle;
