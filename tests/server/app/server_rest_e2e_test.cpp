@@ -177,6 +177,8 @@ TEST(ServerE2E, RestFlowFromUploadToValidatedGlb) {
   EXPECT_NE(res.body().find("flexi_paint_seconds_bucket{le="), std::string::npos) << res.body();
   EXPECT_NE(res.body().find("flexi_http_requests_total"), std::string::npos);
   EXPECT_NE(res.body().find("flexi_open_connections"), std::string::npos) << "transport metrics missing";
+  // Nobody watched over a WebSocket: the REST edits painted nothing in the background.
+  EXPECT_NE(res.body().find("\nflexi_frames_total 0\n"), std::string::npos) << res.body();
   res = httpCall(port, http::verb::get, "/v1/openapi.json");
   if (std::filesystem::exists(ServerFixture::openapiPath())) {
     ASSERT_EQ(res.result_int(), 200u) << describe(res);
