@@ -604,10 +604,8 @@ TEST_F(ProtocolExamplesLive, WebSocketMessagesAreWhatTheServerSends) {
     real["error_painting.json"] = bad_seq[0];  // the painter's error has the same fields (no seq)
   }
   // Frames: each binary atlas frame is followed by its "frame" message; the newest revision is
-  // painted at full resolution once edits settle. (A settle frame after a drag can be lost when a
-  // non-drag edit follows within the settle time: LiveSession::paintPending returns early for a
-  // revision already painted as a preview without asking for the settle frame again. So the last
-  // edit here comes after the settle time, where every edit gets a full frame.)
+  // painted at full resolution once edits settle. The last edit comes after the settle time, so
+  // that its frame is a full one whatever the timing of the drag above.
   std::this_thread::sleep_for(3 * manager_->options().settle);
   {
     const std::vector<json> r = sendWs(conn, R"({"op": "update_sticker", "sticker": "s2", "name": "Settled"})");
