@@ -90,7 +90,9 @@ std::string photoPng() {
 // 6-pixel grid).
 std::vector<json> baseEdits(const std::string& image) {
   auto constraint = [](const char* s, int v) {
-    return json{{"op", "add_constraint"}, {"sticker", s}, {"mesh", {{"vertex", v}}},
+    return json{{"op", "add_constraint"},
+                {"sticker", s},
+                {"mesh", {{"vertex", v}}},
                 {"image", {(v % 10) * 6.0, (v / 10) * 6.0}}};
   };
   return {{{"op", "add_sticker"}, {"image", image}, {"name", "Front label"}},
@@ -319,7 +321,8 @@ TEST(ProtocolExamples, WebSocketStatesInExamplesRoundTrip) {
     std::set<std::string> ids;
     for (const json& st : m["state"]["stickers"]) {
       EXPECT_TRUE(ids.insert(st["id"].get<std::string>()).second) << f.filename();
-      for (const json& c : st["constraints"]) EXPECT_TRUE(ids.insert(c["id"].get<std::string>()).second) << f.filename();
+      for (const json& c : st["constraints"])
+        EXPECT_TRUE(ids.insert(c["id"].get<std::string>()).second) << f.filename();
     }
     for (const std::string& id : ids) EXPECT_LT(std::stoll(id.substr(1)), s->next_id) << f.filename() << " " << id;
   }
@@ -522,11 +525,10 @@ TEST_F(ProtocolExamplesLive, WebSocketMessagesAreWhatTheServerSends) {
     EXPECT_EQ(described, h);
   }
   // The client examples, in an order where each makes sense; every file of ws/client is here.
-  const std::vector<std::string> script = {"add_sticker.json",      "add_constraint.json",
-                                           "move_constraint_drag.json", "get_mapping.json",
-                                           "ping.json",             "ping_without_seq.json",
-                                           "update_sticker_without_seq.json", "undo.json",
-                                           "redo.json"};
+  const std::vector<std::string> script = {
+      "add_sticker.json", "add_constraint.json",   "move_constraint_drag.json",       "get_mapping.json",
+      "ping.json",        "ping_without_seq.json", "update_sticker_without_seq.json", "undo.json",
+      "redo.json"};
   {
     std::set<std::string> files;
     for (const fs::path& f : jsonFiles(kExamples / "ws" / "client")) files.insert(f.filename().string());
@@ -620,12 +622,14 @@ TEST_F(ProtocolExamplesLive, WebSocketMessagesAreWhatTheServerSends) {
         if (f["op"] == "frame" && f["revision"] == last_ack && f["preview"] == false) return true;
       }
     return false;
-  })) << "no full-resolution frame of revision " << last_ack << ":" << [&] {
-    std::string seen;
-    for (const auto& m : conn->since(0))
-      seen += m.binary ? " [binary rev " + std::to_string(readHeader(m.payload).revision) + "]" : " " + m.payload.substr(0, 90);
-    return seen;
-  }();
+  })) << "no full-resolution frame of revision "
+      << last_ack << ":" << [&] {
+           std::string seen;
+           for (const auto& m : conn->since(0))
+             seen += m.binary ? " [binary rev " + std::to_string(readHeader(m.payload).revision) + "]"
+                              : " " + m.payload.substr(0, 90);
+           return seen;
+         }();
   {
     const auto all = conn->since(0);
     uint64_t last_frame = 0;
