@@ -119,11 +119,13 @@ int main(int argc, char** argv) {
   net::io_context ioc;
   websocket::stream<net::ip::tcp::socket> ws(ioc);
   ws.next_layer().connect({net::ip::make_address("127.0.0.1"), srv.port()});
+  ws.next_layer().set_option(net::ip::tcp::no_delay(true));  // as a browser does
   ws.set_option(websocket::stream_base::decorator(
       [](websocket::request_type& r) { r.set(beast::http::field::sec_websocket_protocol, "flexistickers.v1"); }));
   ws.handshake("127.0.0.1", "/v1/sessions/" + (*session)->id() + "/ws");
   const uint64_t initial = (*session)->revision();
   std::string renderer_name;
+  std::vector<double> paint_ms;  // the server's own sync + paint time, from the "frame" messages
   auto readUntilFrame = [&](uint64_t revision, bool* preview) {
     for (;;) {
       beast::flat_buffer b;
@@ -133,6 +135,10 @@ int main(int argc, char** argv) {
         if (renderer_name.empty() && msg.find("\"hello\"") != std::string::npos) {
           const auto pos = msg.find("\"renderer\":\"");
           if (pos != std::string::npos) renderer_name = msg.substr(pos + 12, msg.find('"', pos + 12) - pos - 12);
+        }
+        if (msg.find("\"op\":\"frame\"") != std::string::npos) {
+          const auto j = nlohmann::json::parse(msg, nullptr, false);
+          if (j.is_object() && j.contains("seconds")) paint_ms.push_back(1000.0 * j["seconds"].get<double>());
         }
         continue;
       }
@@ -171,6 +177,11 @@ int main(int argc, char** argv) {
               std::thread::hardware_concurrency());
   std::printf("  p50 %.1f ms  p90 %.1f ms  p99 %.1f ms  max %.1f ms  mean %.1f ms\n", pct(0.5), pct(0.9), pct(0.99),
               ms.back(), mean);
+  if (!paint_ms.empty()) {
+    std::sort(paint_ms.begin(), paint_ms.end());
+    std::printf("  of which the server's sync + paint: p50 %.1f ms (the rest: journal fsync, encode, transport)\n",
+                paint_ms[paint_ms.size() / 2]);
+  }
   std::filesystem::remove_all(dir);
   return 0;
 }

@@ -91,7 +91,6 @@ Expected<json> parseBody(const Request& req) {
   return body;
 }
 
-std::string statusName(StatusCode code) { return toString(code); }
 
 }  // namespace
 
@@ -141,9 +140,20 @@ class SessionSocket final : public WebSocketHandler {
     const std::vector<std::string> p = splitPath(sv(upgrade.target()));
     if (p.size() != 4 || p[0] != "v1" || p[1] != "sessions" || p[3] != "ws")
       return UpgradeDecision::reject(http::status::not_found, "no WebSocket here: use /v1/sessions/{id}/ws");
+    if (!options_.bearer_token.empty()) {
+      // Browsers cannot set Authorization on a WebSocket: the token may also come as the
+      // access_token query parameter (RFC 6750 §2.3).
+      const bool header = sv(upgrade[http::field::authorization]) == "Bearer " + options_.bearer_token;
+      if (!header && queryParam(sv(upgrade.target()), "access_token") != options_.bearer_token)
+        return UpgradeDecision::reject(http::status::unauthorized, "this server needs a bearer token");
+    }
     auto s = sessions_.get(p[2]);
     if (!s) return UpgradeDecision::reject(http::status::not_found, s.status().message());
     return negotiateSubprotocol(upgrade, "flexistickers.v1", false);
+  }
+
+  void onRateLimited(const std::shared_ptr<Connection>& conn) override {
+    conn->send(json{{"op", "error"}, {"status", 429}, {"message", "too many messages: this one was dropped"}}.dump());
   }
 
   void onOpen(const std::shared_ptr<Connection>& conn) override {
@@ -246,7 +256,9 @@ class SessionSocket final : public WebSocketHandler {
       return conn->send(pong.dump());
     }
     if (op == "get_mapping") {
-      auto m = session->mappingJson(msg.value("sticker", ""));
+      if (!msg.contains("sticker") || !msg["sticker"].is_string())
+        return error(400, "sticker: expected a sticker id", seq);
+      auto m = session->mappingJson(msg["sticker"].get<std::string>());
       if (!m) return error(static_cast<int>(httpStatus(m.status().code())), m.status().message(), seq);
       json out = std::move(*m);
       out["op"] = "mapping";
@@ -569,10 +581,10 @@ Response Api::metrics(const Request& req) {
   counter("flexi_frames_total", "atlas frames painted for WebSocket clients", sessions_.framesRendered());
   gauge("flexi_live_sessions", "sessions in memory", double(sessions_.liveSessions()));
   // Paint latency histogram (seconds) over the frames since the last scrape, cumulative buckets.
-  static std::mutex hist_mu;
-  static std::vector<uint64_t> buckets(8, 0);
-  static uint64_t count = 0;
-  static double sum = 0;
+  std::mutex& hist_mu = hist_mu_;
+  std::vector<uint64_t>& buckets = hist_buckets_;
+  uint64_t& count = hist_count_;
+  double& sum = hist_sum_;
   const double bounds[8] = {0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0};
   {
     std::lock_guard<std::mutex> lock(hist_mu);

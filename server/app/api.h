@@ -40,7 +40,8 @@ namespace flexi::server {
 
 struct ApiOptions {
   std::string web_root;      // static files of the web client; empty = none
-  std::string bearer_token;  // when set, /v1 requests need "Authorization: Bearer <token>"
+  std::string bearer_token;  // when set, /v1 requests need "Authorization: Bearer <token>" (WebSocket
+                             // upgrades: that header or ?access_token=<token>)
   std::string openapi_path;  // protocol/openapi.json, served at /v1/openapi.json
 };
 
@@ -73,6 +74,10 @@ class Api {
   std::function<TransportMetricsSnapshot()> transport_;
   std::shared_ptr<WebSocketHandler> ws_;
   std::atomic<uint64_t> requests_{0}, edits_{0}, errors_{0};
+  std::mutex hist_mu_;  // the paint-time histogram of /metrics
+  std::vector<uint64_t> hist_buckets_ = std::vector<uint64_t>(8, 0);
+  uint64_t hist_count_ = 0;
+  double hist_sum_ = 0;
 };
 
 /// RFC 9457 problem details for a status: application/problem+json with type, title, status,

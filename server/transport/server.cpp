@@ -946,6 +946,10 @@ class Listener : public std::enable_shared_from_this<Listener> {
       return;
     }
     bump(s_.metrics.total_connections);
+    // Small messages (acks, state, frame summaries) go out at once: with Nagle's algorithm a write
+    // behind an unacknowledged one waits for the peer's delayed ACK (40 ms on Linux).
+    error_code nodelay_ec;
+    socket.set_option(tcp::no_delay(true), nodelay_ec);
     const std::size_t limit = s_.options.max_connections;
     const bool overloaded = limit != 0 && s_.metrics.open_connections.load() >= limit;
     std::make_shared<HttpSession>(s_, std::move(socket), overloaded)->run();

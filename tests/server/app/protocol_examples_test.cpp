@@ -278,7 +278,9 @@ TEST(ProtocolExamples, ValidEditsApply) {
     EXPECT_TRUE(r.hasValue()) << f.filename() << ": " << r.status().toString();
     // Replaying gives the same state (the journal relies on it).
     auto again = applyEdit(base, edit, kMesh);
-    if (r && again) EXPECT_EQ(toJson(r->state), toJson(again->state)) << f.filename();
+    if (r && again) {
+      EXPECT_EQ(toJson(r->state), toJson(again->state)) << f.filename();
+    }
   }
 }
 
