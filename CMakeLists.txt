@@ -27,6 +27,7 @@ find_package(Cholmod REQUIRED)
 set(BLA_VENDOR OpenBLAS)
 find_package(BLAS REQUIRED)
 find_package(TBB REQUIRED)
+find_package(ZLIB REQUIRED)
 find_package(PkgConfig REQUIRED)
 # Debian's OpenImageIOConfig.cmake references files that are not installed; its .pc file is right.
 pkg_check_modules(OIIO REQUIRED IMPORTED_TARGET OpenImageIO)

@@ -20,6 +20,7 @@ add_library(flexi_server_app STATIC
   ${CMAKE_CURRENT_SOURCE_DIR}/app/api.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/demo_session.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/multipart.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/app/zip_writer.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/session_manager.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/session_state.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/texturing_session.cpp)
@@ -27,7 +28,7 @@ add_library(flexi::server_app ALIAS flexi_server_app)
 target_compile_features(flexi_server_app PUBLIC cxx_std_20)
 target_include_directories(flexi_server_app PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(flexi_server_app
-  PUBLIC flexi::render flexi::protocol flexi::server_store flexi::server_transport PRIVATE flexi_warnings)
+  PUBLIC flexi::render flexi::protocol flexi::server_store flexi::server_transport PRIVATE ZLIB::ZLIB flexi_warnings)
 
 # flexi::server_store — the durable sessions: the SessionStore interface (assets by content hash,
 # append-only session journals, snapshots) and its embedded implementation on SQLite (WAL,

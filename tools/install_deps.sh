@@ -12,6 +12,7 @@ packages=(
   libcli11-dev             # command line
   libopenimageio-dev       # image reading/writing (PNG, JPEG, TIFF, EXR, WebP), EXIF orientation
   libtbb-dev               # work-stealing parallel loops of the CPU renderer
+  zlib1g-dev               # deflate for the OBJ download (ZIP)
   libegl-dev libopengl-dev libegl-mesa0 libgl1-mesa-dri  # headless OpenGL 4.5 (EGL surfaceless, llvmpipe)
   libboost1.74-dev libboost-system1.74-dev  # Beast/Asio: HTTP and WebSocket server
   libsqlite3-dev           # the server's embedded session store (WAL, one file per data directory)

@@ -362,6 +362,13 @@ Response Api::route(const Request& req) {
     return problemResponse(req, http::status::not_found, "no such resource: " + std::string(sv(req.target())));
   if (p.size() == 2) {
     if (method != http::verb::post) return bad_method();
+    if (sessions_.atSessionLimit()) {
+      Response r = problemResponse(req, http::status::service_unavailable,
+                                   "this server holds its maximum of " + std::to_string(sessions_.options().max_sessions) +
+                                       " sessions");
+      r.set(http::field::retry_after, "3600");
+      return r;
+    }
     std::string format = queryParam(sv(req.target()), "format");
     auto s = sessions_.create(req.body(), format.empty() ? std::string(sv(req["X-Filename"])) : format);
     if (!s) return problemResponse(req, s.status());
@@ -459,6 +466,14 @@ Response Api::route(const Request& req) {
     auto glb = session.exportGlb(queryParam(sv(req.target()), "draco") == "1");
     if (!glb) return problemResponse(req, glb.status());
     return binaryResponse(req, std::string(glb->begin(), glb->end()), "model/gltf-binary");
+  }
+  if (p.size() == 4 && what == "model.zip") {
+    if (method != http::verb::get) return bad_method();
+    auto zip = session.exportObjZip();
+    if (!zip) return problemResponse(req, zip.status());
+    Response r = binaryResponse(req, std::move(*zip), "application/zip");
+    r.set(http::field::content_disposition, "attachment; filename=\"model.zip\"");
+    return r;
   }
   if (p.size() == 4 && what == "mapping") {
     if (method != http::verb::get) return bad_method();

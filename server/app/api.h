@@ -17,6 +17,7 @@
 //   POST   /v1/sessions/{id}/undo | /redo
 //   GET    /v1/sessions/{id}/atlas              ?format=png|jpeg &size=N (≤ the atlas size)
 //   GET    /v1/sessions/{id}/model.glb          ?draco=1
+//   GET    /v1/sessions/{id}/model.zip          model.obj + model.mtl + model.png
 //   GET    /v1/sessions/{id}/mapping?sticker=s  T per vertex (protocol/schemas/mapping.schema.json)
 //   POST   /v1/texture                          one shot, no session: multipart/form-data with
 //          "mesh" (a mesh file), one or more "image" and as many "constraints" (constraint-set

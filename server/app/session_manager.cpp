@@ -70,9 +70,16 @@ Expected<SessionManager::StoredImage> SessionManager::putImage(std::string_view 
   return StoredImage{std::move(id), image->width, image->height};
 }
 
+bool SessionManager::atSessionLimit() {
+  auto list = store_->listSessions();
+  return list && list->size() >= options_.max_sessions;
+}
+
 Expected<std::shared_ptr<LiveSession>> SessionManager::create(std::string_view mesh_bytes,
                                                               const std::string& format_hint) {
   if (mesh_bytes.empty()) return invalidArgument("the mesh upload is empty");
+  if (atSessionLimit())
+    return resourceExhausted("this server holds its maximum of " + std::to_string(options_.max_sessions) + " sessions");
   FLEXI_ASSIGN_OR_RETURN(Mesh mesh, readMeshFromMemory(mesh_bytes, format_hint));
   if (mesh.numFaces() > options_.max_mesh_faces)
     return resourceExhausted("the mesh has " + std::to_string(mesh.numFaces()) + " faces; this server takes at most " +
@@ -361,6 +368,12 @@ Expected<std::vector<uint8_t>> LiveSession::exportGlb(bool draco) {
   const SessionState s = state();
   std::lock_guard<std::mutex> engine(engine_mu_);
   return engine_->exportGlb(s, draco);
+}
+
+Expected<std::string> LiveSession::exportObjZip() {
+  const SessionState s = state();
+  std::lock_guard<std::mutex> engine(engine_mu_);
+  return engine_->exportObjZip(s);
 }
 
 Expected<std::vector<uint8_t>> LiveSession::meshGlb() {

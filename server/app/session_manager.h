@@ -42,6 +42,7 @@ struct ManagerOptions {
   size_t max_live_sessions = 64;    // in memory at once; the least recently used idle one is unloaded
   std::chrono::seconds idle_unload{600};  // a session nobody watches or edits for this long leaves memory
   int64_t max_mesh_faces = 2'000'000;
+  size_t max_sessions = 10000;      // sessions in the store; creating one more is refused (503)
   int render_threads = 1;           // painters shared by all sessions
   std::chrono::milliseconds settle{150};  // after the last drag edit, a full-resolution frame
   int frame_png_compression = 1;          // zlib level of full frames (speed over size)
@@ -83,6 +84,8 @@ class SessionManager {
   Expected<StoredImage> putImage(std::string_view bytes, const std::string& name_for_errors);
 
   SessionStore& store() { return *store_; }
+  /// True when the store holds max_sessions sessions (create() would be refused).
+  bool atSessionLimit();
   const ManagerOptions& options() const { return options_; }
   size_t liveSessions() const;
   uint64_t framesRendered() const { return frames_.load(); }
@@ -136,6 +139,7 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   /// Paints the current state now, on the calling thread (REST downloads), full resolution.
   Expected<AtlasFrame> renderNow();
   Expected<std::vector<uint8_t>> exportGlb(bool draco);
+  Expected<std::string> exportObjZip();
   /// The mesh with the atlas UVs and an empty texture, Draco-compressed GLB (what a client joining
   /// needs to show the model before the first frame).
   Expected<std::vector<uint8_t>> meshGlb();

@@ -1,9 +1,17 @@
 #include "server/app/texturing_session.h"
 
+#include <atomic>
 #include <chrono>
+#include <filesystem>
 #include <span>
 
+#include <fstream>
+#include <sstream>
+#include <unistd.h>
+
 #include "core/export/glb_writer.h"
+#include "core/export/textured_obj_writer.h"
+#include "server/app/zip_writer.h"
 #include "core/image/image_convert.h"
 #include "core/image/image_io.h"
 
@@ -192,6 +200,33 @@ Expected<std::vector<uint8_t>> TexturingSession::exportGlb(const SessionState& s
   GlbOptions go;
   go.draco = draco;
   return writeTexturedGlb(mesh_, atlas_.uvs, atlas_.face_uvs, texture, go);
+}
+
+Expected<std::string> TexturingSession::exportObjZip(const SessionState& state) {
+  if (!last_full_ || last_full_state_ != toJson(state)) FLEXI_RETURN_IF_ERROR(render(state, false).status());
+  FLEXI_ASSIGN_OR_RETURN(std::vector<uint8_t> png, encodeImage(*last_full_));
+  // The OBJ writer writes files: into a private temporary directory, read back, removed.
+  static std::atomic<uint64_t> counter{0};
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
+                                    ("flexistickers_obj_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return ioError("OBJ export: cannot create a temporary directory: " + ec.message());
+  Status st = writeTexturedObj((dir / "model.obj").string(), mesh_, atlas_.uvs, atlas_.face_uvs,
+                               EncodedImage{std::move(png), "image/png"});
+  std::string files[3];
+  const char* names[3] = {"model.obj", "model.mtl", "model.png"};
+  for (int k = 0; k < 3 && st; ++k) {
+    std::ifstream in(dir / names[k], std::ios::binary);
+    std::ostringstream text;
+    text << in.rdbuf();
+    files[k] = text.str();
+    if (!in) st = ioError(std::string("OBJ export: cannot read back ") + names[k]);
+  }
+  std::filesystem::remove_all(dir, ec);
+  FLEXI_RETURN_IF_ERROR(st);
+  const ZipEntry entries[3] = {{names[0], files[0]}, {names[1], files[1]}, {names[2], files[2]}};
+  return writeZip(entries);
 }
 
 const Mapping* TexturingSession::mapping(const std::string& sticker_id) const {

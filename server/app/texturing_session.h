@@ -74,6 +74,9 @@ class TexturingSession {
   /// if there is none for `state`), embedded as PNG.
   Expected<std::vector<uint8_t>> exportGlb(const SessionState& state, bool draco = false);
 
+  /// The textured model as a ZIP of model.obj, model.mtl and model.png (textured_obj_writer.h).
+  Expected<std::string> exportObjZip(const SessionState& state);
+
   /// The current mapping of a sticker after a render (null when it is not painted).
   const Mapping* mapping(const std::string& sticker_id) const;
 
