@@ -93,11 +93,12 @@ responses = {
   "TooLarge": problem("A limit: upload size, mesh faces, image pixels, stickers per session, constraints per sticker."),
   "Unprocessable": problem("The edit was rejected: unknown op or field, wrong type, unknown sticker or constraint id, a point outside the mesh, an index out of range."),
   "Internal": problem("Store or I/O failure."),
+  "Unavailable": problem("The server holds its maximum number of sessions (Retry-After says when to try again)."),
   "EditResult": {"description": "The edit is durable and applied.", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/EditResult"}}}},
   "Created": {"description": "The edit is durable and applied; \"created\" is the new id.", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/EditResult"}}}},
 }
 def errs(*codes):
-    names = {"400": "BadRequest", "401": "Unauthorized", "404": "NotFound", "405": "MethodNotAllowed", "409": "Conflict", "413": "TooLarge", "422": "Unprocessable", "500": "Internal"}
+    names = {"400": "BadRequest", "401": "Unauthorized", "404": "NotFound", "405": "MethodNotAllowed", "409": "Conflict", "413": "TooLarge", "422": "Unprocessable", "500": "Internal", "503": "Unavailable"}
     return {c: R(names[c]) for c in codes}
 params = {
   "SessionId": {"name": "id", "in": "path", "required": True, "description": "Session id (32 lowercase hex digits).", "schema": {"$ref": "#/components/schemas/SessionId"}},
@@ -115,7 +116,7 @@ paths = {
    "parameters": [{"name": "format", "in": "query", "required": False, "description": "Format hint when the bytes do not tell: an extension or file name.", "schema": {"type": "string", "examples": ["obj", "ply", "off", "gltf", "glb", "drc"]}},
                   {"name": "X-Filename", "in": "header", "required": False, "description": "The upload's file name, used as the format hint when ?format is absent.", "schema": {"type": "string"}}],
    "requestBody": {"required": True, "content": {"application/octet-stream": {"schema": {"type": "string", "format": "binary"}}}},
-   "responses": dict({"201": {"description": "Created.", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/SessionDescription"}}}}}, **errs("400", "401", "405", "413", "422", "500"))}},
+   "responses": dict({"201": {"description": "Created.", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/SessionDescription"}}}}}, **errs("400", "401", "405", "413", "422", "500", "503"))}},
  "/v1/sessions/{id}": {"parameters": [P("SessionId")], "get": {"operationId": "getSession", "summary": "Session description and state",
    "responses": dict({"200": {"description": "The session (what the WebSocket hello carries, without op and session).", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/SessionDescription"}}}}}, **errs("401", "404", "405", "500"))}},
  "/v1/sessions/{id}/images": {"parameters": [P("SessionId")], "post": {"operationId": "uploadImage", "summary": "Upload a photo or mask",
@@ -148,6 +149,8 @@ paths["/v1/sessions/{id}/atlas"] = {"parameters": [P("SessionId")],
 paths["/v1/sessions/{id}/model.glb"] = {"parameters": [P("SessionId")], "get": {"operationId": "getModel", "summary": "The textured model (glTF binary, atlas embedded as PNG)",
   "parameters": [{"name": "draco", "in": "query", "required": False, "description": "1: Draco-compress the geometry (KHR_draco_mesh_compression).", "schema": {"type": "string", "enum": ["0", "1"]}}],
   "responses": dict({"200": {"description": "GLB.", "content": {"model/gltf-binary": {"schema": {"type": "string", "format": "binary"}}}}}, **errs("401", "404", "405", "500"))}}
+paths["/v1/sessions/{id}/model.zip"] = {"parameters": [P("SessionId")], "get": {"operationId": "getModelObjZip", "summary": "The textured model as OBJ: a ZIP of model.obj, model.mtl and model.png",
+  "responses": dict({"200": {"description": "ZIP (deflate).", "content": {"application/zip": {"schema": {"type": "string", "format": "binary"}}}}}, **errs("401", "404", "405", "500"))}}
 paths["/v1/sessions/{id}/mapping"] = {"parameters": [P("SessionId")], "get": {"operationId": "getMapping", "summary": "A sticker's per-vertex mapping T(v), for overlays",
   "parameters": [{"name": "sticker", "in": "query", "required": True, "schema": {"type": "string"}}],
   "responses": dict({"200": {"description": "mapping.schema.json plus the revision and sticker it is for.", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/MappingAtRevision"}}}}}, **errs("401", "404", "405", "409", "500"))}}
