@@ -17,6 +17,7 @@
 #include <map>
 #include <mutex>
 #include <sstream>
+#include <thread>
 
 #include "core/image/image_convert.h"
 #include "core/image/image_io.h"
@@ -147,6 +148,8 @@ class SessionSocket final : public WebSocketHandler {
       if (!header && queryParam(sv(upgrade.target()), "access_token") != options_.bearer_token)
         return UpgradeDecision::reject(http::status::unauthorized, "this server needs a bearer token");
     }
+    if (auto build = sessions_.buildStatus(p[2]); build && !build->done)
+      return negotiateSubprotocol(upgrade, "flexistickers.v1", false);  // progress until it is ready
     auto s = sessions_.get(p[2]);
     if (!s) return UpgradeDecision::reject(http::status::not_found, s.status().message());
     return negotiateSubprotocol(upgrade, "flexistickers.v1", false);
@@ -158,6 +161,28 @@ class SessionSocket final : public WebSocketHandler {
 
   void onOpen(const std::shared_ptr<Connection>& conn) override {
     const std::vector<std::string> p = splitPath(sv(conn->upgradeRequest().target()));
+    // A session still being built (POST /v1/sessions?async=1): progress messages until it is
+    // ready (this connection's worker waits; the setup takes seconds, not minutes).
+    if (p.size() > 2) {
+      double last = -1;
+      for (;;) {
+        auto build = sessions_.buildStatus(p[2]);
+        if (!build) break;
+        if (build->done && !build->error.isOk()) {
+          conn->send(json{{"op", "error"},
+                          {"status", static_cast<int>(httpStatus(build->error.code()))},
+                          {"message", "building the session failed: " + build->error.message()}}
+                         .dump());
+          conn->close(1011, "the session could not be built");
+          return;
+        }
+        if (build->fraction != last || build->done)
+          conn->send(json{{"op", "progress"}, {"stage", build->stage}, {"fraction", build->fraction}}.dump());
+        last = build->fraction;
+        if (build->done || !conn->isOpen()) break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
+    }
     auto s = sessions_.get(p.size() > 2 ? p[2] : "");
     if (!s) {
       conn->close(1008, "no such session");
@@ -370,9 +395,28 @@ Response Api::route(const Request& req) {
       return r;
     }
     std::string format = queryParam(sv(req.target()), "format");
-    auto s = sessions_.create(req.body(), format.empty() ? std::string(sv(req["X-Filename"])) : format);
+    if (format.empty()) format = std::string(sv(req["X-Filename"]));
+    if (queryParam(sv(req.target()), "async") == "1") {
+      // 202 at once; the setup's progress is at GET /v1/sessions/{id} and on the session's WebSocket.
+      auto id = sessions_.createAsync(req.body(), format);
+      if (!id) return problemResponse(req, id.status());
+      Response r = jsonResponse(req, http::status::accepted, {{"id", *id}, {"status", "building"}});
+      r.set(http::field::location, "/v1/sessions/" + *id);
+      return r;
+    }
+    auto s = sessions_.create(req.body(), format);
     if (!s) return problemResponse(req, s.status());
     return jsonResponse(req, http::status::created, (*s)->describe());
+  }
+  if (auto build = sessions_.buildStatus(p[2]); build) {
+    if (!build->done) {
+      if (p.size() != 3 || method != http::verb::get)
+        return problemResponse(req, http::status::conflict, "the session is still being built (GET it for progress)");
+      return jsonResponse(req, http::status::accepted,
+                          {{"id", p[2]}, {"status", "building"}, {"stage", build->stage}, {"fraction", build->fraction}});
+    }
+    if (!build->error.isOk())
+      return problemResponse(req, Status(build->error.code(), "building the session failed: " + build->error.message()));
   }
   auto found = sessions_.get(p[2]);
   if (!found) return problemResponse(req, found.status());

@@ -4,7 +4,9 @@
 // `flexistickers.v1`. The transport (server/transport) calls both on its worker pool.
 //
 // REST (/v1, JSON; errors are RFC 9457 problem details, application/problem+json):
-//   POST   /v1/sessions                         body: mesh file (?format=obj|ply|off|gltf|glb|drc)
+//   POST   /v1/sessions                         body: mesh file (?format=obj|ply|off|gltf|glb|drc);
+//          ?async=1: 202 at once, the setup's progress at GET /v1/sessions/{id} (202 while building)
+//          and as {"op": "progress", "stage", "fraction"} messages on the session's WebSocket
 //   GET    /v1/sessions/{id}                    session description and state
 //   POST   /v1/sessions/{id}/images             body: image file → {"image": id, width, height}
 //   POST   /v1/sessions/{id}/edits              body: one edit (session_state.h), or undo / redo

@@ -42,6 +42,10 @@ SessionManager::SessionManager(std::shared_ptr<SessionStore> store, ManagerOptio
 
 SessionManager::~SessionManager() {
   {
+    std::unique_lock<std::mutex> lock(mu_);
+    built_cv_.wait(lock, [&] { return building_ == 0; });
+  }
+  {
     std::lock_guard<std::mutex> lock(queue_mu_);
     stopping_ = true;
   }
@@ -84,10 +88,56 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::create(std::string_view m
   if (mesh.numFaces() > options_.max_mesh_faces)
     return resourceExhausted("the mesh has " + std::to_string(mesh.numFaces()) + " faces; this server takes at most " +
                              std::to_string(options_.max_mesh_faces));
+  return build(std::move(mesh), mesh_bytes, format_hint, randomSessionId(), {});
+}
+
+Expected<std::string> SessionManager::createAsync(std::string mesh_bytes, const std::string& format_hint) {
+  if (mesh_bytes.empty()) return invalidArgument("the mesh upload is empty");
+  if (atSessionLimit())
+    return resourceExhausted("this server holds its maximum of " + std::to_string(options_.max_sessions) + " sessions");
+  FLEXI_ASSIGN_OR_RETURN(Mesh mesh, readMeshFromMemory(mesh_bytes, format_hint));
+  if (mesh.numFaces() > options_.max_mesh_faces)
+    return resourceExhausted("the mesh has " + std::to_string(mesh.numFaces()) + " faces; this server takes at most " +
+                             std::to_string(options_.max_mesh_faces));
+  const std::string id = randomSessionId();
+  std::lock_guard<std::mutex> lock(mu_);
+  builds_[id] = BuildStatus{"reading", 0.0, false, Status::ok()};
+  ++building_;
+  std::thread([this, id, hint = format_hint, bytes = std::move(mesh_bytes), m = std::move(mesh)]() mutable {
+    auto progress = [this, &id](const std::string& stage, double f) {
+      std::lock_guard<std::mutex> l(mu_);
+      BuildStatus& b = builds_[id];
+      b.stage = stage;
+      b.fraction = std::max(b.fraction, f);
+    };
+    auto s = build(std::move(m), bytes, hint, id, progress);
+    std::lock_guard<std::mutex> l(mu_);
+    BuildStatus& b = builds_[id];
+    b.done = true;
+    b.fraction = 1.0;
+    b.stage = s ? "ready" : b.stage;
+    if (!s) b.error = s.status();
+    --building_;
+    built_cv_.notify_all();
+  }).detach();
+  return id;
+}
+
+std::optional<SessionManager::BuildStatus> SessionManager::buildStatus(const std::string& id) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = builds_.find(id);
+  if (it == builds_.end()) return std::nullopt;
+  return it->second;
+}
+
+Expected<std::shared_ptr<LiveSession>> SessionManager::build(Mesh mesh, std::string_view mesh_bytes,
+                                                             const std::string& format_hint, const std::string& id,
+                                                             TexturingSession::SetupProgress progress) {
   FLEXI_ASSIGN_OR_RETURN(std::string asset, store_->putAsset(mesh_bytes, "application/octet-stream"));
-  std::shared_ptr<LiveSession> s(new LiveSession(this, randomSessionId()));
+  std::shared_ptr<LiveSession> s(new LiveSession(this, id));
   s->mesh_asset_ = asset;
-  FLEXI_ASSIGN_OR_RETURN(s->engine_, TexturingSession::create(std::move(mesh), options_.texturing, loaderFor(store_)));
+  FLEXI_ASSIGN_OR_RETURN(s->engine_,
+                         TexturingSession::create(std::move(mesh), options_.texturing, loaderFor(store_), progress));
   const json meta = {{"mesh", asset}, {"format", format_hint}, {"atlas_size", options_.texturing.atlas_size}};
   FLEXI_RETURN_IF_ERROR(store_->createSession(s->id_, meta.dump()));
   {

@@ -26,6 +26,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -74,6 +75,19 @@ class SessionManager {
   /// extension). Stores the mesh as an asset. Errors: bad mesh (kParseError / kInvalidArgument),
   /// too many faces, store failure.
   Expected<std::shared_ptr<LiveSession>> create(std::string_view mesh_bytes, const std::string& format_hint);
+  /// The same without waiting for the setup (atlas, factorization, painters: seconds for a large
+  /// mesh): the mesh is read and checked now, the rest runs on a builder thread whose progress
+  /// buildStatus() reports. Returns the new session's id.
+  Expected<std::string> createAsync(std::string mesh_bytes, const std::string& format_hint);
+  struct BuildStatus {
+    std::string stage;  // "reading", "atlas", "geodesics", "painter", "ready"
+    double fraction = 0;
+    bool done = false;
+    Status error;       // when done: why the build failed (then the session does not exist)
+  };
+  /// The build of a session createAsync started (kept until the server stops), or nullopt.
+  std::optional<BuildStatus> buildStatus(const std::string& id) const;
+
   /// The live session, loaded from the store when not in memory. kNotFound for an unknown id.
   Expected<std::shared_ptr<LiveSession>> get(const std::string& id);
   /// Stores an image for sessions to use (decoded once to check it); returns its asset id and size.
@@ -98,6 +112,8 @@ class SessionManager {
                      std::chrono::steady_clock::time_point due = std::chrono::steady_clock::now());
   void renderLoop();
   Expected<std::shared_ptr<LiveSession>> load(const std::string& id);
+  Expected<std::shared_ptr<LiveSession>> build(Mesh mesh, std::string_view mesh_bytes, const std::string& format_hint,
+                                               const std::string& id, TexturingSession::SetupProgress progress);
   void evictIfNeeded();
 
   std::shared_ptr<SessionStore> store_;
@@ -115,6 +131,9 @@ class SessionManager {
   std::deque<Pending> queue_;
   bool stopping_ = false;
   std::vector<std::thread> render_threads_;
+  int building_ = 0;                   // createAsync threads running (detached; under mu_)
+  std::condition_variable built_cv_;   // the destructor waits for building_ == 0
+  std::map<std::string, BuildStatus> builds_;  // under mu_
   std::atomic<uint64_t> frames_{0};
   std::mutex seconds_mu_;
   std::vector<double> render_seconds_;

@@ -38,15 +38,26 @@ Expected<LinearImage> decodeAsset(const AssetLoader& assets, const std::string& 
 }  // namespace
 
 Expected<std::unique_ptr<TexturingSession>> TexturingSession::create(Mesh mesh, const TexturingOptions& options,
-                                                                     AssetLoader assets) {
+                                                                     AssetLoader assets, SetupProgress progress) {
   FLEXI_RETURN_IF_ERROR(validateMesh(mesh));
   std::unique_ptr<TexturingSession> s(new TexturingSession());
   s->options_ = options;
   s->assets_ = std::move(assets);
+  auto report = [&](const char* stage, double f) {
+    if (progress) progress(stage, f);
+  };
+  // Shares of the setup, roughly as they weigh on a large generated atlas.
   AtlasOptions ao;
   ao.size = options.atlas_size;
+  if (progress) ao.progress = [&](float f) {
+    report("atlas", 0.6 * f);
+    return true;
+  };
+  report("atlas", 0.0);
   FLEXI_ASSIGN_OR_RETURN(s->atlas_, makeAtlas(mesh, ao));
+  report("geodesics", 0.6);
   FLEXI_ASSIGN_OR_RETURN(MappingSolver solver, MappingSolver::create(mesh, options.mapping));
+  report("painter", 0.85);
   s->base_solver_.emplace(std::move(solver));
   FLEXI_ASSIGN_OR_RETURN(s->renderer_, render::createRenderer(options.renderer));
   const AtlasLayout full{s->atlas_.width, s->atlas_.height, &s->atlas_.uvs, &s->atlas_.face_uvs};
@@ -64,6 +75,7 @@ Expected<std::unique_ptr<TexturingSession>> TexturingSession::create(Mesh mesh, 
     s->half_.emplace(std::move(small));
   }
   s->mesh_ = std::move(mesh);
+  report("painter", 1.0);
   return s;
 }
 

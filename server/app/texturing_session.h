@@ -61,8 +61,11 @@ class TexturingSession {
   /// Builds the atlas (the mesh's UVs, else generated), the base solver (heat-method
   /// factorization), the painters and the renderer. Errors: an invalid mesh, atlas failure,
   /// no renderer.
+  /// `progress`, when given, is told the stage ("atlas", "geodesics", "painter") and the
+  /// fraction of the whole setup done, in [0, 1], non-decreasing (for large meshes: seconds).
+  using SetupProgress = std::function<void(const std::string& stage, double fraction)>;
   static Expected<std::unique_ptr<TexturingSession>> create(Mesh mesh, const TexturingOptions& options,
-                                                            AssetLoader assets);
+                                                            AssetLoader assets, SetupProgress progress = {});
 
   /// Brings the engine in line with `state` (incrementally) and paints the atlas; `preview` at
   /// half resolution. Problems of single stickers (too few constraints for their mode, a photo

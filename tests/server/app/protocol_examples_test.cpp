@@ -677,6 +677,23 @@ TEST_F(ProtocolExamplesLive, WebSocketMessagesAreWhatTheServerSends) {
     EXPECT_EQ(e[0]["status"], 409);
     real["error_nothing_to_undo.json"] = e[0];
   }
+  // progress: joining a session created with ?async=1 (its build has ended here: the last one).
+  {
+    Response r = call(http::verb::post, "/v1/sessions?async=1&format=obj", gridObj(), "application/octet-stream");
+    ASSERT_EQ(r.result_int(), 202u) << r.body();
+    const std::string async_id = json::parse(r.body())["id"];
+    for (int k = 0; k < 5000 && call(http::verb::get, "/v1/sessions/" + async_id).result_int() == 202u; ++k)
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    auto c = join(async_id);
+    ASSERT_TRUE(c->waitFor([](auto& ms) { return ms.size() >= 2; }));
+    const auto first = c->since(0);
+    ASSERT_FALSE(first[0].binary);
+    const json p = json::parse(first[0].payload);
+    EXPECT_EQ(p["op"], "progress");
+    EXPECT_EQ(p["stage"], "ready");
+    real["progress.json"] = p;
+    EXPECT_EQ(json::parse(first[1].payload)["op"], "hello");  // then the usual opening
+  }
   // Every server example has the shape of what the server sent.
   for (const fs::path& f : jsonFiles(kExamples / "ws" / "server")) {
     const std::string name = f.filename().string();

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <thread>
 
 #include "core/io/obj_writer.h"
 #include "core/mesh/primitives.h"
@@ -77,6 +78,90 @@ TEST(SessionManager, ObjDownloadIsAZipOfObjMtlAndPng) {
   ASSERT_GT(zip.size(), 100u);
   EXPECT_EQ(zip.substr(0, 4), std::string("PK\x03\x04", 4));
   for (const char* name : {"model.obj", "model.mtl", "model.png"}) EXPECT_NE(zip.find(name), std::string::npos) << name;
+}
+
+std::string icosphereObj(const std::filesystem::path& dir) {
+  // No UVs: the atlas is generated (segmentation, LSCM, packing), the longest part of the setup.
+  EXPECT_TRUE(writeObj(makeIcosphere(1.0, 4), (dir / "ico.obj").string()).isOk());
+  std::ifstream in(dir / "ico.obj", std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+TEST(SessionManager, AsynchronousCreateReportsProgressThenTheSessionWorks) {
+  Fixture f;
+  auto store = openSqliteStore((f.dir / "store").string());
+  ASSERT_TRUE(store.hasValue());
+  SessionManager sessions(std::move(store).value(), small());
+  Api api(sessions, {});
+  Request post{http::verb::post, "/v1/sessions?async=1&format=obj", 11};
+  post.body() = icosphereObj(f.dir);
+  auto res = std::get<Response>(api.handle(post));
+  ASSERT_EQ(res.result_int(), 202u) << res.body();
+  const std::string id = nlohmann::json::parse(res.body())["id"];
+  EXPECT_EQ(res[http::field::location], "/v1/sessions/" + id);
+  std::vector<std::string> stages;
+  double last = -1;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  for (;;) {
+    auto b = sessions.buildStatus(id);
+    ASSERT_TRUE(b.has_value());
+    EXPECT_GE(b->fraction, last);  // never goes back
+    last = b->fraction;
+    if (stages.empty() || stages.back() != b->stage) stages.push_back(b->stage);
+    if (b->done) {
+      EXPECT_TRUE(b->error.isOk()) << b->error.toString();
+      break;
+    }
+    // While building, GET answers 202 with the progress, and other routes 409.
+    Request get{http::verb::get, "/v1/sessions/" + id, 11};
+    auto g = std::get<Response>(api.handle(get));
+    if (g.result_int() == 202u) {
+      EXPECT_EQ(nlohmann::json::parse(g.body())["status"], "building");
+      Request atlas{http::verb::get, "/v1/sessions/" + id + "/atlas", 11};
+      const auto a = std::get<Response>(api.handle(atlas)).result_int();
+      EXPECT_TRUE(a == 409u || a == 200u) << a;  // 200 when the build ended in between
+    }
+    ASSERT_LT(std::chrono::steady_clock::now(), deadline) << "the build never ended";
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  EXPECT_EQ(stages.back(), "ready");
+  EXPECT_DOUBLE_EQ(last, 1.0);
+  std::string seen;
+  for (const auto& st : stages) seen += st + " ";
+  std::printf("build stages seen: %s\n", seen.c_str());
+  EXPECT_GE(stages.size(), 2u) << seen;
+  Request get{http::verb::get, "/v1/sessions/" + id, 11};
+  auto done = std::get<Response>(api.handle(get));
+  ASSERT_EQ(done.result_int(), 200u) << done.body();
+  EXPECT_TRUE(nlohmann::json::parse(done.body())["atlas"]["generated"].get<bool>());
+}
+
+TEST(SessionManager, AFailedAsynchronousBuildIsReportedAsAProblem) {
+  Fixture f;
+  auto store = openSqliteStore((f.dir / "store").string());
+  ASSERT_TRUE(store.hasValue());
+  ManagerOptions o = small();
+  o.texturing.atlas_size = 100;  // below the smallest atlas: the setup fails after the 202
+  SessionManager sessions(std::move(store).value(), o);
+  Api api(sessions, {});
+  auto id = sessions.createAsync(f.obj, "obj");
+  ASSERT_TRUE(id.hasValue()) << id.status().toString();
+  ASSERT_TRUE([&] {
+    for (int k = 0; k < 10000; ++k) {
+      if (sessions.buildStatus(*id)->done) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    return false;
+  }());
+  EXPECT_FALSE(sessions.buildStatus(*id)->error.isOk());
+  Request get{http::verb::get, "/v1/sessions/" + *id, 11};
+  auto res = std::get<Response>(api.handle(get));
+  EXPECT_EQ(res.result_int(), 422u) << res.body();
+  EXPECT_NE(res.body().find("building the session failed"), std::string::npos) << res.body();
+  // A mesh that does not parse is refused at once, not after a 202.
+  EXPECT_FALSE(sessions.createAsync("not a mesh", "obj").hasValue());
 }
 
 }  // namespace
