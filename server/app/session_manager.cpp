@@ -79,8 +79,7 @@ bool SessionManager::atSessionLimit() {
   return list && list->size() >= options_.max_sessions;
 }
 
-Expected<std::shared_ptr<LiveSession>> SessionManager::create(std::string_view mesh_bytes,
-                                                              const std::string& format_hint) {
+Expected<Mesh> SessionManager::readUpload(std::string_view mesh_bytes, const std::string& format_hint) {
   if (mesh_bytes.empty()) return invalidArgument("the mesh upload is empty");
   if (atSessionLimit())
     return resourceExhausted("this server holds its maximum of " + std::to_string(options_.max_sessions) + " sessions");
@@ -88,17 +87,17 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::create(std::string_view m
   if (mesh.numFaces() > options_.max_mesh_faces)
     return resourceExhausted("the mesh has " + std::to_string(mesh.numFaces()) + " faces; this server takes at most " +
                              std::to_string(options_.max_mesh_faces));
+  return mesh;
+}
+
+Expected<std::shared_ptr<LiveSession>> SessionManager::create(std::string_view mesh_bytes,
+                                                              const std::string& format_hint) {
+  FLEXI_ASSIGN_OR_RETURN(Mesh mesh, readUpload(mesh_bytes, format_hint));
   return build(std::move(mesh), mesh_bytes, format_hint, randomSessionId(), {});
 }
 
 Expected<std::string> SessionManager::createAsync(std::string mesh_bytes, const std::string& format_hint) {
-  if (mesh_bytes.empty()) return invalidArgument("the mesh upload is empty");
-  if (atSessionLimit())
-    return resourceExhausted("this server holds its maximum of " + std::to_string(options_.max_sessions) + " sessions");
-  FLEXI_ASSIGN_OR_RETURN(Mesh mesh, readMeshFromMemory(mesh_bytes, format_hint));
-  if (mesh.numFaces() > options_.max_mesh_faces)
-    return resourceExhausted("the mesh has " + std::to_string(mesh.numFaces()) + " faces; this server takes at most " +
-                             std::to_string(options_.max_mesh_faces));
+  FLEXI_ASSIGN_OR_RETURN(Mesh mesh, readUpload(mesh_bytes, format_hint));
   const std::string id = randomSessionId();
   std::lock_guard<std::mutex> lock(mu_);
   builds_[id] = BuildStatus{"reading", 0.0, false, Status::ok()};

@@ -112,6 +112,9 @@ class SessionManager {
                      std::chrono::steady_clock::time_point due = std::chrono::steady_clock::now());
   void renderLoop();
   Expected<std::shared_ptr<LiveSession>> load(const std::string& id);
+  /// The checks every upload passes before a session is built: not empty, below the session
+  /// limit, a readable mesh within max_mesh_faces.
+  Expected<Mesh> readUpload(std::string_view mesh_bytes, const std::string& format_hint);
   Expected<std::shared_ptr<LiveSession>> build(Mesh mesh, std::string_view mesh_bytes, const std::string& format_hint,
                                                const std::string& id, TexturingSession::SetupProgress progress);
   void evictIfNeeded();
