@@ -44,6 +44,7 @@
 #include "server/app/session_manager.h"
 #include "server/store/sqlite_store.h"
 #include "server/transport/server.h"
+#include "tests/core/export/export_test_util.h"
 #include "tests/server/transport/test_clients.h"
 
 #ifndef FLEXI_NODE_EXECUTABLE
@@ -85,23 +86,12 @@ class TempDir {
   std::filesystem::path path_;
 };
 
-inline std::string readFile(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
-
+// File and shell helpers shared with the export tests.
+inline std::string readFile(const std::filesystem::path& path) { return flexi::test::readBytes(path); }
 inline void writeFile(const std::filesystem::path& path, std::string_view bytes) {
-  std::ofstream out(path, std::ios::binary);
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  flexi::test::writeBytes(path, bytes.data(), bytes.size());
 }
-
-inline std::string shellQuote(const std::string& s) {
-  std::string out = "'";
-  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return out + "'";
-}
+using flexi::test::shellQuote;
 
 /// Runs `command` through the shell under coreutils `timeout` (SIGTERM after `seconds`, SIGKILL 2 s
 /// later), stdout and stderr together into `output`; returns the exit status (124: timed out).
