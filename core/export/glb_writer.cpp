@@ -17,8 +17,8 @@
 #include <optional>
 
 #include "core/export/export_input.h"
-#include "core/mesh/smooth_normals.h"
 #include "core/export/vertex_split.h"
+#include "core/mesh/smooth_normals.h"
 
 namespace flexi {
 
@@ -41,6 +41,7 @@ struct VertexData {
   std::vector<float> positions;  // count * 3
   std::vector<float> uvs;        // count * 2
   std::vector<float> normals;    // count * 3, empty without normals
+  std::vector<float> ids;        // count, the input vertex of each (GlbOptions::vertex_ids), else empty
 };
 
 Status checkOptions(const GlbOptions& o) {
@@ -65,10 +66,19 @@ Status toFloat(double value, const char* what, Eigen::Index row, float* out) {
   return Status::ok();
 }
 
-Expected<VertexData> gatherVertices(const Mesh& mesh, const TexCoords& uvs, const VertexSplit& split, bool normals) {
+Expected<VertexData> gatherVertices(const Mesh& mesh, const TexCoords& uvs, const VertexSplit& split, bool normals,
+                                    bool ids) {
   VertexData v;
   v.count = split.numVertices();
   const size_t n = static_cast<size_t>(v.count);
+  if (ids) {
+    constexpr int32_t kExactFloats = 1 << 24;  // every integer below this is a float32
+    if (mesh.numVertices() > kExactFloats)
+      return invalidArgument("GlbOptions::vertex_ids: " + std::to_string(mesh.numVertices()) +
+                             " vertices, more than float32 ids can number exactly (2^24)");
+    v.ids.resize(n);
+    for (size_t s = 0; s < n; ++s) v.ids[s] = static_cast<float>(split.position[s]);
+  }
   v.positions.resize(3 * n);
   v.uvs.resize(2 * n);
   for (size_t s = 0; s < n; ++s) {
@@ -160,9 +170,9 @@ Json vec3(const std::array<float, 3>& a) {
 
 struct DracoResult {
   draco::EncoderBuffer buffer;
-  int position_id = -1, texcoord_id = -1, normal_id = -1;  // Draco unique attribute ids
-  std::array<float, 3> min{}, max{};                       // of the decoded positions
-  bool sequential = false;                                 // fell back from edgebreaker
+  int position_id = -1, texcoord_id = -1, normal_id = -1, id_id = -1;  // Draco unique attribute ids
+  std::array<float, 3> min{}, max{};                                   // of the decoded positions
+  bool sequential = false;                                             // fell back from edgebreaker
 };
 
 // Encodes once with the given method and decodes the result back. Returns false in *counts_kept
@@ -225,9 +235,13 @@ Expected<DracoResult> encodeDraco(const VertexData& v, const Triangles& faces, c
   result.position_id = add(draco::GeometryAttribute::POSITION, 3, v.positions);
   result.texcoord_id = add(draco::GeometryAttribute::TEX_COORD, 2, v.uvs);
   if (!v.normals.empty()) result.normal_id = add(draco::GeometryAttribute::NORMAL, 3, v.normals);
+  // GENERIC attributes are not quantized: the ids come back exactly.
+  if (!v.ids.empty()) result.id_id = add(draco::GeometryAttribute::GENERIC, 1, v.ids);
 
   bool counts_kept = false;
-  FLEXI_RETURN_IF_ERROR(encodeDracoOnce(dm, o, o.draco_speed == 10, &result, &counts_kept));
+  // Sequential coding keeps the order of faces and points; edgebreaker reorders both.
+  const bool sequential = o.draco_speed == 10 || o.vertex_ids;
+  FLEXI_RETURN_IF_ERROR(encodeDracoOnce(dm, o, sequential, &result, &counts_kept));
   if (!counts_kept) FLEXI_RETURN_IF_ERROR(encodeDracoOnce(dm, o, /*sequential=*/true, &result, &counts_kept));
   if (!counts_kept)
     return failedPrecondition("Draco changed the vertex or face count of the mesh even with sequential coding");
@@ -246,7 +260,8 @@ Expected<std::vector<uint8_t>> writeTexturedGlb(const Mesh& mesh, const TexCoord
   const bool own_normals = options.normals && mesh.hasNormals();
   const VertexSplit split =
       splitVertices(mesh.faces, mesh.numVertices(), face_uvs, own_normals ? &mesh.face_normals : nullptr);
-  FLEXI_ASSIGN_OR_RETURN(const VertexData vertices, gatherVertices(mesh, uvs, split, options.normals));
+  FLEXI_ASSIGN_OR_RETURN(const VertexData vertices,
+                         gatherVertices(mesh, uvs, split, options.normals, options.vertex_ids));
   const size_t count = static_cast<size_t>(vertices.count);
   const size_t num_indices = 3 * static_cast<size_t>(split.faces.rows());
   // 65535 is the primitive-restart value, never a valid index: below 65536 vertices it cannot occur.
@@ -278,6 +293,10 @@ Expected<std::vector<uint8_t>> writeTexturedGlb(const Mesh& mesh, const TexCoord
     }
     attributes["TEXCOORD_0"] = addAccessor(accessor(kFloat, count, "VEC2"));
     ids["TEXCOORD_0"] = draco->texcoord_id;
+    if (draco->id_id >= 0) {
+      attributes["_VERTEX_ID"] = addAccessor(accessor(kFloat, count, "SCALAR"));
+      ids["_VERTEX_ID"] = draco->id_id;
+    }
     primitive["extensions"] = {{"KHR_draco_mesh_compression", {{"bufferView", view}, {"attributes", ids}}}};
   } else {
     const int32_t* corners = split.faces.data();  // row-major #F by 3: corners in face order
@@ -312,6 +331,11 @@ Expected<std::vector<uint8_t>> writeTexturedGlb(const Mesh& mesh, const TexCoord
     Json texcoord = accessor(kFloat, count, "VEC2");
     texcoord["bufferView"] = bin.addBytes(vertices.uvs.data(), vertices.uvs.size() * sizeof(float), kArrayBuffer);
     attributes["TEXCOORD_0"] = addAccessor(std::move(texcoord));
+    if (!vertices.ids.empty()) {
+      Json id = accessor(kFloat, count, "SCALAR");
+      id["bufferView"] = bin.addBytes(vertices.ids.data(), vertices.ids.size() * sizeof(float), kArrayBuffer);
+      attributes["_VERTEX_ID"] = addAccessor(std::move(id));
+    }
   }
   const int image_view = bin.addBytes(texture.bytes.data(), texture.bytes.size(), 0);
 

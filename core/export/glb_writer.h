@@ -29,6 +29,12 @@ struct GlbOptions {
   // Write NORMAL: the mesh's own normals (renormalised) when it has them, else area-weighted
   // smooth normals over welded positions (core/mesh/smooth_normals.h). Off: viewers shade flat.
   bool normals = true;
+  // Write the application-specific attribute _VERTEX_ID: for every output vertex the input vertex
+  // (row of mesh.positions) it was split from, as FLOAT scalars (exact below 2^24 vertices; glTF
+  // forbids unsigned-int custom attributes). With Draco the mesh is then coded sequentially, so the
+  // decoded faces and vertices keep the order written. A client needs both to send a raycast hit
+  // back as (face, barycentric) and to draw per-input-vertex data (the mapping T, F) on the mesh.
+  bool vertex_ids = false;
   // material.doubleSided: shade back faces too (open scans looked at from inside).
   bool double_sided = false;
   // asset.generator (invalid UTF-8 is replaced by U+FFFD).

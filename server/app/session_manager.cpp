@@ -432,6 +432,7 @@ Expected<std::vector<uint8_t>> LiveSession::meshGlb() {
   FLEXI_ASSIGN_OR_RETURN(std::vector<uint8_t> png, encodeImage(grey));
   GlbOptions go;
   go.draco = true;
+  go.vertex_ids = true;  // the client maps raycast faces and per-vertex data back to the mesh
   const Atlas& atlas = engine_->atlas();
   return writeTexturedGlb(engine_->mesh(), atlas.uvs, atlas.face_uvs, EncodedImage{std::move(png), "image/png"}, go);
 }

@@ -8,14 +8,15 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <map>
 #include <numbers>
 #include <set>
 
-#include "core/mesh/smooth_normals.h"
 #include "core/io/mesh_reader.h"
 #include "core/mesh/primitives.h"
+#include "core/mesh/smooth_normals.h"
 #include "tests/core/export/export_test_util.h"
 
 #ifndef FLEXI_NODE_EXECUTABLE
@@ -436,6 +437,69 @@ TEST(GlbWriterDraco, ExtensionAccessorsHaveNoBufferViewAndKeepCountsAndBounds) {
   }
 }
 
+// With vertex_ids every output vertex names the input vertex it came from, and with Draco the
+// decoded faces keep their order: face f's corners carry exactly mesh.faces row f.
+TEST(GlbWriterDraco, VertexIdsNameTheInputVertexOfEveryCornerInFaceOrder) {
+  const Mesh mesh = weldedCylinder(16, 5);
+  for (const bool use_draco : {false, true}) {
+    SCOPED_TRACE(use_draco ? "draco" : "plain");
+    GlbOptions options;
+    options.draco = use_draco;
+    options.vertex_ids = true;
+    options.draco_speed = 0;  // would pick edgebreaker, which reorders faces: vertex_ids must override it
+    const auto glb = writeTexturedGlb(mesh, mesh.uvs, mesh.face_uvs, png(), options);
+    ASSERT_TRUE(glb) << glb.status().toString();
+    const test::GlbChunks c = parseGlbChunks(*glb);
+    ASSERT_FALSE(c.json.is_discarded());
+    const auto& primitive = c.json["meshes"][0]["primitives"][0];
+    ASSERT_TRUE(primitive["attributes"].contains("_VERTEX_ID"));
+    const auto& accessor = c.json["accessors"][primitive["attributes"]["_VERTEX_ID"].get<int>()];
+    EXPECT_EQ(accessor["componentType"], kFloat);
+    EXPECT_EQ(accessor["type"], "SCALAR");
+    std::vector<std::array<float, 3>> corner_ids;  // per decoded face
+    if (use_draco) {
+      const auto& extension = primitive["extensions"]["KHR_draco_mesh_compression"];
+      const auto& view = c.json["bufferViews"][extension["bufferView"].get<int>()];
+      draco::DecoderBuffer buffer;
+      buffer.Init(reinterpret_cast<const char*>(c.bin.data()) + view["byteOffset"].get<size_t>(),
+                  view["byteLength"].get<size_t>());
+      draco::Decoder decoder;
+      auto decoded = decoder.DecodeMeshFromBuffer(&buffer);
+      ASSERT_TRUE(decoded.ok()) << decoded.status().error_msg_string();
+      const draco::Mesh& dm = *decoded.value();
+      const draco::PointAttribute* id =
+          dm.GetAttributeByUniqueId(extension["attributes"]["_VERTEX_ID"].get<uint32_t>());
+      ASSERT_NE(id, nullptr);
+      ASSERT_EQ(id->attribute_type(), draco::GeometryAttribute::GENERIC);
+      for (draco::FaceIndex f(0); f < dm.num_faces(); ++f) {
+        std::array<float, 3> ids{};
+        for (int k = 0; k < 3; ++k) id->ConvertValue<float>(id->mapped_index(dm.face(f)[k]), 1, &ids[k]);
+        corner_ids.push_back(ids);
+      }
+    } else {
+      const auto& view = c.json["bufferViews"][accessor["bufferView"].get<int>()];
+      const auto& index_accessor = c.json["accessors"][primitive["indices"].get<int>()];
+      const auto& index_view = c.json["bufferViews"][index_accessor["bufferView"].get<int>()];
+      ASSERT_EQ(index_accessor["componentType"], kUnsignedShort);
+      const uint8_t* values = c.bin.data() + view["byteOffset"].get<size_t>();
+      const uint8_t* indices = c.bin.data() + index_view["byteOffset"].get<size_t>();
+      for (Eigen::Index f = 0; f < mesh.numFaces(); ++f) {
+        std::array<float, 3> ids{};
+        for (int k = 0; k < 3; ++k) {
+          uint16_t vertex;
+          std::memcpy(&vertex, indices + 2 * (3 * f + k), 2);
+          std::memcpy(&ids[k], values + 4 * vertex, 4);
+        }
+        corner_ids.push_back(ids);
+      }
+    }
+    ASSERT_EQ(static_cast<Eigen::Index>(corner_ids.size()), mesh.numFaces());
+    for (Eigen::Index f = 0; f < mesh.numFaces(); ++f)
+      for (int k = 0; k < 3; ++k)
+        ASSERT_EQ(corner_ids[f][k], static_cast<float>(mesh.faces(f, k))) << "face " << f << " corner " << k;
+  }
+}
+
 // Three triangles on the edge (0, 1) (a non-manifold fin), a degenerate triangle, and an
 // isolated triangle.
 Mesh finAndDegenerateMesh() {
@@ -573,6 +637,8 @@ TEST(GlbWriterValidation, KhronosValidatorReportsNoErrors) {
   draco.draco = true;
   GlbOptions no_normals;
   no_normals.normals = false;
+  GlbOptions ids, draco_ids = draco;
+  ids.vertex_ids = draco_ids.vertex_ids = true;
   Mesh flat = makeIcosphere(1.0, 2);
   flat.normals = flat.positions;  // the mesh's own per-vertex normals, not unit length
   flat.normals *= 2.0;
@@ -593,6 +659,8 @@ TEST(GlbWriterValidation, KhronosValidatorReportsNoErrors) {
       {"big.glb", &big, &big.uvs, &big.face_uvs, &png(), no_normals},
       {"big_draco.glb", &big, &big.uvs, &big.face_uvs, &png(), draco},
       {"own_normals.glb", &flat, &flat_uvs, &flat.faces, &png(), {}},
+      {"vertex_ids.glb", &sphere, &sphere.uvs, &sphere.face_uvs, &png(), ids},
+      {"vertex_ids_draco.glb", &sphere, &sphere.uvs, &sphere.face_uvs, &png(), draco_ids},
   };
   std::string command = test::shellQuote(node.string()) + " " + test::shellQuote((dir / "validate_gltf.mjs").string());
   for (const Case& c : cases) {
