@@ -42,6 +42,11 @@ if(NODE_EXECUTABLE)
            COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/protocol/validate_examples.mjs
                    ${PROJECT_SOURCE_DIR}/protocol)
   set_tests_properties(protocol.schema_examples PROPERTIES SKIP_RETURN_CODE 77)
+  # The browser client's protocol module (web_client/src/protocol.js) against the same golden
+  # examples, with node's own test runner: no npm packages needed.
+  add_test(NAME web_client.protocol_unit
+           COMMAND ${NODE_EXECUTABLE} --test ${PROJECT_SOURCE_DIR}/tests/web_client/protocol.test.mjs)
+  set_tests_properties(web_client.protocol_unit PROPERTIES TIMEOUT 120)
 endif()
 
 # The server transport over real sockets on 127.0.0.1 (ephemeral ports) and its static files.

@@ -19,6 +19,7 @@ packages=(
   libssl-dev               # libcrypto's SHA-256: content ids of the stored assets
   libgtest-dev libgmock-dev libbenchmark-dev  # tests and benchmarks
   nodejs npm               # the JSON Schema reference validator (ajv) used by the protocol tests
+  chromium fonts-dejavu-core  # headless browser for the web editor's tests; a known font for its page text
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -8,5 +8,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/install_deps.sh
+# The browser editor the server serves at / (web_client/dist: the app and the three.js it uses).
+npm ci --prefix web_client --no-audit --no-fund --loglevel=error
+npm run --prefix web_client build
 bash tools/build.sh -DFLEXI_BUILD_TESTS=OFF -DFLEXI_BUILD_BENCH=OFF
 exec build/flexistickers serve --data flexistickers-data "$@"
