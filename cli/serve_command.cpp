@@ -35,7 +35,6 @@ int runServe(const ServeArgs& a) {
   ao.web_root = a.web;
   if (ao.web_root.empty() && std::filesystem::is_directory(FLEXI_WEB_CLIENT_DIR)) ao.web_root = FLEXI_WEB_CLIENT_DIR;
   ao.openapi_path = std::string(FLEXI_PROTOCOL_DIR) + "/openapi.json";
-  server::Api api(sessions, ao);
 
   std::string demo;
   if (!a.no_demo) {
@@ -49,6 +48,8 @@ int runServe(const ServeArgs& a) {
       demo = list->front().id;
     }
   }
+  ao.demo_session = demo;
+  server::Api api(sessions, ao);
 
   server::ServerOptions so;
   so.host = a.host;
@@ -58,7 +59,8 @@ int runServe(const ServeArgs& a) {
   so.allowed_origins = a.origins;
   so.ws_messages_per_second = a.messages_per_second;
   so.ws_message_burst = a.messages_per_second;
-  server::Server srv(so, [&api](server::Request r) { return api.handle(std::move(r)); }, api.webSocketHandler());
+  server::Server srv(
+      so, [&api](server::Request r) { return api.handle(std::move(r)); }, api.webSocketHandler());
   if (Status st = srv.start(); !st) return fail(st.message());
   api.setTransportMetrics([&srv] { return srv.metrics(); });
   srv.stopOnSignals();

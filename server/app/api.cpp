@@ -13,6 +13,7 @@
 //   Binary frames from the server start with Api::frameHeader.
 #include "server/app/api.h"
 
+#include <algorithm>
 #include <fstream>
 #include <map>
 #include <mutex>
@@ -32,14 +33,22 @@ using nlohmann::json;
 
 http::status httpStatus(StatusCode code) {
   switch (code) {
-    case StatusCode::kOk: return http::status::ok;
-    case StatusCode::kParseError: return http::status::bad_request;
-    case StatusCode::kInvalidArgument: return http::status::unprocessable_entity;
-    case StatusCode::kNotFound: return http::status::not_found;
-    case StatusCode::kFailedPrecondition: return http::status::conflict;
-    case StatusCode::kResourceExhausted: return http::status::payload_too_large;
-    case StatusCode::kUnimplemented: return http::status::not_implemented;
-    case StatusCode::kIoError: return http::status::internal_server_error;
+    case StatusCode::kOk:
+      return http::status::ok;
+    case StatusCode::kParseError:
+      return http::status::bad_request;
+    case StatusCode::kInvalidArgument:
+      return http::status::unprocessable_entity;
+    case StatusCode::kNotFound:
+      return http::status::not_found;
+    case StatusCode::kFailedPrecondition:
+      return http::status::conflict;
+    case StatusCode::kResourceExhausted:
+      return http::status::payload_too_large;
+    case StatusCode::kUnimplemented:
+      return http::status::not_implemented;
+    case StatusCode::kIoError:
+      return http::status::internal_server_error;
   }
   return http::status::internal_server_error;
 }
@@ -55,6 +64,18 @@ Response binaryResponse(const Request& req, std::string body, std::string_view t
 
 std::string_view sv(boost::beast::string_view s) { return {s.data(), s.size()}; }
 
+// The media type of a stored image from its first bytes (assets are stored without one).
+std::string_view imageMediaType(std::string_view bytes) {
+  auto starts = [&](std::string_view magic) { return bytes.substr(0, magic.size()) == magic; };
+  if (starts("\x89PNG\r\n\x1a\n")) return "image/png";
+  if (starts("\xff\xd8\xff")) return "image/jpeg";
+  if (starts("GIF87a") || starts("GIF89a")) return "image/gif";
+  if (starts("RIFF") && bytes.substr(8, 4) == "WEBP") return "image/webp";
+  if (starts("II*") || starts("MM\x00*")) return "image/tiff";
+  if (starts("BM")) return "image/bmp";
+  return "application/octet-stream";
+}
+
 std::vector<std::string> splitPath(std::string_view target) {
   const size_t q = target.find('?');
   std::string_view path = target.substr(0, q);
@@ -62,7 +83,8 @@ std::vector<std::string> splitPath(std::string_view target) {
   size_t start = 1;
   while (start <= path.size()) {
     const size_t end = path.find('/', start);
-    const std::string_view part = path.substr(start, end == std::string_view::npos ? std::string_view::npos : end - start);
+    const std::string_view part =
+        path.substr(start, end == std::string_view::npos ? std::string_view::npos : end - start);
     if (!part.empty()) parts.emplace_back(part);
     if (end == std::string_view::npos) break;
     start = end + 1;
@@ -91,7 +113,6 @@ Expected<json> parseBody(const Request& req) {
   if (!body.is_object()) return parseError("the request body must be a JSON object");
   return body;
 }
-
 
 }  // namespace
 
@@ -128,9 +149,9 @@ namespace {
 // A joining connection's subscription before and after its hello (SessionSocket::onOpen).
 struct JoinGate {
   std::mutex mu;
-  bool open = false;      // the hello and the mesh frame are queued
-  uint64_t revision = 0;  // the hello's
-  std::vector<json> held; // events that arrived before
+  bool open = false;       // the hello and the mesh frame are queued
+  uint64_t revision = 0;   // the hello's
+  std::vector<json> held;  // events that arrived before
 };
 
 class SessionSocket final : public WebSocketHandler {
@@ -200,8 +221,8 @@ class SessionSocket final : public WebSocketHandler {
       if (!c) return;
       std::lock_guard<std::mutex> lock(gate->mu);
       if (!gate->open || e.revision < gate->revision) return;
-      std::string msg = Api::frameHeader(1, e.jpeg ? 2 : 1, e.frame->preview ? 1 : 0, e.revision, e.frame->width,
-                                         e.frame->height);
+      std::string msg =
+          Api::frameHeader(1, e.jpeg ? 2 : 1, e.frame->preview ? 1 : 0, e.revision, e.frame->width, e.frame->height);
       msg.append(e.encoded);
       c->send(std::move(msg), true);
       json problems = json::array();
@@ -296,10 +317,8 @@ class SessionSocket final : public WebSocketHandler {
     if (!ack->created.empty()) reply["created"] = ack->created;
     if (!seq.is_null()) reply["seq"] = seq;
     conn->send(reply.dump());
-    session->broadcast({{"op", "state"},
-                        {"revision", ack->revision},
-                        {"state", toJson(session->state())},
-                        {"by", conn->id()}});
+    session->broadcast(
+        {{"op", "state"}, {"revision", ack->revision}, {"state", toJson(session->state())}, {"by", conn->id()}});
   }
 
   void onClose(const std::shared_ptr<Connection>& conn, const CloseInfo&) override {
@@ -383,14 +402,21 @@ Response Api::route(const Request& req) {
     if (method != http::verb::post) return bad_method();
     return textureOneShot(req);
   }
+  if (p.size() == 2 && p[1] == "demo") {
+    // Where the web client goes when opened without ?session=.
+    if (method != http::verb::get) return bad_method();
+    if (options_.demo_session.empty())
+      return problemResponse(req, http::status::not_found, "this server has no demo session (started with --no-demo)");
+    return jsonResponse(req, http::status::ok, {{"session", options_.demo_session}});
+  }
   if (p.size() < 2 || p[1] != "sessions")
     return problemResponse(req, http::status::not_found, "no such resource: " + std::string(sv(req.target())));
   if (p.size() == 2) {
     if (method != http::verb::post) return bad_method();
     if (sessions_.atSessionLimit()) {
-      Response r = problemResponse(req, http::status::service_unavailable,
-                                   "this server holds its maximum of " + std::to_string(sessions_.options().max_sessions) +
-                                       " sessions");
+      Response r = problemResponse(
+          req, http::status::service_unavailable,
+          "this server holds its maximum of " + std::to_string(sessions_.options().max_sessions) + " sessions");
       r.set(http::field::retry_after, "3600");
       return r;
     }
@@ -412,11 +438,13 @@ Response Api::route(const Request& req) {
     if (!build->done) {
       if (p.size() != 3 || method != http::verb::get)
         return problemResponse(req, http::status::conflict, "the session is still being built (GET it for progress)");
-      return jsonResponse(req, http::status::accepted,
-                          {{"id", p[2]}, {"status", "building"}, {"stage", build->stage}, {"fraction", build->fraction}});
+      return jsonResponse(
+          req, http::status::accepted,
+          {{"id", p[2]}, {"status", "building"}, {"stage", build->stage}, {"fraction", build->fraction}});
     }
     if (!build->error.isOk())
-      return problemResponse(req, Status(build->error.code(), "building the session failed: " + build->error.message()));
+      return problemResponse(req,
+                             Status(build->error.code(), "building the session failed: " + build->error.message()));
   }
   auto found = sessions_.get(p[2]);
   if (!found) return problemResponse(req, found.status());
@@ -427,7 +455,8 @@ Response Api::route(const Request& req) {
     edits_.fetch_add(1);
     json body = {{"revision", ack->revision}};
     if (!ack->created.empty()) body["created"] = ack->created;
-    session.broadcast({{"op", "state"}, {"revision", ack->revision}, {"state", toJson(session.state())}, {"by", "rest"}});
+    session.broadcast(
+        {{"op", "state"}, {"revision", ack->revision}, {"state", toJson(session.state())}, {"by", "rest"}});
     return jsonResponse(req, ok_status, body);
   };
   if (p.size() == 3) {
@@ -439,7 +468,23 @@ Response Api::route(const Request& req) {
     if (method != http::verb::post) return bad_method();
     auto image = sessions_.putImage(req.body(), "image");
     if (!image) return problemResponse(req, image.status());
-    return jsonResponse(req, http::status::created, {{"image", image->id}, {"width", image->width}, {"height", image->height}});
+    return jsonResponse(req, http::status::created,
+                        {{"image", image->id}, {"width", image->width}, {"height", image->height}});
+  }
+  if (p.size() == 5 && what == "images") {
+    // A sticker's photo or mask, for clients that show it. Only assets this session's stickers
+    // use: asset ids are content hashes, and other sessions' photos are not this client's business.
+    if (method != http::verb::get && method != http::verb::head) return bad_method();
+    const SessionState state = session.state();
+    const bool used = std::any_of(state.stickers.begin(), state.stickers.end(),
+                                  [&](const StickerSpec& s) { return s.image == p[4] || s.mask == p[4]; });
+    if (!used)
+      return problemResponse(req, http::status::not_found, "no sticker of this session uses the image " + p[4]);
+    auto asset = sessions_.store().getAsset(p[4]);
+    if (!asset) return problemResponse(req, asset.status());
+    Response r = binaryResponse(req, std::move(asset->bytes), imageMediaType(asset->bytes));
+    r.set(http::field::cache_control, "private, max-age=31536000, immutable");  // content-addressed
+    return r;
   }
   if (p.size() == 4 && (what == "edits" || what == "undo" || what == "redo")) {
     if (method != http::verb::post) return bad_method();
@@ -463,7 +508,8 @@ Response Api::route(const Request& req) {
         edit["op"] = "update_sticker";
         return editResponse(edit, http::status::ok);
       }
-      if (method == http::verb::delete_) return editResponse({{"op", "remove_sticker"}, {"sticker", p[4]}}, http::status::ok);
+      if (method == http::verb::delete_)
+        return editResponse({{"op", "remove_sticker"}, {"sticker", p[4]}}, http::status::ok);
       return bad_method();
     }
     if (p[5] == "constraints") {
@@ -493,15 +539,15 @@ Response Api::route(const Request& req) {
     if (const std::string size = queryParam(sv(req.target()), "size"); !size.empty()) {
       const int n = std::atoi(size.c_str());
       if (n < 1 || n > atlas.width || size.find_first_not_of("0123456789") != std::string::npos)
-        return problemResponse(req, http::status::bad_request,
-                               "size: expected 1.." + std::to_string(atlas.width));
+        return problemResponse(req, http::status::bad_request, "size: expected 1.." + std::to_string(atlas.width));
       atlas = toImage8(resizeLinear(toLinear(atlas), n, std::max(1, int(int64_t(atlas.height) * n / atlas.width))));
     }
     ImageWriteOptions wo;
     wo.format = format == "jpeg" ? ImageFileFormat::kJpeg : ImageFileFormat::kPng;
     auto bytes = encodeImage(atlas, wo);
     if (!bytes) return problemResponse(req, bytes.status());
-    Response r = binaryResponse(req, std::string(bytes->begin(), bytes->end()), format == "jpeg" ? "image/jpeg" : "image/png");
+    Response r =
+        binaryResponse(req, std::string(bytes->begin(), bytes->end()), format == "jpeg" ? "image/jpeg" : "image/png");
     r.set("X-Revision", std::to_string(session.revision()));
     return r;
   }
@@ -581,9 +627,9 @@ Response Api::textureOneShot(const Request& req) {
   auto mesh = readMeshFromMemory(mesh_part->body, mesh_part->filename);
   if (!mesh) return problemResponse(req, mesh.status());
   if (mesh->numFaces() > mo.max_mesh_faces)
-    return problemResponse(req, http::status::payload_too_large,
-                           "the mesh has " + std::to_string(mesh->numFaces()) + " faces; at most " +
-                               std::to_string(mo.max_mesh_faces));
+    return problemResponse(
+        req, http::status::payload_too_large,
+        "the mesh has " + std::to_string(mesh->numFaces()) + " faces; at most " + std::to_string(mo.max_mesh_faces));
   std::map<std::string, std::string> assets;
   for (size_t k = 0; k < images.size(); ++k) assets["image" + std::to_string(k)] = std::string(images[k]->body);
   const MeshSize size{mesh->numVertices(), mesh->numFaces()};
@@ -593,8 +639,8 @@ Response Api::textureOneShot(const Request& req) {
     auto set = protocol::parseConstraintSet(constraint_parts[k]->body);
     if (!set) return problemResponse(req, Status(set.status().code(), where + set.status().message()));
     const MappingMode m = mode_override.value_or(set->mode.value_or(MappingMode::kAffine));
-    auto added = applyEdit(state, {{"op", "add_sticker"}, {"image", "image" + std::to_string(k)}, {"mode", toString(m)}},
-                           size, mo.limits);
+    auto added = applyEdit(
+        state, {{"op", "add_sticker"}, {"image", "image" + std::to_string(k)}, {"mode", toString(m)}}, size, mo.limits);
     if (!added) return problemResponse(req, added.status());
     state = std::move(added->state);
     for (const Constraint& c : set->constraints) {

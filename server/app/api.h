@@ -46,6 +46,7 @@ struct ApiOptions {
   std::string bearer_token;  // when set, /v1 requests need "Authorization: Bearer <token>" (WebSocket
                              // upgrades: that header or ?access_token=<token>)
   std::string openapi_path;  // protocol/openapi.json, served at /v1/openapi.json
+  std::string demo_session;  // id answered by GET /v1/demo; empty = 404 (no demo)
 };
 
 class Api {

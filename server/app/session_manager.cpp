@@ -201,7 +201,7 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& i
     } else {
       auto r = applyEdit(s->history_.current(), edit, size, options_.limits);
       if (r) {
-        s->history_.push(std::move(r->state));
+        s->history_.push(std::move(r->state), r->merge_key);
       } else {
         ok = false;
         why = r.status().message();
@@ -305,7 +305,7 @@ Expected<LiveSession::EditAck> LiveSession::edit(const json& edit) {
     FLEXI_ASSIGN_OR_RETURN(EditOutcome out,
                            applyEdit(history_.current(), edit, engine_->meshSize(), manager_->options().limits));
     FLEXI_ASSIGN_OR_RETURN(ack.revision, store.append(id_, history_.revision(), edit.dump()));
-    history_.push(std::move(out.state));
+    history_.push(std::move(out.state), out.merge_key);
     ack.created = out.created;
     if (isDrag(edit)) last_drag_ = Clock::now();
   }

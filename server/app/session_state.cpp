@@ -173,8 +173,13 @@ Expected<EditOutcome> applyEdit(const SessionState& state, const json& edit, con
     if (c == sticker->constraints.end())
       return fieldError("constraint", "no constraint \"" + cid + "\" in sticker \"" + sid + "\"");
     if (op == "move_constraint") {
-      FLEXI_RETURN_IF_ERROR(checkFields(edit, {"sticker", "constraint", "mesh", "image"}));
+      FLEXI_RETURN_IF_ERROR(checkFields(edit, {"sticker", "constraint", "mesh", "image", "drag"}));
       FLEXI_RETURN_IF_ERROR(constraintFields(edit, c->constraint, false, mesh));
+      FLEXI_ASSIGN_OR_RETURN(const std::string drag, stringField(edit, "drag", /*required=*/false));
+      if (edit.contains("drag") && (drag.empty() || drag.size() > kMaxDragIdBytes))
+        return fieldError("drag", "a drag id is 1 to " + std::to_string(kMaxDragIdBytes) + " bytes");
+      // Sticker and constraint in the key: one gesture moves one constraint.
+      if (!drag.empty()) out.merge_key = sid + "/" + cid + "/" + drag;
       return out;
     }
     FLEXI_RETURN_IF_ERROR(checkFields(edit, {"sticker", "constraint"}));
@@ -240,18 +245,26 @@ EditHistory::EditHistory(SessionState initial, size_t max_states) : max_states_(
   states_.push_back(std::move(initial));
 }
 
-void EditHistory::push(SessionState state) {
+void EditHistory::push(SessionState state, const std::string& merge_key) {
+  ++revision_;
+  // The next step of the same gesture, right after the previous one: it replaces that state, so
+  // one undo takes the whole gesture back. Nothing was undone in between (that clears the key).
+  if (!merge_key.empty() && merge_key == last_merge_key_ && cursor_ + 1 == states_.size() && cursor_ > 0) {
+    states_[cursor_] = std::move(state);
+    return;
+  }
+  last_merge_key_ = merge_key;
   states_.resize(cursor_ + 1);  // what undo left to redo is gone
   states_.push_back(std::move(state));
   if (states_.size() > max_states_) states_.erase(states_.begin());
   cursor_ = states_.size() - 1;
-  ++revision_;
 }
 
 bool EditHistory::undo() {
   if (!canUndo()) return false;
   --cursor_;
   ++revision_;
+  last_merge_key_.clear();
   return true;
 }
 
@@ -259,6 +272,7 @@ bool EditHistory::redo() {
   if (!canRedo()) return false;
   ++cursor_;
   ++revision_;
+  last_merge_key_.clear();
   return true;
 }
 

@@ -63,8 +63,12 @@ struct MeshSize {
 
 struct EditOutcome {
   SessionState state;
-  std::string created;  // id of the sticker or constraint the edit created, else empty
+  std::string created;    // id of the sticker or constraint the edit created, else empty
+  std::string merge_key;  // move_constraint with "drag": its gesture (EditHistory::push), else empty
 };
+
+/// Longest "drag" gesture id of a move_constraint, in bytes.
+inline constexpr size_t kMaxDragIdBytes = 64;
 
 /// Applies one edit. Errors (kInvalidArgument, kResourceExhausted): unknown op, missing or
 /// wrongly typed fields, unknown ids, points outside the mesh, non-finite image positions,
@@ -84,7 +88,10 @@ class EditHistory {
   uint64_t revision() const { return revision_; }
   bool canUndo() const { return cursor_ > 0; }
   bool canRedo() const { return cursor_ + 1 < states_.size(); }
-  void push(SessionState state);
+  /// A new current state. Successive pushes with the same non-empty `merge_key` (the moves of
+  /// one drag gesture) make one undo step: each replaces the state the previous one pushed.
+  /// Every push is a revision all the same.
+  void push(SessionState state, const std::string& merge_key = {});
   /// false (and no change) when there is nothing to undo / redo.
   bool undo();
   bool redo();
@@ -94,6 +101,7 @@ class EditHistory {
   size_t cursor_ = 0;
   size_t max_states_;
   uint64_t revision_ = 0;
+  std::string last_merge_key_;  // of the last push, cleared by undo / redo
 };
 
 }  // namespace flexi::server

@@ -14,6 +14,7 @@ export const FRAME_HEADER_BYTES = 16;
 
 export const MODES = ['affine', 'similarity', 'global-affine', 'global-perspective'];
 export const MAX_NAME_BYTES = 200;
+export const MAX_DRAG_BYTES = 64;
 
 // ---------------------------------------------------------------------------------------------
 // Binary frames
@@ -122,7 +123,7 @@ const FIELDS = {
   remove_sticker: {required: ['sticker'], optional: []},
   move_sticker: {required: ['sticker', 'index'], optional: []},
   add_constraint: {required: ['sticker', 'mesh', 'image'], optional: []},
-  move_constraint: {required: ['sticker', 'constraint'], optional: ['mesh', 'image']},
+  move_constraint: {required: ['sticker', 'constraint'], optional: ['mesh', 'image', 'drag']},
   delete_constraint: {required: ['sticker', 'constraint'], optional: []},
   undo: {required: [], optional: []},
   redo: {required: [], optional: []},
@@ -204,6 +205,11 @@ export function checkEdit(edit) {
     const problem = checkStickerOption(key, edit[key]);
     if (problem) return problem;
   }
+  if (edit.drag !== undefined) {
+    if (typeof edit.drag !== 'string') return 'drag: expected a string';
+    const n = utf8Bytes(edit.drag);
+    if (n < 1 || n > MAX_DRAG_BYTES) return `drag: a drag id is 1 to ${MAX_DRAG_BYTES} bytes`;
+  }
   if (edit.op === 'move_constraint' && edit.mesh === undefined && edit.image === undefined)
     return 'move_constraint needs "mesh" or "image"';
   if (edit.mesh !== undefined) {
@@ -236,10 +242,12 @@ export const edits = {
   removeSticker: (sticker) => ({op: 'remove_sticker', sticker}),
   moveSticker: (sticker, index) => ({op: 'move_sticker', sticker, index}),
   addConstraint: (sticker, mesh, image) => ({op: 'add_constraint', sticker, mesh, image}),
-  moveConstraint: (sticker, constraint, {mesh, image} = {}) => {
+  // `drag`: the gesture id; the moves of one drag are one undo step.
+  moveConstraint: (sticker, constraint, {mesh, image, drag} = {}) => {
     const e = {op: 'move_constraint', sticker, constraint};
     if (mesh !== undefined) e.mesh = mesh;
     if (image !== undefined) e.image = image;
+    if (drag !== undefined) e.drag = drag;
     return e;
   },
   deleteConstraint: (sticker, constraint) => ({op: 'delete_constraint', sticker, constraint}),

@@ -153,6 +153,7 @@ struct FixtureOptions {
   std::string bearer_token;
   std::uint64_t max_body_bytes = 4ull * 1024 * 1024;
   std::chrono::milliseconds body_timeout{1000};
+  std::string demo_session;  // ApiOptions::demo_session
 };
 
 /// SessionManager on a SQLite store in a fresh temp dir, the Api and the transport on
@@ -169,6 +170,7 @@ class ServerFixture {
     manager_ = std::make_unique<SessionManager>(store_, mo);
     ApiOptions ao;
     ao.bearer_token = fo.bearer_token;
+    ao.demo_session = fo.demo_session;
     ao.openapi_path = openapiPath().string();
     api_ = std::make_unique<Api>(*manager_, ao);
     ServerOptions so;

@@ -193,6 +193,42 @@ TEST(ServerE2E, RestFlowFromUploadToValidatedGlb) {
 // ---------------------------------------------------------------------------------------------
 // Bad input
 
+// What the web client reads besides the session: its stickers' photos and the demo's id.
+TEST(ServerE2E, StickerPhotosAndTheDemoSessionForTheWebClient) {
+  {
+    ServerFixture f;
+    RestSession s;
+    ASSERT_NO_FATAL_FAILURE(createRestSession(f.port(), &s, 3));
+    const std::string base = "/v1/sessions/" + s.id;
+    HttpRes res = httpCall(f.port(), http::verb::get, base + "/images/" + s.image);
+    ASSERT_EQ(res.result_int(), 200u) << describe(res);
+    EXPECT_EQ(res[http::field::content_type], "image/png");  // sniffed: the store keeps no type
+    EXPECT_EQ(res.body(), sceneData().photo);                // the uploaded bytes
+    EXPECT_NE(res[http::field::cache_control].find("immutable"), std::string::npos);
+    // An asset no sticker of the session uses is not served, even when the store has it.
+    const std::string other(64, 'a');
+    res = httpCall(f.port(), http::verb::get, base + "/images/" + other);
+    EXPECT_EQ(res.result_int(), 404u) << describe(res);
+    EXPECT_NE(jsonBody(res)["detail"].get<std::string>().find(other), std::string::npos);
+    auto mesh_asset = f.manager().get(s.id);
+    ASSERT_TRUE(mesh_asset);
+    res = httpCall(f.port(), http::verb::get,
+                   base + "/images/" + (*mesh_asset)->describe()["mesh"]["asset"].get<std::string>());
+    EXPECT_EQ(res.result_int(), 404u) << "the mesh is not a sticker photo: " << describe(res);
+    res = httpCall(f.port(), http::verb::post, base + "/images/" + s.image);
+    EXPECT_EQ(res.result_int(), 405u) << describe(res);
+    // No demo configured.
+    res = httpCall(f.port(), http::verb::get, "/v1/demo");
+    EXPECT_EQ(res.result_int(), 404u) << describe(res);
+  }
+  FixtureOptions fo;
+  fo.demo_session = "0123456789abcdef0123456789abcdef";
+  ServerFixture f(fo);
+  const HttpRes res = httpCall(f.port(), http::verb::get, "/v1/demo");
+  ASSERT_EQ(res.result_int(), 200u) << describe(res);
+  EXPECT_EQ(jsonBody(res)["session"], fo.demo_session);
+}
+
 class ServerBadInputE2E : public ::testing::Test {
  protected:
   void SetUp() override {

@@ -157,5 +157,59 @@ TEST(SessionState, HistoryUndoesAndRedoesAndCountsRevisions) {
   EXPECT_EQ(undos, 2);
 }
 
+
+// The moves of one drag gesture (move_constraint with the same "drag" id on the same constraint)
+// are one undo step; another gesture, another constraint, a move without an id or an undo in
+// between start a new step. Every move is a revision all the same.
+TEST(SessionState, MovesOfOneDragGestureAreOneUndoStep) {
+  SessionState s = applyOk({}, {{"op", "add_sticker"}, {"image", "a"}});
+  s = applyOk(s, {{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", 1}}}, {"image", {0, 0}}});
+  s = applyOk(s, {{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", 2}}}, {"image", {5, 5}}});
+  EditHistory h(s);
+  auto move = [&](const char* constraint, double x, const char* drag) {
+    json edit = {{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", constraint}, {"image", {x, 1.0}}};
+    if (drag) edit["drag"] = drag;
+    auto r = applyEdit(h.current(), edit, kMesh);
+    ASSERT_TRUE(r) << r.status().toString();
+    EXPECT_EQ(r->merge_key.empty(), drag == nullptr);
+    h.push(std::move(r->state), r->merge_key);
+  };
+  auto x = [&](size_t c) { return h.current().stickers[0].constraints[c].constraint.image.x(); };
+  for (int k = 1; k <= 5; ++k) move("c2", 10.0 * k, "g1");
+  EXPECT_EQ(h.revision(), 5u);
+  EXPECT_EQ(x(0), 50.0);
+  ASSERT_TRUE(h.undo());  // the whole gesture
+  EXPECT_EQ(x(0), 0.0);
+  EXPECT_FALSE(h.canUndo());
+  ASSERT_TRUE(h.redo());
+  EXPECT_EQ(x(0), 50.0);
+  move("c2", 60, "g1");  // after redo: the same id starts a new step
+  ASSERT_TRUE(h.undo());
+  EXPECT_EQ(x(0), 50.0);
+  move("c2", 70, "g2");
+  move("c3", 80, "g2");  // same id, other constraint: a new step
+  move("c3", 90, nullptr);
+  move("c3", 95, nullptr);  // without ids every move is its own step
+  EXPECT_EQ(x(1), 95.0);
+  ASSERT_TRUE(h.undo());
+  EXPECT_EQ(x(1), 90.0);
+  ASSERT_TRUE(h.undo());
+  EXPECT_EQ(x(1), 80.0);
+  ASSERT_TRUE(h.undo());
+  EXPECT_EQ(x(1), 5.0);
+  EXPECT_EQ(x(0), 70.0);
+  ASSERT_TRUE(h.undo());
+  EXPECT_EQ(x(0), 50.0);
+  // Bad ids.
+  const json base = {{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", "c2"}, {"image", {1, 1}}};
+  json bad = base;
+  bad["drag"] = "";
+  EXPECT_EQ(error(s, bad), "drag: a drag id is 1 to 64 bytes");
+  bad["drag"] = std::string(65, 'd');
+  EXPECT_EQ(error(s, bad), "drag: a drag id is 1 to 64 bytes");
+  bad["drag"] = 3;
+  EXPECT_EQ(error(s, bad), "drag: expected a string");
+}
+
 }  // namespace
 }  // namespace flexi::server
