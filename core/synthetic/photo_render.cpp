@@ -39,6 +39,8 @@ Expected<SyntheticPhoto> SyntheticPhoto::render(const Mesh& object, const TexCoo
   if (o.supersample < 1 || o.supersample > 8)
     return invalidArgument("supersample must be 1..8, got " + std::to_string(o.supersample));
   if (!o.background.allFinite()) return invalidArgument("background colour must be finite");
+  if (!o.light_direction.allFinite()) return invalidArgument("light direction must be finite");
+  if (!(o.ambient >= 0.0f && o.ambient <= 1.0f)) return invalidArgument("ambient must be in [0, 1]");
   FLEXI_RETURN_IF_ERROR(validateMesh(object));
   if (face_uvs.rows() != object.faces.rows())
     return invalidArgument("UV table has " + std::to_string(face_uvs.rows()) + " faces, the mesh " +
@@ -117,6 +119,24 @@ Expected<SyntheticPhoto> SyntheticPhoto::render(const Mesh& object, const TexCoo
   }
   for (int32_t face : photo.sample_face_) photo.covered_samples_ += face >= 0;
 
+  // Shading (optional): area-weighted vertex normals and the camera centre, to turn them to it.
+  const bool lit = o.light_direction.norm() > 0.0;
+  const Eigen::Vector3d light = lit ? o.light_direction.normalized() : Eigen::Vector3d::Zero();
+  Normals vertex_normals;
+  Eigen::Vector3d eye = Eigen::Vector3d::Zero();
+  if (lit) {
+    vertex_normals = Normals::Zero(nv, 3);
+    for (Eigen::Index f = 0; f < nf; ++f) {
+      const Eigen::RowVector3d a = object.positions.row(object.faces(f, 0));
+      const Eigen::RowVector3d fn =
+          (object.positions.row(object.faces(f, 1)) - a).cross(object.positions.row(object.faces(f, 2)) - a);
+      for (int k = 0; k < 3; ++k) vertex_normals.row(object.faces(f, k)) += fn;
+    }
+    for (Eigen::Index v = 0; v < nv; ++v)
+      if (vertex_normals.row(v).norm() > 0.0) vertex_normals.row(v).normalize();
+    eye = -photo.camera_.leftCols<3>().fullPivLu().solve(photo.camera_.col(3));
+  }
+
   // Pass 2: texture every sample, box-filter each pixel's samples.
   photo.image_.width = o.width;
   photo.image_.height = o.height;
@@ -153,7 +173,20 @@ Expected<SyntheticPhoto> SyntheticPhoto::render(const Mesh& object, const TexCoo
             const double dvdx = (g[4] - v * g[0]) / Q, dvdy = (g[5] - v * g[1]) / Q;
             const double rho = std::max(std::hypot(dudx, dvdx), std::hypot(dudy, dvdy));
             const float lod = rho > 0.0 && std::isfinite(rho) ? static_cast<float>(std::log2(rho)) : 0.0f;
-            sum += texture.sample(static_cast<float>(u), static_cast<float>(v), lod);
+            Eigen::Vector4f texel = texture.sample(static_cast<float>(u), static_cast<float>(v), lod);
+            if (lit) {
+              Eigen::Vector3d n = Eigen::Vector3d::Zero(), x = Eigen::Vector3d::Zero();
+              for (int k = 0; k < 3; ++k) {
+                const int32_t vk = object.faces(f, k);
+                const double wk = bary[k] / w[vk] / Q;
+                n += wk * vertex_normals.row(vk).transpose();
+                x += wk * object.positions.row(vk).transpose();
+              }
+              if (n.dot(eye - x) < 0.0) n = -n;
+              const double lambert = n.norm() > 0.0 ? std::max(0.0, n.normalized().dot(light)) : 0.0;
+              texel.head<3>() *= static_cast<float>(o.ambient + (1.0 - o.ambient) * lambert);
+            }
+            sum += texel;
           }
         uint16_t* p = photo.image_.pixel(i, j);
         for (int c = 0; c < 4; ++c)

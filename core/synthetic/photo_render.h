@@ -47,6 +47,13 @@ struct PhotoRenderOptions {
   Eigen::Vector4f background{0.0f, 0.6038f, 0.0331f, 1.0f};  // linear straight RGBA where no surface is
                                                              // hit: sRGB (0, 204, 51), a green the
                                                              // procedural texture never contains
+  // Simple diffuse shading, off by default: with a non-zero light direction every sample's texture
+  // colour is scaled by ambient + (1 - ambient) max(0, n · l), with l the unit light direction and n
+  // the unit normal interpolated (perspective-correctly) from area-weighted vertex normals over the
+  // object's faces as indexed (not welded: vertices split at a crease keep it sharp), turned to face
+  // the camera (two-sided lighting).
+  Eigen::Vector3d light_direction = Eigen::Vector3d::Zero();  // towards the light, object coordinates
+  float ambient = 0.35f;                                      // light reaching unlit surfaces, 0..1
 };
 
 class SyntheticPhoto {
@@ -56,7 +63,8 @@ class SyntheticPhoto {
   /// third row gives w > 0 in front of the camera (any positive scale of P gives the same photo).
   /// Errors: bad sizes or supersample, an invalid mesh, a UV table of another face count or with
   /// indices out of range, an empty texture, non-finite UVs, and a referenced vertex at or behind
-  /// the camera plane (w <= 0: there is no clipping).
+  /// the camera plane (w <= 0: there is no clipping), a non-finite light direction or an ambient
+  /// outside [0, 1].
   static Expected<SyntheticPhoto> render(const Mesh& object, const TexCoords& uvs, const Triangles& face_uvs,
                                          const MipPyramid& texture, const ProjectionMatrix& camera,
                                          const PhotoRenderOptions& options);

@@ -2,6 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <numbers>
+#include <vector>
+
+#include "core/synthetic/text_raster.h"
 
 namespace flexi {
 
@@ -82,6 +87,155 @@ LinearImage makeProceduralTexture(const ProceduralTextureOptions& o) {
         const double s = base[c] * (1 - mark) + ink[c] * mark;  // sRGB
         p[c] = static_cast<uint16_t>(std::lround(srgbToLinear(static_cast<float>(s)) * 65535.0));
       }
+      p[3] = 65535;
+    }
+  return img;
+}
+
+namespace {
+
+// Coverage of a polygon (even-odd fill) with an anti-aliased edge `soft` texels wide, max-combined.
+void drawPolygon(CoverageMask& mask, const std::vector<Eigen::Vector2d>& poly, double soft) {
+  if (poly.size() < 3) return;
+  Eigen::Vector2d lo = poly[0], hi = poly[0];
+  for (const Eigen::Vector2d& p : poly) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+  const int i0 = std::max(0, static_cast<int>(std::floor(lo.x() - soft)));
+  const int i1 = std::min(mask.width - 1, static_cast<int>(std::ceil(hi.x() + soft)));
+  const int j0 = std::max(0, static_cast<int>(std::floor(lo.y() - soft)));
+  const int j1 = std::min(mask.height - 1, static_cast<int>(std::ceil(hi.y() + soft)));
+  for (int j = j0; j <= j1; ++j)
+    for (int i = i0; i <= i1; ++i) {
+      const Eigen::Vector2d p(i + 0.5, j + 0.5);
+      double d = std::numeric_limits<double>::infinity();
+      bool inside = false;
+      for (size_t k = 0, n = poly.size(); k < n; ++k) {
+        const Eigen::Vector2d& a = poly[k];
+        const Eigen::Vector2d& b = poly[(k + 1) % n];
+        const Eigen::Vector2d ab = b - a;
+        const double t = std::clamp((p - a).dot(ab) / std::max(1e-12, ab.squaredNorm()), 0.0, 1.0);
+        d = std::min(d, (p - (a + t * ab)).norm());
+        if ((a.y() > p.y()) != (b.y() > p.y()) && p.x() < a.x() + (p.y() - a.y()) / (b.y() - a.y()) * ab.x())
+          inside = !inside;
+      }
+      const float c = static_cast<float>(std::clamp(0.5 + (inside ? d : -d) / soft, 0.0, 1.0));
+      float& dst = mask.alpha[static_cast<size_t>(j) * mask.width + i];
+      dst = std::max(dst, c);
+    }
+}
+
+// Axis-aligned rectangle [x0, x1] x [y0, y1] with ramps on its edges.
+void drawRect(CoverageMask& mask, double x0, double y0, double x1, double y1, double soft) {
+  drawPolygon(mask, {{x0, y0}, {x1, y0}, {x1, y1}, {x0, y1}}, soft);
+}
+
+struct Rgb {
+  double r, g, b;
+};
+constexpr Rgb srgb(int r, int g, int b) { return {r / 255.0, g / 255.0, b / 255.0}; }
+
+}  // namespace
+
+LinearImage makeMugTexture(const MugTextureOptions& o) {
+  LinearImage img;
+  if (o.width < 1 || o.height < 1) return img;
+  const int W = o.width, H = o.height;
+  const double soft = std::max(1e-6, o.softness);
+  const double x0 = o.print_u0 * W, x1 = o.print_u1 * W, y0 = o.print_v0 * H, y1 = o.print_v1 * H;
+  const double bw = x1 - x0, bh = y1 - y0;  // the print in texels
+  const double cx = o.text_center_u * W;
+
+  // The print's texels (with room for the edge ramps) on a canvas in sRGB; every layer is drawn into
+  // one reused mask in canvas coordinates and blended onto the canvas by its coverage.
+  const Rgb teal = srgb(0, 122, 135), glaze = srgb(250, 248, 241), pale = srgb(196, 226, 228), navy = srgb(24, 34, 82),
+            coral = srgb(232, 86, 64), gold = srgb(250, 196, 60), flap = srgb(246, 168, 150);
+  const int ox = std::clamp(static_cast<int>(std::floor(std::min(x0, x1) - 2 * soft)), 0, W);
+  const int oy = std::clamp(static_cast<int>(std::floor(std::min(y0, y1) - 2 * soft)), 0, H);
+  const int cw = std::clamp(static_cast<int>(std::ceil(std::max(x0, x1) + 2 * soft)), 0, W) - ox;
+  const int ch = std::clamp(static_cast<int>(std::ceil(std::max(y0, y1) + 2 * soft)), 0, H) - oy;
+  std::vector<Rgb> canvas(static_cast<size_t>(std::max(0, cw)) * std::max(0, ch), teal);
+  CoverageMask mask(std::max(0, cw), std::max(0, ch));
+  const Eigen::Vector2d o2(ox, oy);
+  // Draws one layer: `draw` fills the (cleared) mask given the canvas offset, then it is blended.
+  auto layer = [&](Rgb c, auto&& draw) {
+    std::fill(mask.alpha.begin(), mask.alpha.end(), 0.0f);
+    draw(mask);
+    for (size_t k = 0; k < canvas.size(); ++k) {
+      const double a = mask.alpha[k];
+      canvas[k] = {canvas[k].r + a * (c.r - canvas[k].r), canvas[k].g + a * (c.g - canvas[k].g),
+                   canvas[k].b + a * (c.b - canvas[k].b)};
+    }
+  };
+  auto polygon = [&](std::vector<Eigen::Vector2d> poly) {
+    for (Eigen::Vector2d& p : poly) p -= o2;
+    return [poly = std::move(poly), soft](CoverageMask& m) { drawPolygon(m, poly, soft); };
+  };
+  auto rects = [&](std::vector<Eigen::Vector4d> rs) {
+    return [rs = std::move(rs), soft, o2](CoverageMask& m) {
+      for (const Eigen::Vector4d& r : rs) drawRect(m, r[0] - o2.x(), r[1] - o2.y(), r[2] - o2.x(), r[3] - o2.y(), soft);
+    };
+  };
+
+  // The print's ends run a few texels past u0 and u1, so it closes at the seam without an edge ramp.
+  const double xl = x0 - 4 * soft, xr = x1 + 4 * soft;
+  layer(glaze, rects({{xl, y0, xr, y1}}));
+  if (bw > 0 && bh > 0) {
+    // Pale dots on a triangular lattice between the stripes, all around the mug.
+    const double pitch = 0.085 * bh;
+    const int cols = std::max(1, static_cast<int>(std::lround(bw / pitch)));
+    const double px = bw / cols;  // a whole number of dots around, so the pattern closes at the seam
+    layer(pale, [&](CoverageMask& m) {
+      for (int r = 0;; ++r) {
+        const double y = y0 + 0.19 * bh + r * 0.866 * pitch;
+        if (y > y0 + 0.81 * bh) break;
+        for (int c = 0; c < cols; ++c)
+          drawDisc(m, Eigen::Vector2d(x0 + (c + 0.25 + 0.5 * (r % 2)) * px, y) - o2, 0.16 * pitch, soft);
+      }
+    });
+    // Stripes along the rim and the base: a wide band and a thin line each.
+    layer(teal, rects({{xl, y0, xr, y0 + 0.075 * bh},
+                       {xl, y0 + 0.105 * bh, xr, y0 + 0.125 * bh},
+                       {xl, y1 - 0.125 * bh, xr, y1 - 0.105 * bh},
+                       {xl, y1 - 0.075 * bh, xr, y1}}));
+    // Logo: a sticker (a square with its top-right corner peeled over) carrying a star.
+    const double s = 0.2 * bh, ly = y0 + 0.3 * bh, c = 0.32 * s;  // side, centre height, peeled corner
+    const double l = cx - 0.5 * s, t = ly - 0.5 * s, r = cx + 0.5 * s, b = ly + 0.5 * s;
+    layer(coral, polygon({{l, t}, {r - c, t}, {r, t + c}, {r, b}, {l, b}}));
+    layer(flap, polygon({{r - c, t}, {r - c, t + c}, {r, t + c}}));
+    std::vector<Eigen::Vector2d> star;
+    for (int k = 0; k < 10; ++k) {
+      const double a = -std::numbers::pi / 2 + k * std::numbers::pi / 5, rad = (k % 2 ? 0.16 : 0.38) * s;
+      star.emplace_back(cx + rad * std::cos(a), ly + 0.04 * s + rad * std::sin(a));
+    }
+    layer(gold, polygon(star));
+    // The two lines of text, centred.
+    TextStyle big;
+    big.cap_height = o.line1_cap * bh;
+    big.stroke_width = 0.17;
+    big.tracking = 0.1;
+    big.softness = soft;
+    TextStyle small = big;
+    small.cap_height = o.line2_cap * bh;
+    small.stroke_width = 0.15;
+    small.tracking = 0.14;
+    layer(navy, [&](CoverageMask& m) {
+      drawText(m, o.line1, cx - 0.5 * textWidth(o.line1, big) - ox, y0 + 0.63 * bh - oy, big);
+    });
+    layer(coral, [&](CoverageMask& m) {
+      drawText(m, o.line2, cx - 0.5 * textWidth(o.line2, small) - ox, y0 + 0.76 * bh - oy, small);
+    });
+  }
+
+  img.width = W;
+  img.height = H;
+  img.rgba.resize(static_cast<size_t>(W) * H * 4);
+  for (int j = 0; j < H; ++j)
+    for (int i = 0; i < W; ++i) {
+      const bool on_canvas = i >= ox && i < ox + cw && j >= oy && j < oy + ch;
+      const Rgb col = on_canvas ? canvas[static_cast<size_t>(j - oy) * cw + (i - ox)] : teal;
+      uint16_t* p = img.pixel(i, j);
+      const double rgb[3] = {col.r, col.g, col.b};
+      for (int k = 0; k < 3; ++k)
+        p[k] = static_cast<uint16_t>(std::lround(srgbToLinear(static_cast<float>(rgb[k])) * 65535.0));
       p[3] = 65535;
     }
   return img;

@@ -1,8 +1,10 @@
 #pragma once
-// The demo session a server creates on its first start with an empty store: the procedural
-// model of core/synthetic/photo_scene.h (a capped cylinder), a synthetic perspective "photo" of a
-// differently shaped (tapered, bent) object carrying a procedural texture, and the scene's 12
-// constraints already placed, so that the atlas is painted the moment a client joins.
+// The demo session a server creates on its first start with an empty store (paper Fig. 12): the
+// straight mug model of core/synthetic/mug_scene.h (its own UVs, which the server reuses as the
+// atlas), a synthetic perspective "photo" from slightly above of a wider, shorter, flared mug
+// carrying a printed text (core/synthetic/procedural_texture.h makeMugTexture), and the scene's 8
+// constraints on the printed side already placed, so that the atlas is painted the moment a client
+// joins.
 
 #include <string>
 
