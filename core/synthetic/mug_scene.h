@@ -9,7 +9,7 @@
 //
 // The model's UVs are a proper atlas layout (every part its own island in [0, 1]², islands apart,
 // none mirrored), so a server that reuses a mesh's own UVs paints into them as they are: the
-// outside of the body is unwrapped to the band mugUvLayout().print (u around the mug, 0.5 on the
+// outside of the body is unwrapped to the band mugUvLayout().print (u around the mug, its middle on the
 // side facing the camera, the seam behind the mug; v down from the rim), where the print of
 // makeMugTexture (core/synthetic/procedural_texture.h) goes.
 //
@@ -80,7 +80,7 @@ struct UvRect {
   double u0 = 0, v0 = 0, u1 = 0, v1 = 0;
 };
 struct MugUvLayout {
-  UvRect print;  // outer wall: u around (u = 0.5 faces the camera), v0 at the rim, v1 at the base
+  UvRect print;  // outer wall: u around (its middle u faces the camera), v0 at the rim, v1 at the base
   UvRect inner, rim, inner_bottom, outer_bottom, handle;
 };
 /// Islands apart by at least 1% of the atlas side; print's aspect follows the model's outer wall
