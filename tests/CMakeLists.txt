@@ -47,6 +47,15 @@ if(NODE_EXECUTABLE)
   add_test(NAME web_client.protocol_unit
            COMMAND ${NODE_EXECUTABLE} --test ${PROJECT_SOURCE_DIR}/tests/web_client/protocol.test.mjs)
   set_tests_properties(web_client.protocol_unit PROPERTIES TIMEOUT 120)
+  # The editor in Debian's chromium (playwright-core from tests/web_client/node_modules) against the
+  # real server; screenshots in the build tree. Skips (77) without chromium, playwright-core or
+  # the web client's build (web_client/dist).
+  add_test(NAME web_client.browser_editor
+           COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/web_client/editor.browser.mjs
+                   $<TARGET_FILE:flexistickers> ${PROJECT_SOURCE_DIR}/web_client/dist
+                   ${CMAKE_BINARY_DIR}/test_artifacts/web_client)
+  # Alone: a software-rendered browser and the server's painter share the two cores.
+  set_tests_properties(web_client.browser_editor PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300 RUN_SERIAL TRUE)
 endif()
 
 # The server transport over real sockets on 127.0.0.1 (ephemeral ports) and its static files.

@@ -21,17 +21,17 @@ class App {
     this.token = params.get('token') || '';
     this.sessionId = null;
     this.conn = null;
-    this.stats = {framesShown: 0, previewsShown: 0, fullShown: 0, framesDropped: 0, lastLatencyMs: null, errors: []};
+    this.stats = {framesShown: 0, previewsShown: 0, fullShown: 0, framesDropped: 0, lastLatencyMs: null, errors: [], frameLog: []};
 
     this.model = new ModelView($('model-view'), {
       onPick: (hit) => this.placeMeshEnd(facePoint(hit.face, hit.bary)),
-      onMarkerDown: (key) => this.selectConstraint(key),
+      onMarkerDown: (key) => this.startGesture(key),
       onMarkerDrag: (key, hit) => this.dragEnd(key, {mesh: facePoint(hit.face, hit.bary)}),
       onMarkerUp: () => {},
     });
     this.image = new ImageView($('image-view'), {
       onPick: (q) => this.placeImageEnd(q),
-      onMarkerDown: (key) => this.selectConstraint(key),
+      onMarkerDown: (key) => this.startGesture(key),
       onMarkerDrag: (key, q) => this.dragEnd(key, {image: q}),
       onMarkerUp: () => {},
     });
@@ -67,6 +67,8 @@ class App {
     this.meshFaces = null;      // server vertex ids, 3 per face
     this.unpainted = new Map(); // sticker -> problem, from the last frame
     this.pendingSelect = null;
+    this.gesture = null;
+    this.gestures = 0;
   }
 
   // -------------------------------------------------------------------------------------------
@@ -187,7 +189,9 @@ class App {
       for (let k = 0; k < 3; k++) this.meshFaces[3 * f + k] = this.model.serverVertexOf(corners[k]);
     }
     this.hideProgress();
-    if (this.atlasImage) this.model.setAtlas(this.atlasImage);
+    const sticker = this.currentSticker();
+    this.model.fit(sticker ? sticker.constraints.map((c) => this.model.pointPosition(c.mesh)).filter(Boolean) : null);
+    if (this.atlasImage) this.model.setAtlas(this.atlasImage, {preview: this.atlasPreview});
     this.model.setShading(this.shading);
     this.refreshMarkers();
     this.refreshMapping();
@@ -212,7 +216,8 @@ class App {
       return;
     }
     this.atlasImage = bitmap;
-    this.model.setAtlas(bitmap);
+    this.atlasPreview = frame.preview;
+    this.model.setAtlas(bitmap, {preview: frame.preview});
     if (this.imageTab === 'atlas') this.image.setImage(bitmap, {keepView: true});
     this.stats.framesShown++;
     if (frame.preview) this.stats.previewsShown++;
@@ -220,10 +225,15 @@ class App {
     this.stats.lastFrame = {revision: frame.revision, preview: frame.preview, format: frame.format === FORMAT_PNG ? 'png' : 'jpeg', width: frame.width, height: frame.height, seconds: frame.info.seconds};
     this.unpainted = new Map((frame.info.unpainted ?? []).map((u) => [u.sticker, u.problem]));
     const shown = this.editTimes.filter((e) => e.revision <= frame.revision);
+    let latency = null;
     if (shown.length) {
-      this.stats.lastLatencyMs = Math.round(performance.now() - shown[shown.length - 1].sentAt);
+      latency = Math.round(performance.now() - shown[shown.length - 1].sentAt);
+      this.stats.lastLatencyMs = latency;
       this.editTimes = this.editTimes.filter((e) => e.revision > frame.revision);
     }
+    // Edit -> frame on screen, per frame (for the status line, tests and tuning).
+    this.stats.frameLog.push({revision: frame.revision, preview: frame.preview, paintMs: Math.round(frame.info.seconds * 1000), latencyMs: latency});
+    if (this.stats.frameLog.length > 100) this.stats.frameLog.shift();
     this.refreshUi();
   }
 
@@ -357,9 +367,16 @@ class App {
       });
   }
 
+  // A press on a marker: selects the pair and starts a gesture whose moves are one undo step.
+  startGesture(constraint) {
+    this.selectConstraint(constraint);
+    this.gesture = `g${++this.gestures}`;
+  }
+
   dragEnd(constraint, fields) {
     const sticker = this.selectedSticker;
-    if (!sticker) return;
+    if (!sticker || constraint === PENDING) return;
+    fields = {...fields, drag: this.gesture ?? `g${++this.gestures}`};
     const key = `${sticker}/${constraint}`;
     this.overrides.set(key, {...this.overrides.get(key), ...fields});
     let d = this.drags.get(key);

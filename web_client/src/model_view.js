@@ -40,7 +40,7 @@ export class ModelView {
     this.controls = new OrbitControls(this.camera, this.renderer.domElement);
     this.controls.enableDamping = false;
     this.controls.addEventListener('change', () => {
-      this.occlusionStale = true;
+      this.cameraVersion++;
       this.requestRender();
     });
 
@@ -54,7 +54,11 @@ export class ModelView {
     this.markerScreen = [];  // [{key, x, y, visible}] after the last render
     this.raycaster = new THREE.Raycaster();
     this.renderPending = false;
-    this.occlusionStale = true;
+    // Marker occlusion (a raycast per marker: milliseconds on a big mesh) is cached per marker
+    // point and camera position, and recomputed only once the camera rests.
+    this.cameraVersion = 0;
+    this.visibility = new Map();  // key -> {point (JSON), camera version, visible}
+    this.occlusionTimer = null;
     this.drag = null;
 
     const dracoLoader = new DRACOLoader();
@@ -105,6 +109,7 @@ export class ModelView {
     this.glbOfVertex = glbOfVertex;
     this.numServerVertices = maxId + 1;
     this.scene.add(this.mesh);
+    this.visibility.clear();
     this.fit();
     this.requestRender();
   }
@@ -120,40 +125,70 @@ export class ModelView {
     return this.vertexIds.getX(glbVertex);
   }
 
-  fit() {
+  /// Fits the whole mesh in view. With `points` (world positions, e.g. the constraints' mesh
+  /// ends) the camera looks at the side they are on, from slightly above; else from +Z. "Up" is
+  /// the world axis (Y or Z) most perpendicular to the viewing direction, so Y-up (glTF) and
+  /// Z-up (scans, CAD) models both stand upright.
+  fit(points = this.fitPoints) {
     if (!this.mesh) return;
+    this.fitPoints = points;
     const sphere = this.mesh.geometry.boundingSphere;
-    const distance = sphere.radius / Math.sin(THREE.MathUtils.degToRad(this.camera.fov / 2)) * 1.08;
+    const halfV = THREE.MathUtils.degToRad(this.camera.fov / 2);
+    const halfH = Math.atan(Math.tan(halfV) * this.camera.aspect);
+    const distance = sphere.radius / Math.sin(Math.min(halfV, halfH)) * 1.05;
+    let dir = new THREE.Vector3(0, 0, 1);
+    if (points && points.length) {
+      const mean = new THREE.Vector3();
+      for (const p of points) mean.add(p);
+      mean.divideScalar(points.length).sub(sphere.center);
+      if (mean.length() > sphere.radius * 0.05) dir = mean.normalize();
+    }
+    const up = Math.abs(dir.y) <= Math.abs(dir.z) + 1e-6 ? new THREE.Vector3(0, 1, 0) : new THREE.Vector3(0, 0, 1);
+    // Slightly from above: tilt the direction towards "up".
+    dir.addScaledVector(up, 0.3).normalize();
+    this.camera.up.copy(up);
+    // OrbitControls keeps the rotation to its Y-up frame from construction: refresh it.
+    this.controls._quat.setFromUnitVectors(up, new THREE.Vector3(0, 1, 0));
+    this.controls._quatInverse.copy(this.controls._quat).invert();
     this.controls.target.copy(sphere.center);
-    this.camera.position.copy(sphere.center).add(new THREE.Vector3(0, sphere.radius * 0.25, distance));
+    this.camera.position.copy(sphere.center).addScaledVector(dir, distance);
     this.camera.near = distance / 100;
     this.camera.far = distance * 10;
     this.camera.updateProjectionMatrix();
     this.controls.update();
-    this.occlusionStale = true;
+    this.cameraVersion++;
     this.requestRender();
   }
 
-  /// Shows an atlas frame (ImageBitmap or canvas) as the mesh's texture.
-  setAtlas(image) {
-    if (!this.texture) {
-      this.texture = new THREE.Texture(image);
-      this.texture.flipY = false;  // glTF UVs: v down, the atlas' first row at v = 0
-      this.texture.colorSpace = THREE.SRGBColorSpace;
-      this.texture.wrapS = this.texture.wrapT = THREE.ClampToEdgeWrapping;
-      this.texture.anisotropy = 4;
-      this.textureMaterial.map = this.texture;
-      this.textureMaterial.needsUpdate = true;
-    } else {
-      const old = this.texture.image;
-      if (old !== image && old && typeof old.close === 'function') old.close();
-      this.texture.image = image;
-      if (image.width !== old?.width || image.height !== old?.height) {
-        // A new size needs a new GPU texture.
-        this.texture.dispose();
-      }
+  /// Shows an atlas frame (ImageBitmap or canvas) as the mesh's texture. Previews (half size,
+  /// during drags) and full frames each keep a texture of their own, so the GPU storage is made
+  /// once per size and a new frame is one upload; previews skip the mipmaps.
+  setAtlas(image, {preview = false} = {}) {
+    const slot = preview ? 'previewTexture' : 'fullTexture';
+    let texture = this[slot];
+    if (texture && (texture.image.width !== image.width || texture.image.height !== image.height)) {
+      texture.dispose();  // another size: new storage
+      texture = null;
     }
-    this.texture.needsUpdate = true;
+    if (!texture) {
+      texture = new THREE.Texture(image);
+      texture.flipY = false;  // glTF UVs: v down, the atlas' first row at v = 0
+      texture.colorSpace = THREE.SRGBColorSpace;
+      texture.wrapS = texture.wrapT = THREE.ClampToEdgeWrapping;
+      texture.anisotropy = 4;
+      if (preview) {
+        texture.generateMipmaps = false;
+        texture.minFilter = THREE.LinearFilter;
+      }
+      this[slot] = texture;
+    }
+    texture.image = image;
+    texture.needsUpdate = true;
+    this.texture = texture;
+    if (this.textureMaterial.map !== texture) {
+      this.textureMaterial.map = texture;
+      this.textureMaterial.needsUpdate = true;
+    }
     this.requestRender();
   }
 
@@ -204,7 +239,6 @@ export class ModelView {
   /// Markers: [{key, label, color, point, selected, pending}].
   setMarkers(markers) {
     this.markers = markers;
-    this.occlusionStale = true;
     this.requestRender();
   }
 
@@ -244,18 +278,42 @@ export class ModelView {
     this.markerScreen = [];
     if (!this.mesh) return;
     const w = this.container.clientWidth, h = this.container.clientHeight;
-    const updateOcclusion = this.occlusionStale;
-    this.occlusionStale = false;
+    let stale = false;
     for (const m of this.markers) {
       const world = this.pointPosition(m.point);
       if (!world) continue;
       const ndc = world.clone().project(this.camera);
       if (ndc.z < -1 || ndc.z > 1) continue;
       const x = (ndc.x + 1) / 2 * w, y = (1 - ndc.y) / 2 * h;
-      if (updateOcclusion || m.visible === undefined) m.visible = this.isVisible(world);
-      this.markerScreen.push({key: m.key, x, y, visible: m.visible});
-      drawMarker(ctx, x, y, m, m.visible ? 1 : 0.35);
+      const visible = this.markerVisible(m, world);
+      stale ||= visible === null;
+      this.markerScreen.push({key: m.key, x, y, visible: visible ?? true, pending: !!m.pending});
+      drawMarker(ctx, x, y, m, visible === false ? 0.35 : 1);
     }
+    if (stale) this.scheduleOcclusion();
+  }
+
+  // Cached occlusion of a marker: true / false, or null when not known for this point and camera.
+  // A marker whose point moved (a drag) is tested at once; the camera's moves wait until it rests.
+  markerVisible(m, world) {
+    const point = JSON.stringify(m.point);
+    const cached = this.visibility.get(m.key);
+    if (cached && cached.point === point && cached.camera === this.cameraVersion) return cached.visible;
+    if (!cached || cached.point !== point || this.occlusionNow) {
+      const visible = this.isVisible(world);
+      this.visibility.set(m.key, {point, camera: this.cameraVersion, visible});
+      return visible;
+    }
+    return null;  // the camera moved: keep drawing it, test it when the camera rests
+  }
+
+  scheduleOcclusion() {
+    clearTimeout(this.occlusionTimer);
+    this.occlusionTimer = setTimeout(() => {
+      this.occlusionNow = true;
+      this.drawMarkers();
+      this.occlusionNow = false;
+    }, 150);
   }
 
   // A point is visible when the first surface hit from the camera towards it is (about) itself.
@@ -285,7 +343,7 @@ export class ModelView {
     const x = clientX - rect.left, y = clientY - rect.top;
     let best = null, bestD = MARKER_RADIUS_PX + 4;
     for (const m of this.markerScreen) {
-      if (!m.visible) continue;
+      if (!m.visible || m.pending) continue;
       const d = Math.hypot(m.x - x, m.y - y);
       if (d < bestD) (best = m.key), (bestD = d);
     }

@@ -1,0 +1,351 @@
+// The sticker editor in a real browser against the real server: playwright-core drives Debian's
+// /usr/bin/chromium (headless, software WebGL2) on the page `flexistickers serve` serves. Opens the
+// demo, places 6 constraint pairs by clicking the model and the photo, drags one, waits for new
+// atlas frames and checks the model's pixels changed near that constraint and nowhere far away,
+// undoes (one Ctrl+Z takes the whole drag back) and checks the pixels return; a second page on
+// the share link sees an edit live; bad uploads show readable errors; the server is restarted
+// under the page, an edit made while it is down reaches it after the reconnect.
+//
+//   node editor.browser.mjs SERVER_BINARY WEB_DIST ARTIFACT_DIR
+// Exit 0: passed, 1: failed, 77: skipped (no chromium / playwright-core / web build).
+// Screenshots go to ARTIFACT_DIR.
+import {spawn} from 'node:child_process';
+import {existsSync, mkdirSync, mkdtempSync, rmSync} from 'node:fs';
+import {tmpdir} from 'node:os';
+import {dirname, join} from 'node:path';
+import {fileURLToPath} from 'node:url';
+import assert from 'node:assert/strict';
+
+const here = dirname(fileURLToPath(import.meta.url));
+const [serverBin, webDist, artifacts = join(tmpdir(), 'flexistickers_browser_artifacts')] = process.argv.slice(2);
+const CHROMIUM = process.env.FLEXI_CHROMIUM || '/usr/bin/chromium';
+const skip = (why) => {
+  console.log(`SKIP: ${why}`);
+  process.exit(77);
+};
+if (!serverBin || !existsSync(serverBin)) skip(`no server binary (${serverBin})`);
+if (!webDist || !existsSync(join(webDist, 'index.html')))
+  skip(`the web client is not built (${webDist}): run \`npm ci --prefix web_client && npm run --prefix web_client build\``);
+if (!existsSync(CHROMIUM)) skip(`${CHROMIUM} not found: apt-get install chromium`);
+if (!existsSync(join(here, 'node_modules', 'playwright-core'))) skip('playwright-core is not installed: run `npm ci --prefix tests/web_client`');
+const {chromium} = await import('playwright-core');
+mkdirSync(artifacts, {recursive: true});
+
+const deadline = setTimeout(() => {
+  console.error('FAIL: the browser test ran past its 240 s budget');
+  process.exit(1);
+}, 240_000);
+
+// ---------------------------------------------------------------------------------------------
+// The server
+
+const data = mkdtempSync(join(tmpdir(), 'flexistickers_browser_'));
+let server = null;
+let port = 0;
+
+function startServer(wantPort) {
+  return new Promise((resolve, reject) => {
+    const child = spawn(serverBin, ['serve', '--host', '127.0.0.1', '--port', String(wantPort), '--data', data, '--web', webDist, '--render-threads', '1'],
+                        {stdio: ['ignore', 'ignore', 'pipe']});
+    let err = '';
+    const timer = setTimeout(() => reject(new Error(`the server did not start in 60 s:\n${err}`)), 60_000);
+    child.stderr.on('data', (chunk) => {
+      err += chunk;
+      const serving = err.match(/serving on http:\/\/127\.0\.0\.1:(\d+)/);
+      const demo = err.match(/demo session: (\S+)/);
+      if (serving && demo) {
+        clearTimeout(timer);
+        resolve({child, port: Number(serving[1]), demoUrl: demo[1], log: () => err});
+      }
+    });
+    child.on('exit', (code) => reject(new Error(`the server exited (${code}):\n${err}`)));
+  });
+}
+
+async function stopServer() {
+  if (!server) return;
+  const child = server.child;
+  server = null;
+  const exited = new Promise((r) => child.once('exit', r));
+  child.kill('SIGTERM');
+  await exited;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Page helpers
+
+const pageErrors = [];
+async function openPage(browser, url) {
+  const context = await browser.newContext({viewport: {width: 1366, height: 768}});
+  const page = await context.newPage();
+  page.on('pageerror', (e) => pageErrors.push(e.message));
+  page.on('console', (m) => {
+    // The browser's own lines for refused requests (the bad uploads, the restart) are expected.
+    if (m.type() === 'error' && !/Failed to load resource|WebSocket connection to .* failed/.test(m.text())) pageErrors.push(m.text());
+  });
+  await page.goto(url);
+  return page;
+}
+
+const debug = (page) => page.evaluate(() => window.flexi?.debug() ?? null);
+
+async function waitFor(page, what, predicate, timeoutMs = 30_000) {
+  const start = Date.now();
+  let last = null;
+  while (Date.now() - start < timeoutMs) {
+    last = await debug(page);
+    if (last && predicate(last)) return last;
+    await page.waitForTimeout(100);
+  }
+  throw new Error(`timed out waiting for ${what}; last state: ${JSON.stringify(last)}`);
+}
+
+// Everything on screen matches the newest revision: full frame of it shown, nothing in flight.
+const settled = (d) => d.connected && d.meshLoaded && d.frameRevision >= d.latestRevision && !d.framePreview && !d.busy;
+
+const shot = (page, name) => page.screenshot({path: join(artifacts, name)});
+
+// Keeps a copy of the model canvas' pixels in the page under `name`.
+const snapshot = (page, name) => page.evaluate((name) => {
+  const c = document.querySelector('[data-testid=model-canvas]');
+  const t = document.createElement('canvas');
+  t.width = c.width;
+  t.height = c.height;
+  const ctx = t.getContext('2d');
+  ctx.drawImage(c, 0, 0);
+  window.__snaps ??= {};
+  window.__snaps[name] = {w: c.width, h: c.height, data: ctx.getImageData(0, 0, c.width, c.height).data};
+}, name);
+
+// Mean absolute RGB difference (0..255) between two snapshots over a disc (client coordinates
+// relative to the canvas) or the whole canvas, and the share of pixels that differ by > 24.
+const diff = (page, a, b, disc = null) => page.evaluate(({a, b, disc}) => {
+  const A = window.__snaps[a], B = window.__snaps[b];
+  const c = document.querySelector('[data-testid=model-canvas]');
+  const scale = A.w / c.clientWidth;
+  let sum = 0, n = 0, changed = 0;
+  for (let y = 0; y < A.h; y++) {
+    for (let x = 0; x < A.w; x++) {
+      if (disc && Math.hypot(x / scale - disc.x, y / scale - disc.y) > disc.r) continue;
+      const i = 4 * (y * A.w + x);
+      const d = (Math.abs(A.data[i] - B.data[i]) + Math.abs(A.data[i + 1] - B.data[i + 1]) + Math.abs(A.data[i + 2] - B.data[i + 2])) / 3;
+      sum += d;
+      n++;
+      if (d > 24) changed++;
+    }
+  }
+  return {mean: sum / Math.max(1, n), changed: changed / Math.max(1, n), pixels: n};
+}, {a, b, disc});
+
+// Share of model-canvas pixels that are not the background colour.
+const coverage = (page) => page.evaluate(() => {
+  const c = document.querySelector('[data-testid=model-canvas]');
+  const t = document.createElement('canvas');
+  t.width = c.width;
+  t.height = c.height;
+  const ctx = t.getContext('2d');
+  ctx.drawImage(c, 0, 0);
+  const d = ctx.getImageData(0, 0, c.width, c.height).data;
+  let fg = 0;
+  for (let i = 0; i < d.length; i += 4) if (Math.abs(d[i] - 0x2a) + Math.abs(d[i + 1] - 0x2d) + Math.abs(d[i + 2] - 0x34) > 12) fg++;
+  return fg / (d.length / 4);
+});
+
+const canvasRect = (page, testid) => page.evaluate((id) => {
+  const r = document.querySelector(`[data-testid=${id}]`).getBoundingClientRect();
+  return {x: r.left, y: r.top, w: r.width, h: r.height};
+}, testid);
+
+const imageToClient = (page, q) => page.evaluate((q) => window.flexi.image.toClient(q), q);
+const state = (page) => page.evaluate(() => window.flexi.state);
+const modelMarker = (page, id) => page.evaluate((id) => window.flexi.model.markerClientPosition(id), id);
+
+async function dragMouse(page, from, to, steps = 12) {
+  await page.mouse.move(from.x, from.y);
+  await page.mouse.down();
+  for (let k = 1; k <= steps; k++) {
+    await page.mouse.move(from.x + (to.x - from.x) * k / steps, from.y + (to.y - from.y) * k / steps);
+    await page.waitForTimeout(30);
+  }
+  await page.mouse.up();
+}
+
+// ---------------------------------------------------------------------------------------------
+
+const results = [];
+async function step(name, fn) {
+  const t0 = Date.now();
+  await fn();
+  results.push(`ok ${results.length + 1} - ${name} (${Date.now() - t0} ms)`);
+  console.log(results[results.length - 1]);
+}
+
+let browser = null;
+let exitCode = 0;
+try {
+  server = await startServer(0);
+  port = server.port;
+  const base = `http://127.0.0.1:${port}`;
+  browser = await chromium.launch({executablePath: CHROMIUM,
+                                   args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking', '--disable-component-update']});
+  let page;
+  let sticker, original, added = [];
+
+  await step('the demo opens at / with the model, the photo and a full atlas frame', async () => {
+    page = await openPage(browser, `${base}/`);
+    const d = await waitFor(page, 'the demo to load', (d) => settled(d) && d.photoShown && d.fullShown >= 1, 60_000);
+    assert.equal(new URL(page.url()).searchParams.get('session'), new URL(server.demoUrl).searchParams.get('session'),
+                 'the page went to the demo session the server printed');
+    assert.ok(d.constraints >= 3, `the demo has constraints (${d.constraints})`);
+    const cover = await coverage(page);
+    assert.ok(cover > 0.15, `the model covers ${(100 * cover).toFixed(1)}% of its view`);
+    await shot(page, '01_demo.png');
+    sticker = d.selectedSticker;
+    original = (await state(page)).stickers[0].constraints.length;
+  });
+
+  await step('6 constraint pairs placed by clicking the model, then the photo', async () => {
+    const m = await canvasRect(page, 'model-canvas');
+    const img = await page.evaluate(() => ({w: window.flexi.image.image.width, h: window.flexi.image.image.height}));
+    // Points on the front of the mug (the model is fitted to its view) and in the photo's middle.
+    const offsets = [[-0.12, -0.1], [0.0, -0.12], [0.12, -0.1], [-0.12, 0.08], [0.0, 0.1], [0.12, 0.08]];
+    for (const [k, [dx, dy]] of offsets.entries()) {
+      const before = (await debug(page)).constraints;
+      await page.mouse.click(m.x + m.w * (0.5 + dx), m.y + m.h * (0.5 + dy));
+      await waitFor(page, `the mesh end of pair ${k + 1}`, (d) => d.pending?.mesh && !d.pending.image, 5000);
+      const q = await imageToClient(page, [img.w * (0.5 + 0.8 * dx), img.h * (0.5 + 0.8 * dy)]);
+      await page.mouse.click(q.x, q.y);
+      await waitFor(page, `pair ${k + 1} in the session`, (d) => d.constraints === before + 1 && !d.pending, 10_000);
+    }
+    const s = (await state(page)).stickers.find((x) => x.id === sticker);
+    assert.equal(s.constraints.length, original + 6);
+    added = s.constraints.slice(original);
+    for (const c of added) assert.ok(c.mesh.face !== undefined && c.mesh.bary.length === 3, 'mesh ends are (face, bary) from the raycast');
+    await waitFor(page, 'the frame of the last pair', settled);
+    const count = await page.locator('#constraint-list li').count();
+    assert.equal(count, original + 6, 'the constraint list shows every pair');
+    await shot(page, '02_six_pairs.png');
+  });
+
+  let dragged, dragRevision, beforeDrag;
+  await step('dragging a photo point streams edits; frames (previews, then full) change the model near it', async () => {
+    await waitFor(page, 'settled', settled);
+    await page.waitForTimeout(300);  // the last render is on screen
+    await snapshot(page, 'before');
+    const d0 = await debug(page);
+    dragged = added[1];
+    beforeDrag = dragged.image;
+    const from = await imageToClient(page, dragged.image);
+    const marker = await modelMarker(page, dragged.id);
+    assert.ok(marker, 'the dragged constraint has a marker on the model');
+    await dragMouse(page, from, {x: from.x + 70, y: from.y + 45});
+    const d1 = await waitFor(page, 'the full frame after the drag', (d) => settled(d) && d.latestRevision > d0.latestRevision);
+    assert.ok(d1.latestRevision - d0.latestRevision >= 3, `the drag sent several moves (${d1.latestRevision - d0.latestRevision})`);
+    assert.ok(d1.framesShown > d0.framesShown, 'new frames were shown');
+    assert.ok(d1.previewsShown > d0.previewsShown, `preview frames came during the drag (${d0.previewsShown} -> ${d1.previewsShown})`);
+    dragRevision = d1.revision;
+    const s = (await state(page)).stickers.find((x) => x.id === sticker);
+    const moved = s.constraints.find((c) => c.id === dragged.id);
+    assert.ok(Math.hypot(moved.image[0] - beforeDrag[0], moved.image[1] - beforeDrag[1]) > 20, 'the server has the new position');
+    await page.waitForTimeout(300);
+    await snapshot(page, 'after');
+    const m = await canvasRect(page, 'model-canvas');
+    const near = await diff(page, 'before', 'after', {x: marker.x - m.x, y: marker.y - m.y, r: 70});
+    const far = await diff(page, 'before', 'after', {x: 12, y: 12, r: 10});  // background corner
+    console.log(`# pixels near the constraint: mean diff ${near.mean.toFixed(2)}/255, ${(100 * near.changed).toFixed(1)}% changed; far corner ${far.mean.toFixed(2)}`);
+    assert.ok(near.changed > 0.05 && near.mean > 2, `the texture near the dragged constraint changed (${JSON.stringify(near)})`);
+    assert.ok(far.mean < 0.5, `the background did not change (${JSON.stringify(far)})`);
+    await shot(page, '03_after_drag.png');
+  });
+
+  await step('one Ctrl+Z takes the whole drag back and the pixels return', async () => {
+    await page.locator('body').click({position: {x: 5, y: 760}});  // focus the page, off the views
+    await page.keyboard.press('Control+z');
+    await waitFor(page, 'the undo and its frame', (d) => settled(d) && d.revision > dragRevision);
+    const s = (await state(page)).stickers.find((x) => x.id === sticker);
+    const back = s.constraints.find((c) => c.id === dragged.id);
+    assert.deepEqual(back.image, beforeDrag, 'the constraint is back where it was before the drag');
+    await page.waitForTimeout(300);
+    await snapshot(page, 'undone');
+    const all = await diff(page, 'before', 'undone');
+    console.log(`# after undo: mean diff to before the drag ${all.mean.toFixed(3)}/255 over the canvas`);
+    assert.ok(all.mean < 0.5 && all.changed < 0.003, `the model looks as before the drag (${JSON.stringify(all)})`);
+    await shot(page, '04_undone.png');
+  });
+
+  await step('a second page on the share link sees the first page\'s edits live', async () => {
+    const second = await openPage(browser, page.url());
+    await waitFor(second, 'the second page to load', (d) => settled(d) && d.photoShown);
+    await second.evaluate(() => window.flexi.model.fit());
+    const r0 = (await debug(page)).revision;
+    const target = added[2];
+    const from = await imageToClient(page, target.image);
+    await dragMouse(page, from, {x: from.x - 60, y: from.y + 30}, 8);
+    const d = await waitFor(page, 'the drag on page 1', (d) => settled(d) && d.revision > r0);
+    await waitFor(second, 'page 2 to catch up', (e) => settled(e) && e.revision >= d.revision);
+    const s1 = (await state(page)).stickers.find((x) => x.id === sticker);
+    const s2 = (await state(second)).stickers.find((x) => x.id === sticker);
+    assert.deepEqual(s2.constraints.find((c) => c.id === target.id).image, s1.constraints.find((c) => c.id === target.id).image);
+    const d2 = await debug(second);
+    assert.ok(d2.frameRevision >= d.revision, 'page 2 shows a frame of the new revision');
+    await shot(second, '05_second_page.png');
+    await second.context().close();
+  });
+
+  await step('bad uploads show readable errors and change nothing', async () => {
+    const r0 = (await debug(page)).revision;
+    await page.setInputFiles('#sticker-file', {name: 'broken.png', mimeType: 'image/png', buffer: Buffer.from('this is not a PNG file')});
+    const toast = page.locator('[data-testid=toast]', {hasText: 'Photo not added'});
+    await toast.first().waitFor({timeout: 10_000});
+    const text = await toast.first().textContent();
+    assert.match(text, /broken\.png/);
+    assert.match(text, /HTTP 4\d\d/);
+    await page.setInputFiles('#model-file', {name: 'broken.obj', mimeType: 'text/plain', buffer: Buffer.from('v 0 0\nf 1 2 x\n')});
+    const toast2 = page.locator('[data-testid=toast]', {hasText: 'Model not accepted'});
+    await toast2.first().waitFor({timeout: 10_000});
+    assert.match(await toast2.first().textContent(), /broken\.obj.*HTTP 4\d\d/);
+    await shot(page, '06_bad_uploads.png');
+    const d = await debug(page);
+    assert.equal(d.revision, r0, 'nothing changed in the session');
+    assert.equal(d.session, new URL(page.url()).searchParams.get('session'));
+    assert.ok(d.connected, 'still connected to the same session');
+  });
+
+  await step('the server restarts under the page: an edit made while it is down arrives after the reconnect', async () => {
+    const r0 = (await debug(page)).revision;
+    await stopServer();
+    await waitFor(page, 'the page to notice', (d) => !d.connected, 10_000);
+    const banner = await page.locator('#banner').textContent();
+    assert.match(banner, /Connection lost/);
+    const target = added[3];
+    const from = await imageToClient(page, target.image);
+    await dragMouse(page, from, {x: from.x + 40, y: from.y - 30}, 6);
+    const local = (await page.evaluate((k) => window.flexi.overrides.get(k), `${sticker}/${target.id}`));
+    assert.ok(local?.image, 'the drag is kept locally while offline');
+    await shot(page, '07_offline.png');
+    server = await startServer(port);
+    const d = await waitFor(page, 'the reconnect and the queued edit', (d) => settled(d) && d.revision > r0, 30_000);
+    const s = (await state(page)).stickers.find((x) => x.id === sticker);
+    const c = s.constraints.find((x) => x.id === target.id);
+    assert.ok(Math.abs(c.image[0] - local.image[0]) < 0.01 && Math.abs(c.image[1] - local.image[1]) < 0.01,
+              `the server has the offline edit (${c.image} vs ${local.image})`);
+    assert.ok(await page.locator('#banner').isHidden(), 'the banner is gone');
+    await shot(page, '08_reconnected.png');
+    console.log(`# reconnected at revision ${d.revision}`);
+  });
+
+  await step('no script errors on the pages', async () => {
+    assert.deepEqual(pageErrors, []);
+  });
+} catch (e) {
+  exitCode = 1;
+  console.error(`FAIL: ${e.stack ?? e}`);
+  if (server) console.error(`server log:\n${server.log()}`);
+} finally {
+  if (browser) await browser.close().catch(() => {});
+  await stopServer().catch(() => {});
+  rmSync(data, {recursive: true, force: true});
+  clearTimeout(deadline);
+}
+console.log(`${results.length} steps passed; screenshots in ${artifacts}`);
+process.exit(exitCode);
