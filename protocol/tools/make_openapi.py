@@ -56,7 +56,7 @@ def body_of(op, drop, desc):
 C["StickerCreate"] = body_of("add_sticker", ["op"], "add_sticker's fields (the server sets op).")
 C["StickerUpdate"] = body_of("update_sticker", ["op", "sticker"], "update_sticker's fields (the sticker is in the path); an empty body changes nothing but still makes a revision.")
 C["ConstraintCreate"] = body_of("add_constraint", ["op", "sticker"], "add_constraint's fields (the sticker is in the path).")
-C["ConstraintUpdate"] = body_of("move_constraint", ["op", "sticker", "constraint"], "move_constraint's fields: mesh, image or both (the sticker and constraint are in the path).")
+C["ConstraintUpdate"] = body_of("move_constraint", ["op", "sticker", "constraint"], "move_constraint's fields: mesh, image or both, and the optional drag gesture id (the sticker and constraint are in the path).")
 C["ConstraintUpdate"]["minProperties"] = 1
 
 map_table = lambda ref: ref
@@ -104,6 +104,7 @@ params = {
   "SessionId": {"name": "id", "in": "path", "required": True, "description": "Session id (32 lowercase hex digits).", "schema": {"$ref": "#/components/schemas/SessionId"}},
   "StickerId": {"name": "sticker", "in": "path", "required": True, "description": "Sticker id (\"sN\").", "schema": {"type": "string"}},
   "ConstraintId": {"name": "constraint", "in": "path", "required": True, "description": "Constraint id (\"cN\").", "schema": {"type": "string"}},
+  "AssetId": {"name": "asset", "in": "path", "required": True, "description": "Asset id (64 hex digits, SHA-256 of the bytes): a sticker's \"image\" or \"mask\".", "schema": {"type": "string", "pattern": "^[0-9a-f]{64}$"}},
 }
 edit_errs = lambda: errs("400", "401", "404", "413", "422", "500")
 def json_body(ref, required=True, desc=None):
@@ -160,6 +161,14 @@ paths["/v1/sessions/{id}/model.zip"] = {"parameters": [P("SessionId")], "get": {
 paths["/v1/sessions/{id}/mapping"] = {"parameters": [P("SessionId")], "get": {"operationId": "getMapping", "summary": "A sticker's per-vertex mapping T(v), for overlays",
   "parameters": [{"name": "sticker", "in": "query", "required": True, "schema": {"type": "string"}}],
   "responses": dict({"200": {"description": "mapping.schema.json plus the revision and sticker it is for.", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/MappingAtRevision"}}}}}, **errs("401", "404", "405", "409", "500"))}}
+image_media = ["image/png", "image/jpeg", "image/gif", "image/webp", "image/tiff", "image/bmp", "application/octet-stream"]
+image_ok = {"description": "The image's bytes as uploaded; the media type is sniffed from its first bytes (application/octet-stream when none matches).",
+            "headers": {"Cache-Control": {"description": "Asset ids are content hashes, so the bytes never change.", "schema": {"type": "string", "const": "private, max-age=31536000, immutable"}}},
+            "content": {t: {"schema": {"type": "string", "format": "binary"}} for t in image_media}}
+image_404 = problem("No such session, or no sticker of this session uses the asset as its image or mask (other sessions' assets included).")
+paths["/v1/sessions/{id}/images/{asset}"] = {"parameters": [P("SessionId"), P("AssetId")],
+  "get": {"operationId": "getImage", "summary": "A sticker's photo or mask, for clients that show it", "responses": dict({"200": image_ok, "404": image_404}, **errs("401", "405", "500"))},
+  "head": {"operationId": "headImage", "summary": "The image's headers", "responses": dict({"200": {"description": "As GET, no body.", "headers": image_ok["headers"]}, "404": image_404}, **errs("401", "500"))}}
 C["MappingAtRevision"] = {"type": "object", "required": ["revision", "sticker", "mode", "vertices", "distanceSum", "stats"], "additionalProperties": False,
   "properties": {"revision": {"$ref": "#/components/schemas/Revision"}, "sticker": {"type": "string"},
                  **{k: {"$ref": "#/components/schemas/Mapping/properties/" + k} for k in mapping["properties"]}}}
@@ -173,6 +182,10 @@ paths["/v1/texture"] = {"post": {"operationId": "textureOneShot", "summary": "On
      "encoding": {"constraints": {"contentType": "application/json"}}}}},
   "responses": dict({"200": {"description": "GLB.", "headers": {"X-Painted-Texels": {"schema": {"type": "integer"}}}, "content": {"model/gltf-binary": {"schema": {"type": "string", "format": "binary"}}}},
                      "415": problem("The body is not multipart/form-data with a boundary.")}, **errs("400", "401", "405", "413", "422", "500"))}}
+paths["/v1/demo"] = {"get": {"operationId": "getDemo", "summary": "The demo session's id (where the web client goes when its page has no ?session=)",
+  "responses": dict({"200": {"description": "The demo session.", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/DemoSession"}}}},
+                     "404": problem("This server has no demo session (started with --no-demo).")}, **errs("401", "405"))}}
+C["DemoSession"] = {"type": "object", "required": ["session"], "additionalProperties": False, "properties": {"session": {"$ref": "#/components/schemas/SessionId"}}}
 paths["/v1/openapi.json"] = {"get": {"operationId": "getOpenApi", "summary": "This document", "responses": dict({"200": {"description": "OpenAPI 3.1.", "content": {"application/json": {"schema": {"type": "object"}}}}}, **errs("401", "404"))}}
 text = lambda d: {"description": d, "content": {"text/plain": {"schema": {"type": "string"}}}}
 paths["/healthz"] = {"get": {"operationId": "healthz", "summary": "Liveness", "security": [], "responses": {"200": text("\"ok\\n\"")}}}
