@@ -311,6 +311,113 @@ try {
     assert.ok(d.connected, 'still connected to the same session');
   });
 
+  await step('views: the F heat map colours the model, the overlay draws the mapped mesh on the photo, the atlas tab', async () => {
+    await waitFor(page, 'settled', settled);
+    await page.locator('body').click({position: {x: 5, y: 760}});
+    await page.waitForTimeout(200);
+    await snapshot(page, 'texture');
+    await page.keyboard.press('h');
+    await waitFor(page, 'the mapping for the heat map', (d) => d.mappingRevision !== null && d.mappingRevision >= d.revision);
+    await page.waitForTimeout(300);
+    await snapshot(page, 'heat');
+    const heat = await diff(page, 'texture', 'heat');
+    assert.ok(heat.changed > 0.1, `the heat map recoloured the model (${JSON.stringify(heat)})`);
+    await shot(page, '07_heat_map.png');
+    // Blue near the constraints (the front), warmer (green, yellow, red) far from them: orbit the
+    // model half a turn (a drag on the view) to look at its back.
+    const mv = await canvasRect(page, 'model-canvas');
+    await dragMouse(page, {x: mv.x + 0.15 * mv.w, y: mv.y + 0.92 * mv.h}, {x: mv.x + 0.15 * mv.w + mv.h / 2, y: mv.y + 0.92 * mv.h}, 10);
+    await page.waitForTimeout(300);
+    await snapshot(page, 'heat_back');
+    await shot(page, '07_heat_map_back.png');
+    const ramp = await page.evaluate(() => {
+      const front = window.__snaps.heat.data, back = window.__snaps.heat_back.data;
+      let blue = 0, warm = 0;
+      for (let i = 0; i < front.length; i += 4) if (front[i + 2] > 120 && front[i] < 90 && front[i + 2] > front[i + 1]) blue++;
+      for (let i = 0; i < back.length; i += 4) if (back[i + 1] > 120 && back[i + 2] < 100) warm++;
+      return {blue, warm};
+    });
+    await page.keyboard.press('f');  // fit: the front again
+    assert.ok(ramp.blue > 500 && ramp.warm > 500, `heat ramp pixels: blue on the front, warm on the back ${JSON.stringify(ramp)}`);
+    await page.keyboard.press('h');
+    await page.waitForTimeout(300);
+    await snapshot(page, 'texture_again');
+    assert.ok((await diff(page, 'texture', 'texture_again')).mean < 0.5, 'back to the texture');
+
+    const imagePixels = () => page.evaluate(() => {
+      const c = document.querySelector('[data-testid=image-canvas]');
+      return Array.from(c.getContext('2d').getImageData(0, 0, c.width, c.height).data.filter((_, i) => i % 4 === 1));
+    });
+    const plain = await imagePixels();
+    await page.keyboard.press('m');
+    await waitFor(page, 'the mapping for the overlay', (d) => d.mappingRevision !== null);
+    await page.waitForTimeout(400);
+    const wired = await imagePixels();
+    let changed = 0;
+    for (let i = 0; i < plain.length; i++) if (Math.abs(plain[i] - wired[i]) > 20) changed++;
+    assert.ok(changed / plain.length > 0.01, `the overlay drew the mesh mapped by T (${(100 * changed / plain.length).toFixed(2)}% of the photo view)`);
+    await shot(page, '08_mapping_overlay.png');
+    await page.keyboard.press('m');
+
+    await page.locator('label:has(input[name=image-tab][value=atlas])').click();
+    await page.waitForTimeout(300);
+    const atlas = await page.evaluate(() => ({shown: window.flexi.image.image === window.flexi.atlasImage, w: window.flexi.image.image?.width}));
+    assert.ok(atlas.shown && atlas.w >= 256, `the atlas tab shows the atlas (${JSON.stringify(atlas)})`);
+    await shot(page, '09_atlas.png');
+    await page.locator('label:has(input[name=image-tab][value=photo])').click();
+    await waitFor(page, 'the photo again', (d) => d.photoShown);
+  });
+
+  await step('stickers: add a photo with the file picker, rename, reorder, mode, D-Buffer, delete', async () => {
+    const s0 = await state(page);
+    const photo = await page.evaluate(async (asset) => {
+      const res = await fetch(`/v1/sessions/${window.flexi.sessionId}/images/${asset}`);
+      return Array.from(new Uint8Array(await res.arrayBuffer()));
+    }, s0.stickers[0].image);
+    await page.setInputFiles('#sticker-file', {name: 'second photo.png', mimeType: 'image/png', buffer: Buffer.from(photo)});
+    const d1 = await waitFor(page, 'the new sticker', (d) => d.stickers === 2 && d.selectedSticker !== sticker && d.photoShown);
+    const second = d1.selectedSticker;
+    const find = async () => (await state(page)).stickers.find((x) => x.id === second);
+    assert.equal((await find()).name, 'second photo.png');
+    // Rename (a prompt), reorder (the list's top is painted last), mode, D-Buffer.
+    page.once('dialog', (dialog) => dialog.accept('Back label'));
+    await page.locator(`#sticker-list li[data-sticker="${second}"] button[title="Rename"]`).click();
+    await waitFor(page, 'the rename', async () => true);
+    const until = async (what, fn) => {
+      const t0 = Date.now();
+      while (Date.now() - t0 < 10_000) {
+        if (await fn()) return;
+        await page.waitForTimeout(100);
+      }
+      throw new Error(`timed out: ${what}`);
+    };
+    await until('renamed', async () => (await find())?.name === 'Back label');
+    await page.locator(`#sticker-list li[data-sticker="${second}"] button[title^="Paint earlier"]`).click();
+    await until('reordered', async () => (await state(page)).stickers[0].id === second);
+    await page.selectOption('#opt-mode', 'similarity');
+    await until('mode', async () => (await find()).mode === 'similarity');
+    await page.locator('#opt-dbuffer').uncheck();
+    await until('D-Buffer off', async () => (await find()).dbuffer === false);
+    await page.locator('#opt-cull').uncheck();
+    await until('culling off', async () => (await find()).local_cull === false);
+    const text = await page.locator('#sticker-list').textContent();
+    assert.match(text, /Back label/);
+    await shot(page, '10_two_stickers.png');
+    page.once('dialog', (dialog) => dialog.accept());
+    await page.locator(`#sticker-list li[data-sticker="${second}"] button[title="Delete this sticker"]`).click();
+    await waitFor(page, 'the delete', (d) => d.stickers === 1 && d.selectedSticker === sticker);
+    await waitFor(page, 'settled', settled);
+  });
+
+  await step('idle: nothing is rendered while nothing changes', async () => {
+    await waitFor(page, 'settled', settled);
+    await page.waitForTimeout(500);
+    const before = await page.evaluate(() => ({model: window.flexi.model.renders, image: window.flexi.image.draws}));
+    await page.waitForTimeout(1500);
+    const after = await page.evaluate(() => ({model: window.flexi.model.renders, image: window.flexi.image.draws}));
+    assert.deepEqual(after, before, 'no render loop');
+  });
+
   await step('the server restarts under the page: an edit made while it is down arrives after the reconnect', async () => {
     const r0 = (await debug(page)).revision;
     await stopServer();
@@ -322,7 +429,7 @@ try {
     await dragMouse(page, from, {x: from.x + 40, y: from.y - 30}, 6);
     const local = (await page.evaluate((k) => window.flexi.overrides.get(k), `${sticker}/${target.id}`));
     assert.ok(local?.image, 'the drag is kept locally while offline');
-    await shot(page, '07_offline.png');
+    await shot(page, '11_offline.png');
     server = await startServer(port);
     const d = await waitFor(page, 'the reconnect and the queued edit', (d) => settled(d) && d.revision > r0, 30_000);
     const s = (await state(page)).stickers.find((x) => x.id === sticker);
@@ -330,7 +437,7 @@ try {
     assert.ok(Math.abs(c.image[0] - local.image[0]) < 0.01 && Math.abs(c.image[1] - local.image[1]) < 0.01,
               `the server has the offline edit (${c.image} vs ${local.image})`);
     assert.ok(await page.locator('#banner').isHidden(), 'the banner is gone');
-    await shot(page, '08_reconnected.png');
+    await shot(page, '12_reconnected.png');
     console.log(`# reconnected at revision ${d.revision}`);
   });
 

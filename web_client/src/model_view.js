@@ -210,10 +210,13 @@ export class ModelView {
     let lo = Infinity, hi = -Infinity;
     for (const v of values) if (v !== null && Number.isFinite(v)) lo = Math.min(lo, v), hi = Math.max(hi, v);
     const span = hi > lo ? hi - lo : 1;
+    const c = new THREE.Color();
     for (let i = 0; i < colors.count; i++) {
       const v = values[this.serverVertexOf(i)];
-      const [r, g, b] = v === null || v === undefined || !Number.isFinite(v) ? [0.35, 0.35, 0.35] : heatColor((v - lo) / span);
-      colors.setXYZ(i, r, g, b);
+      // Unreached vertices (no constraint on their component): grey.
+      const [r, g, b] = v === null || v === undefined || !Number.isFinite(v) ? [0.5, 0.5, 0.5] : heatColor((v - lo) / span);
+      c.setRGB(r, g, b, THREE.SRGBColorSpace);  // the ramp is in sRGB; vertex colours are linear
+      colors.setXYZ(i, c.r, c.g, c.b);
     }
     colors.needsUpdate = true;
     this.requestRender();
