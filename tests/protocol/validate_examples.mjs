@@ -171,6 +171,7 @@ if (openapi) {
     '/v1/sessions/{id}/stickers/{sticker}/constraints/{constraint}': ['patch', 'delete'],
     '/v1/sessions/{id}/undo': ['post'], '/v1/sessions/{id}/redo': ['post'], '/v1/sessions/{id}/atlas': ['get'],
     '/v1/sessions/{id}/model.glb': ['get'], '/v1/sessions/{id}/model.zip': ['get'], '/v1/sessions/{id}/mapping': ['get'], '/v1/texture': ['post'],
+    '/v1/sessions/{id}/images/{asset}': ['get', 'head'], '/v1/demo': ['get'],
     '/v1/openapi.json': ['get'], '/healthz': ['get'], '/readyz': ['get'], '/metrics': ['get'],
   };
   for (const [p, methods] of Object.entries(routes))
