@@ -273,6 +273,39 @@ try {
     await shot(page, '04_undone.png');
   });
 
+  await step('dragging a model point moves the mesh end (undo restores it); Delete removes the selected pair, undo/redo', async () => {
+    const target = added[4];
+    const marker = await modelMarker(page, target.id);
+    assert.ok(marker?.visible, 'the pair has a visible marker on the model');
+    const r0 = (await debug(page)).revision;
+    await dragMouse(page, marker, {x: marker.x + 25, y: marker.y - 20}, 6);
+    await waitFor(page, 'the mesh move', (d) => settled(d) && d.revision > r0);
+    const find = async (id) => (await state(page)).stickers.find((x) => x.id === sticker).constraints.find((c) => c.id === id);
+    const moved = await find(target.id);
+    assert.notDeepEqual(moved.mesh, target.mesh, 'the mesh end moved');
+    assert.deepEqual(moved.image, target.image, 'the photo end stayed');
+    await page.keyboard.press('Control+z');
+    await waitFor(page, 'the undo', (d) => settled(d) && d.revision > r0 + 1);
+    assert.deepEqual((await find(target.id)).mesh, target.mesh, 'one undo restores the mesh end');
+
+    const victim = added[5];
+    const at = await imageToClient(page, victim.image);
+    await page.mouse.click(at.x, at.y);  // selects the pair
+    await page.waitForTimeout(100);
+    assert.ok(await page.locator(`#constraint-list li.selected[data-constraint="${victim.id}"]`).count() === 1, 'the pair is selected');
+    const n = (await debug(page)).constraints;
+    await page.keyboard.press('Delete');
+    await waitFor(page, 'the delete', (d) => d.constraints === n - 1);
+    assert.equal(await find(victim.id), undefined);
+    await page.keyboard.press('Control+z');
+    await waitFor(page, 'undo of the delete', (d) => d.constraints === n);
+    assert.deepEqual((await find(victim.id)).image, victim.image, 'the pair is back with its id');
+    await page.keyboard.press('Control+Shift+z');
+    await waitFor(page, 'redo of the delete', (d) => d.constraints === n - 1);
+    await page.keyboard.press('Control+z');
+    await waitFor(page, 'settled with the pair back', (d) => d.constraints === n && settled(d));
+  });
+
   await step('a second page on the share link sees the first page\'s edits live', async () => {
     const second = await openPage(browser, page.url());
     await waitFor(second, 'the second page to load', (d) => settled(d) && d.photoShown);
@@ -406,6 +439,18 @@ try {
     page.once('dialog', (dialog) => dialog.accept());
     await page.locator(`#sticker-list li[data-sticker="${second}"] button[title="Delete this sticker"]`).click();
     await waitFor(page, 'the delete', (d) => d.stickers === 1 && d.selectedSticker === sticker);
+    // A photo dropped on the page adds a sticker too; undo takes it away.
+    const dropped = await page.evaluateHandle((bytes) => {
+      const dt = new DataTransfer();
+      dt.items.add(new File([new Uint8Array(bytes)], 'dropped.png', {type: 'image/png'}));
+      return dt;
+    }, photo);
+    await page.dispatchEvent('#drop-zone', 'drop', {dataTransfer: dropped});
+    const d2 = await waitFor(page, 'the dropped photo\'s sticker', (d) => d.stickers === 2 && d.selectedSticker !== sticker);
+    assert.equal((await state(page)).stickers.find((x) => x.id === d2.selectedSticker).name, 'dropped.png');
+    await page.locator('body').click({position: {x: 5, y: 760}});
+    await page.keyboard.press('Control+z');
+    await waitFor(page, 'the undo of the drop', (d) => d.stickers === 1 && d.selectedSticker === sticker);
     await waitFor(page, 'settled', settled);
   });
 
@@ -439,6 +484,32 @@ try {
     assert.ok(await page.locator('#banner').isHidden(), 'the banner is gone');
     await shot(page, '12_reconnected.png');
     console.log(`# reconnected at revision ${d.revision}`);
+  });
+
+  await step('a model uploaded with the file picker becomes a new session; Demo goes back', async () => {
+    // A UV sphere as OBJ, made here.
+    const lines = [];
+    const rings = 12, segs = 24;
+    for (let i = 0; i <= rings; i++)
+      for (let j = 0; j < segs; j++) {
+        const t = Math.PI * i / rings, p = 2 * Math.PI * j / segs;
+        lines.push(`v ${Math.sin(t) * Math.cos(p)} ${Math.cos(t)} ${Math.sin(t) * Math.sin(p)}`);
+      }
+    for (let i = 0; i < rings; i++)
+      for (let j = 0; j < segs; j++) {
+        const a = i * segs + j + 1, b = i * segs + (j + 1) % segs + 1, c = a + segs, d = b + segs;
+        if (i > 0) lines.push(`f ${a} ${b} ${d}`);
+        if (i < rings - 1) lines.push(`f ${a} ${d} ${c}`);
+      }
+    const demo = (await debug(page)).session;
+    await page.setInputFiles('#model-file', {name: 'sphere.obj', mimeType: 'text/plain', buffer: Buffer.from(lines.join('\n') + '\n')});
+    const d = await waitFor(page, 'the new session', (d) => d.session !== demo && d.meshLoaded && d.connected && d.revision === 0, 60_000);
+    assert.equal(new URL(page.url()).searchParams.get('session'), d.session, 'the page URL names the new session');
+    assert.equal(d.stickers, 0);
+    assert.ok(await coverage(page) > 0.05, 'the sphere is on screen');
+    await shot(page, '13_new_session.png');
+    await page.locator('#open-demo').click();
+    await waitFor(page, 'the demo again', (e) => e.session === demo && settled(e) && e.photoShown);
   });
 
   await step('no script errors on the pages', async () => {

@@ -856,8 +856,13 @@ class App {
 
   renderStickerList() {
     const list = $('sticker-list');
-    list.replaceChildren();
     const stickers = this.state?.stickers ?? [];
+    // Rebuilt only when what it shows changed: a rebuild between a button's press and release
+    // would swallow the click (frames arrive many times a second during drags).
+    const signature = JSON.stringify([this.selectedSticker, [...this.unpainted], stickers.map((s) => [s.id, s.name, s.mode, s.constraints.length])]);
+    if (signature === this.stickerListSignature) return;
+    this.stickerListSignature = signature;
+    list.replaceChildren();
     stickers.forEach((s, i) => {
       const li = document.createElement('li');
       li.dataset.sticker = s.id;
@@ -917,6 +922,13 @@ class App {
     const constraints = this.constraintsOf(s);
     $('constraint-count').textContent = `(${constraints.length})`;
     const list = $('constraint-list');
+    const signature = JSON.stringify([s.id, this.selectedConstraint, constraints]);
+    if (signature !== this.constraintListSignature) this.renderConstraintList(s, constraints, list);
+    this.constraintListSignature = signature;
+    this.renderHint(s, constraints);
+  }
+
+  renderConstraintList(s, constraints, list) {
     list.replaceChildren(...constraints.map((c, i) => {
       const li = document.createElement('li');
       li.dataset.constraint = c.id;
@@ -940,6 +952,9 @@ class App {
       li.onclick = () => this.selectConstraint(c.id);
       return li;
     }));
+  }
+
+  renderHint(s, constraints) {
     const need = s.mode === 'global-perspective' ? 6 : 3;
     let hint;
     if (this.pending?.mesh && !this.pending.image) hint = 'Now click the same point on the photo (Esc cancels).';
