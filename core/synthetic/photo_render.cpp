@@ -217,6 +217,20 @@ Eigen::Vector3d SyntheticPhoto::position(int32_t face, const Eigen::Vector3d& ba
   return x;
 }
 
+std::vector<float> SyntheticPhoto::coverage() const {
+  const int w = image_.width, h = image_.height;
+  std::vector<float> cover(static_cast<size_t>(w) * h, 0.0f);
+  const float inv_count = 1.0f / float(ss_ * ss_);
+  for (int j = 0; j < h; ++j)
+    for (int i = 0; i < w; ++i) {
+      int hits = 0;
+      for (int b = 0; b < ss_; ++b)
+        for (int a = 0; a < ss_; ++a) hits += sample_face_[static_cast<size_t>(j * ss_ + b) * sw_ + (i * ss_ + a)] >= 0;
+      cover[static_cast<size_t>(j) * w + i] = hits == ss_ * ss_ ? 1.0f : float(hits) * inv_count;
+    }
+  return cover;
+}
+
 Eigen::Vector2d SyntheticPhoto::project(const SurfacePoint& p) const {
   int32_t f;
   Eigen::Vector3d b;

@@ -76,6 +76,10 @@ class SyntheticPhoto {
   int supersample() const { return ss_; }
   /// Samples some triangle covers.
   int64_t coveredSamples() const { return covered_samples_; }
+  /// Per-pixel coverage: the share (0, 1/s², ..., 1) of each pixel's samples some triangle covers,
+  /// width() * height() values, row-major. 1 where the object fills the pixel, 0 on the pure
+  /// background, in between on the anti-aliased silhouette (e.g. for a sticker's silhouette mask).
+  std::vector<float> coverage() const;
 
   /// Image position of an object surface point (a vertex, or a face and barycentrics).
   Eigen::Vector2d project(const SurfacePoint& p) const;

@@ -15,6 +15,35 @@
 
 namespace flexi::server {
 
+Image8 demoSilhouetteMask(const SyntheticPhoto& photo, int erode) {
+  const int w = photo.width(), h = photo.height();
+  const std::vector<float> coverage = photo.coverage();
+  // Fully covered pixels only (the anti-aliased rim mixes in the backdrop), then a square erosion.
+  std::vector<uint8_t> inside(coverage.size());
+  for (size_t k = 0; k < coverage.size(); ++k) inside[k] = coverage[k] >= 1.0f;
+  std::vector<uint8_t> eroded = inside;
+  for (int j = 0; j < h; ++j)
+    for (int i = 0; i < w; ++i) {
+      uint8_t keep = inside[static_cast<size_t>(j) * w + i];
+      for (int b = -erode; b <= erode && keep; ++b)
+        for (int a = -erode; a <= erode && keep; ++a) {
+          const int x = i + a, y = j + b;
+          keep = x >= 0 && x < w && y >= 0 && y < h && inside[static_cast<size_t>(y) * w + x];
+        }
+      eroded[static_cast<size_t>(j) * w + i] = keep;
+    }
+  Image8 mask;
+  mask.width = w;
+  mask.height = h;
+  mask.rgba.resize(static_cast<size_t>(w) * h * 4);
+  for (size_t k = 0; k < eroded.size(); ++k) {
+    const uint8_t v = eroded[k] ? 255 : 0;
+    mask.rgba[4 * k] = mask.rgba[4 * k + 1] = mask.rgba[4 * k + 2] = v;
+    mask.rgba[4 * k + 3] = 255;
+  }
+  return mask;
+}
+
 Expected<std::string> createDemoSession(SessionManager& sessions) {
   const MugSceneOptions options;
   const PhotoScene scene = makeMugScene(options);
@@ -41,8 +70,17 @@ Expected<std::string> createDemoSession(SessionManager& sessions) {
   FLEXI_ASSIGN_OR_RETURN(
       SessionManager::StoredImage image,
       sessions.putImage(std::string_view(reinterpret_cast<const char*>(png.data()), png.size()), "mug photo"));
-  FLEXI_ASSIGN_OR_RETURN(LiveSession::EditAck sticker,
-                         session->edit({{"op", "add_sticker"}, {"image", image.id}, {"name", "Mug photo"}}));
+  // Its silhouette mask, so that model points the mapping puts just outside the photographed mug
+  // (its edges: the photographed mug is flared, the model straight) are not painted with the
+  // backdrop. The photo itself stays opaque, background included, as a user would take it.
+  FLEXI_ASSIGN_OR_RETURN(std::vector<uint8_t> mask_png, encodeImage(demoSilhouetteMask(photo)));
+  FLEXI_ASSIGN_OR_RETURN(
+      SessionManager::StoredImage mask,
+      sessions.putImage(std::string_view(reinterpret_cast<const char*>(mask_png.data()), mask_png.size()),
+                        "mug photo mask"));
+  FLEXI_ASSIGN_OR_RETURN(
+      LiveSession::EditAck sticker,
+      session->edit({{"op", "add_sticker"}, {"image", image.id}, {"mask", mask.id}, {"name", "Mug photo"}}));
   for (const Constraint& c : scene.constraints)
     FLEXI_RETURN_IF_ERROR(session
                               ->edit({{"op", "add_constraint"},
