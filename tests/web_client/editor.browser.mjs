@@ -207,13 +207,35 @@ try {
   await step('6 constraint pairs placed by clicking the model, then the photo', async () => {
     const m = await canvasRect(page, 'model-canvas');
     const img = await page.evaluate(() => ({w: window.flexi.image.image.width, h: window.flexi.image.image.height}));
-    // Points on the front of the mug (the model is fitted to its view) and in the photo's middle.
-    const offsets = [[-0.12, -0.1], [0.0, -0.12], [0.12, -0.1], [-0.12, 0.08], [0.0, 0.1], [0.12, 0.08]];
-    for (const [k, [dx, dy]] of offsets.entries()) {
+    // Like a user: click free spots (away from the points already there) on the front of the mug
+    // (the middle of the model view) and in the middle of the photo.
+    const spread = (candidates, taken, n, minDistance) => {
+      const picked = [];
+      for (let k = 0; k < n; k++) {
+        let best = null, bestD = -1;
+        for (const c of candidates) {
+          const d = Math.min(...[...taken, ...picked].map((t) => Math.hypot(t.x - c.x, t.y - c.y)), Infinity);
+          if (d > bestD) (best = c), (bestD = d);
+        }
+        assert.ok(bestD >= minDistance, `a free spot ${bestD.toFixed(0)} px from the others`);
+        picked.push(best);
+      }
+      return picked;
+    };
+    const grid = (x0, y0, x1, y1, step) => {
+      const out = [];
+      for (let y = y0; y <= y1; y += step) for (let x = x0; x <= x1; x += step) out.push({x, y});
+      return out;
+    };
+    const modelTaken = await page.evaluate(() => window.flexi.model.markerScreen.map((s) => ({x: s.x, y: s.y})));
+    const modelSpots = spread(grid(m.w * 0.35, m.h * 0.35, m.w * 0.65, m.h * 0.65, 8), modelTaken, 6, 20);
+    const imageTaken = (await state(page)).stickers[0].constraints.map((c) => ({x: c.image[0], y: c.image[1]}));
+    const imageSpots = spread(grid(img.w * 0.3, img.h * 0.35, img.w * 0.7, img.h * 0.65, 10), imageTaken, 6, 45);
+    for (let k = 0; k < 6; k++) {
       const before = (await debug(page)).constraints;
-      await page.mouse.click(m.x + m.w * (0.5 + dx), m.y + m.h * (0.5 + dy));
+      await page.mouse.click(m.x + modelSpots[k].x, m.y + modelSpots[k].y);
       await waitFor(page, `the mesh end of pair ${k + 1}`, (d) => d.pending?.mesh && !d.pending.image, 5000);
-      const q = await imageToClient(page, [img.w * (0.5 + 0.8 * dx), img.h * (0.5 + 0.8 * dy)]);
+      const q = await imageToClient(page, [imageSpots[k].x, imageSpots[k].y]);
       await page.mouse.click(q.x, q.y);
       await waitFor(page, `pair ${k + 1} in the session`, (d) => d.constraints === before + 1 && !d.pending, 10_000);
     }

@@ -107,6 +107,8 @@ class App {
   join(id) {
     if (this.conn) this.conn.close();
     this.resetSession();
+    this.stats.lastLatencyMs = null;
+    this.stats.frameLog = [];
     this.sessionId = id;
     this.image.setImage(null);
     this.image.setPlaceholder('Connecting…');
@@ -227,9 +229,11 @@ class App {
     const shown = this.editTimes.filter((e) => e.revision <= frame.revision);
     let latency = null;
     if (shown.length) {
-      latency = Math.round(performance.now() - shown[shown.length - 1].sentAt);
+      const newest = shown[shown.length - 1];
+      latency = Math.round(performance.now() - newest.sentAt);
       this.stats.lastLatencyMs = latency;
-      this.editTimes = this.editTimes.filter((e) => e.revision > frame.revision);
+      // The newest stays for the full frame of the same revision that follows a preview.
+      this.editTimes = this.editTimes.filter((e) => e.revision >= newest.revision);
     }
     // Edit -> frame on screen, per frame (for the status line, tests and tuning).
     this.stats.frameLog.push({revision: frame.revision, preview: frame.preview, paintMs: Math.round(frame.info.seconds * 1000), latencyMs: latency});

@@ -18,7 +18,10 @@ export class ModelView {
   constructor(container, callbacks) {
     this.container = container;
     this.cb = callbacks;
-    this.renderer = new THREE.WebGLRenderer({antialias: true, preserveDrawingBuffer: true});
+    // A software WebGL (SwiftShader, llvmpipe: headless browsers, VMs) spends most of a frame on
+    // multisampling: there the edges stay jagged and drags stay interactive.
+    this.softwareGl = isSoftwareWebGl();
+    this.renderer = new THREE.WebGLRenderer({antialias: !this.softwareGl, preserveDrawingBuffer: true});
     this.renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
     this.renderer.outputColorSpace = THREE.SRGBColorSpace;
     this.renderer.domElement.className = 'gl';
@@ -45,9 +48,13 @@ export class ModelView {
     });
 
     this.texture = null;
-    this.textureMaterial = new THREE.MeshStandardMaterial({color: 0xffffff, roughness: 0.85, metalness: 0});
-    this.heatMaterial = new THREE.MeshStandardMaterial({vertexColors: true, roughness: 0.9, metalness: 0});
-    this.plainMaterial = new THREE.MeshStandardMaterial({color: 0xb8bcc6, roughness: 0.9, metalness: 0});
+    // Physically based shading on a GPU; Lambert (per-vertex-cheap, a third of the fragment work)
+    // on a software rasterizer.
+    const Material = this.softwareGl ? THREE.MeshLambertMaterial : THREE.MeshStandardMaterial;
+    const pbr = this.softwareGl ? {} : {metalness: 0};
+    this.textureMaterial = new Material({color: 0xffffff, ...(this.softwareGl ? {} : {roughness: 0.85}), ...pbr});
+    this.heatMaterial = new Material({vertexColors: true, ...(this.softwareGl ? {} : {roughness: 0.9}), ...pbr});
+    this.plainMaterial = new Material({color: 0xb8bcc6, ...(this.softwareGl ? {} : {roughness: 0.9}), ...pbr});
     this.shading = 'texture';
     this.mesh = null;
     this.markers = [];
@@ -175,7 +182,7 @@ export class ModelView {
       texture.flipY = false;  // glTF UVs: v down, the atlas' first row at v = 0
       texture.colorSpace = THREE.SRGBColorSpace;
       texture.wrapS = texture.wrapT = THREE.ClampToEdgeWrapping;
-      texture.anisotropy = 4;
+      texture.anisotropy = this.softwareGl ? 1 : 4;  // anisotropic filtering is costly without a GPU
       if (preview) {
         texture.generateMipmaps = false;
         texture.minFilter = THREE.LinearFilter;
@@ -411,6 +418,20 @@ export class ModelView {
     };
     el.addEventListener('pointerup', end);
     el.addEventListener('pointercancel', end);
+  }
+}
+
+/// True when WebGL is a software rasterizer (no GPU).
+export function isSoftwareWebGl() {
+  try {
+    const gl = document.createElement('canvas').getContext('webgl2');
+    if (!gl) return false;
+    const info = gl.getExtension('WEBGL_debug_renderer_info');
+    const name = String(info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER));
+    gl.getExtension('WEBGL_lose_context')?.loseContext();
+    return /swiftshader|llvmpipe|softpipe|software/i.test(name);
+  } catch (e) {
+    return false;
   }
 }
 
