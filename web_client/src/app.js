@@ -35,6 +35,9 @@ class App {
       onMarkerDrag: (key, q) => this.dragEnd(key, {image: q}),
       onMarkerUp: () => {},
     });
+    // Drag-gesture ids: this page's random tag and a counter, so a reload (or a collaborator)
+    // never continues another page's gesture.
+    this.clientTag = Math.random().toString(36).slice(2, 10);
     this.shading = 'texture';
     this.imageTab = 'photo';
     this.showWire = false;
@@ -374,13 +377,13 @@ class App {
   // A press on a marker: selects the pair and starts a gesture whose moves are one undo step.
   startGesture(constraint) {
     this.selectConstraint(constraint);
-    this.gesture = `g${++this.gestures}`;
+    this.gesture = `${this.clientTag}.${++this.gestures}`;
   }
 
   dragEnd(constraint, fields) {
     const sticker = this.selectedSticker;
     if (!sticker || constraint === PENDING) return;
-    fields = {...fields, drag: this.gesture ?? `g${++this.gestures}`};
+    fields = {...fields, drag: this.gesture ?? `${this.clientTag}.${++this.gestures}`};
     const key = `${sticker}/${constraint}`;
     this.overrides.set(key, {...this.overrides.get(key), ...fields});
     let d = this.drags.get(key);
