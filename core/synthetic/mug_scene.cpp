@@ -254,17 +254,7 @@ PhotoScene makeMugScene(const MugSceneOptions& o) {
   const double cam = front + o.camera_azimuth * deg, h = o.object.height;
   const Eigen::Vector3d C(o.camera_distance * std::cos(cam), o.camera_distance * std::sin(cam),
                           0.5 * h + o.camera_elevation);
-  const Eigen::Vector3d fwd = (Eigen::Vector3d(0, 0, o.target_height * h) - C).normalized();
-  const Eigen::Vector3d right = fwd.cross(Eigen::Vector3d::UnitZ()).normalized();
-  const Eigen::Vector3d down = fwd.cross(right);
-  Eigen::Matrix3d R;
-  R.row(0) = right.transpose();
-  R.row(1) = down.transpose();
-  R.row(2) = fwd.transpose();
-  Eigen::Matrix3d K;
-  K << o.focal_px, 0, 0.5 * o.image_width, 0, o.focal_px, 0.5 * o.image_height, 0, 0, 1;
-  s.camera.leftCols<3>() = K * R;
-  s.camera.col(3) = -K * R * C;
+  s.camera = lookAtCamera(C, Eigen::Vector3d(0, 0, o.target_height * h), o.focal_px, o.image_width, o.image_height);
   s.image_width = o.image_width;
   s.image_height = o.image_height;
 

@@ -9,6 +9,23 @@
 
 namespace flexi {
 
+ProjectionMatrix lookAtCamera(const Eigen::Vector3d& center, const Eigen::Vector3d& target, double focal_px, int width,
+                              int height) {
+  const Eigen::Vector3d fwd = (target - center).normalized();
+  const Eigen::Vector3d right = fwd.cross(Eigen::Vector3d::UnitZ()).normalized();
+  const Eigen::Vector3d down = fwd.cross(right);
+  Eigen::Matrix3d R;
+  R.row(0) = right.transpose();
+  R.row(1) = down.transpose();
+  R.row(2) = fwd.transpose();
+  Eigen::Matrix3d K;
+  K << focal_px, 0, 0.5 * width, 0, focal_px, 0.5 * height, 0, 0, 1;
+  ProjectionMatrix P;
+  P.leftCols<3>() = K * R;
+  P.col(3) = -K * R * center;
+  return P;
+}
+
 PhotoScene makePhotoScene(const PhotoSceneOptions& o) {
   PhotoScene s;
   s.model = makeCylinder(o.model_radius, o.model_height, o.segments, o.stacks, /*capped=*/true);
@@ -26,17 +43,7 @@ PhotoScene makePhotoScene(const PhotoSceneOptions& o) {
   // Camera on the +x side, looking at the object's centre; image y down.
   const Eigen::Vector3d C = Eigen::AngleAxisd(o.camera_azimuth * std::numbers::pi / 180.0, Eigen::Vector3d::UnitZ()) *
                             Eigen::Vector3d(o.camera_distance, 0.35 * o.camera_distance, o.camera_elevation);
-  const Eigen::Vector3d fwd = (-C).normalized();
-  const Eigen::Vector3d right = fwd.cross(Eigen::Vector3d::UnitZ()).normalized();
-  const Eigen::Vector3d down = fwd.cross(right);
-  Eigen::Matrix3d R;
-  R.row(0) = right.transpose();
-  R.row(1) = down.transpose();
-  R.row(2) = fwd.transpose();
-  Eigen::Matrix3d K;
-  K << o.focal_px, 0, 0.5 * o.image_width, 0, o.focal_px, 0.5 * o.image_height, 0, 0, 1;
-  s.camera.leftCols<3>() = K * R;
-  s.camera.col(3) = -K * R * C;
+  s.camera = lookAtCamera(C, Eigen::Vector3d::Zero(), o.focal_px, o.image_width, o.image_height);
   s.image_width = o.image_width;
   s.image_height = o.image_height;
 

@@ -44,6 +44,12 @@ struct PhotoScene {
 
 PhotoScene makePhotoScene(const PhotoSceneOptions& options = {});
 
+/// The pinhole camera at `center` looking at `target` with +Z up in the picture: pixels
+/// (x right, y down) = K R (X - center), focal length `focal_px`, principal point at the centre of
+/// a width x height image. `target - center` must not be parallel to Z.
+ProjectionMatrix lookAtCamera(const Eigen::Vector3d& center, const Eigen::Vector3d& target, double focal_px, int width,
+                              int height);
+
 /// Mean and max |T(v) - truth(v)| in pixels over the visible vertices.
 struct ReprojectionError {
   double mean = 0, max = 0;

@@ -76,7 +76,7 @@ async function stopServer() {
 
 const pageErrors = [];
 async function openPage(browser, url) {
-  const context = await browser.newContext({viewport: {width: 1366, height: 768}});
+  const context = await browser.newContext({viewport: {width: 1366, height: 768}, acceptDownloads: true});
   const page = await context.newPage();
   page.on('pageerror', (e) => pageErrors.push(e.message));
   page.on('console', (m) => {
@@ -137,19 +137,17 @@ const diff = (page, a, b, disc = null) => page.evaluate(({a, b, disc}) => {
   return {mean: sum / Math.max(1, n), changed: changed / Math.max(1, n), pixels: n};
 }, {a, b, disc});
 
-// Share of model-canvas pixels that are not the background colour.
-const coverage = (page) => page.evaluate(() => {
-  const c = document.querySelector('[data-testid=model-canvas]');
-  const t = document.createElement('canvas');
-  t.width = c.width;
-  t.height = c.height;
-  const ctx = t.getContext('2d');
-  ctx.drawImage(c, 0, 0);
-  const d = ctx.getImageData(0, 0, c.width, c.height).data;
-  let fg = 0;
-  for (let i = 0; i < d.length; i += 4) if (Math.abs(d[i] - 0x2a) + Math.abs(d[i + 1] - 0x2d) + Math.abs(d[i + 2] - 0x34) > 12) fg++;
-  return fg / (d.length / 4);
-});
+// Share of model-canvas pixels that are not the view's background colour (#2a2d34).
+const coverage = async (page) => {
+  await snapshot(page, 'coverage');
+  return page.evaluate(() => {
+    const {data} = window.__snaps.coverage;
+    let fg = 0;
+    for (let i = 0; i < data.length; i += 4)
+      if (Math.abs(data[i] - 0x2a) + Math.abs(data[i + 1] - 0x2d) + Math.abs(data[i + 2] - 0x34) > 12) fg++;
+    return fg / (data.length / 4);
+  });
+};
 
 const canvasRect = (page, testid) => page.evaluate((id) => {
   const r = document.querySelector(`[data-testid=${id}]`).getBoundingClientRect();
@@ -423,7 +421,7 @@ try {
     await waitFor(page, 'the photo again', (d) => d.photoShown);
   });
 
-  await step('stickers: add a photo with the file picker, rename, reorder, mode, D-Buffer, delete', async () => {
+  await step('stickers: add a photo with the file picker, rename, reorder, mode, D-Buffer, culling, mask, delete, drop', async () => {
     const s0 = await state(page);
     const photo = await page.evaluate(async (asset) => {
       const res = await fetch(`/v1/sessions/${window.flexi.sessionId}/images/${asset}`);
@@ -455,6 +453,17 @@ try {
     await until('D-Buffer off', async () => (await find()).dbuffer === false);
     await page.locator('#opt-cull').uncheck();
     await until('culling off', async () => (await find()).local_cull === false);
+    // A mask of the photo's size (the demo sticker's own), then cleared.
+    assert.ok(s0.stickers[0].mask, 'the demo sticker has a silhouette mask');
+    const mask = await page.evaluate(async (asset) => {
+      const res = await fetch(`/v1/sessions/${window.flexi.sessionId}/images/${asset}`);
+      return Array.from(new Uint8Array(await res.arrayBuffer()));
+    }, s0.stickers[0].mask);
+    await page.setInputFiles('#mask-file', {name: 'mask.png', mimeType: 'image/png', buffer: Buffer.from(mask)});
+    await until('mask set', async () => (await find()).mask === s0.stickers[0].mask);
+    assert.equal(await page.locator('#opt-mask-state').textContent(), 'set');
+    await page.locator('#opt-mask-clear').click();
+    await until('mask cleared', async () => (await find()).mask === null);
     const text = await page.locator('#sticker-list').textContent();
     assert.match(text, /Back label/);
     await shot(page, '10_two_stickers.png');
@@ -474,6 +483,34 @@ try {
     await page.keyboard.press('Control+z');
     await waitFor(page, 'the undo of the drop', (d) => d.stickers === 1 && d.selectedSticker === sticker);
     await waitFor(page, 'settled', settled);
+  });
+
+  await step('exports: the GLB and the atlas PNG download', async () => {
+    const grab = async (button) => {
+      const [download] = await Promise.all([page.waitForEvent('download', {timeout: 20_000}), page.locator(button).click()]);
+      const path = await download.path();
+      const {readFileSync} = await import('node:fs');
+      return {name: download.suggestedFilename(), bytes: readFileSync(path)};
+    };
+    const glb = await grab('#export-glb');
+    assert.equal(glb.name, 'flexistickers.glb');
+    assert.equal(glb.bytes.subarray(0, 4).toString('latin1'), 'glTF', 'a GLB');
+    assert.equal(glb.bytes.readUInt32LE(8), glb.bytes.length, 'its declared length');
+    const png = await grab('#export-png');
+    assert.equal(png.name, 'flexistickers_atlas.png');
+    assert.deepEqual([...png.bytes.subarray(0, 8)], [0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a], 'a PNG');
+    console.log(`# exports: GLB ${glb.bytes.length} bytes, atlas PNG ${png.bytes.length} bytes`);
+  });
+
+  await step('the help panel (?) lists the keyboard shortcuts', async () => {
+    await page.locator('body').click({position: {x: 5, y: 760}});
+    await page.keyboard.press('Shift+Slash');
+    await page.locator('#help[open]').waitFor({timeout: 5000});
+    const text = await page.locator('#help').textContent();
+    for (const key of ['Delete', 'Esc', 'Ctrl', 'Shift', 'heat map', 'mapping overlay']) assert.ok(text.includes(key), `help mentions ${key}`);
+    await shot(page, '11_help.png');
+    await page.keyboard.press('Escape');
+    await page.locator('#help:not([open])').waitFor({state: 'attached', timeout: 5000});
   });
 
   await step('idle: nothing is rendered while nothing changes', async () => {
@@ -496,7 +533,7 @@ try {
     await dragMouse(page, from, {x: from.x + 40, y: from.y - 30}, 6);
     const local = (await page.evaluate((k) => window.flexi.overrides.get(k), `${sticker}/${target.id}`));
     assert.ok(local?.image, 'the drag is kept locally while offline');
-    await shot(page, '11_offline.png');
+    await shot(page, '12_offline.png');
     server = await startServer(port);
     const d = await waitFor(page, 'the reconnect and the queued edit', (d) => settled(d) && d.revision > r0, 30_000);
     const s = (await state(page)).stickers.find((x) => x.id === sticker);
@@ -504,7 +541,7 @@ try {
     assert.ok(Math.abs(c.image[0] - local.image[0]) < 0.01 && Math.abs(c.image[1] - local.image[1]) < 0.01,
               `the server has the offline edit (${c.image} vs ${local.image})`);
     assert.ok(await page.locator('#banner').isHidden(), 'the banner is gone');
-    await shot(page, '12_reconnected.png');
+    await shot(page, '13_reconnected.png');
     console.log(`# reconnected at revision ${d.revision}`);
   });
 
@@ -529,7 +566,7 @@ try {
     assert.equal(new URL(page.url()).searchParams.get('session'), d.session, 'the page URL names the new session');
     assert.equal(d.stickers, 0);
     assert.ok(await coverage(page) > 0.05, 'the sphere is on screen');
-    await shot(page, '13_new_session.png');
+    await shot(page, '14_new_session.png');
     await page.locator('#open-demo').click();
     await waitFor(page, 'the demo again', (e) => e.session === demo && settled(e) && e.photoShown);
   });

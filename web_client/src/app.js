@@ -622,6 +622,23 @@ class App {
     else this.pendingSelect = ack.created;
   }
 
+  /// A silhouette mask for the selected sticker: uploaded like a photo, then update_sticker.
+  async setMaskFromFile(file) {
+    const s = this.currentSticker();
+    if (!s) return;
+    let res;
+    try {
+      res = await this.upload(`/v1/sessions/${this.sessionId}/images`, file, $('upload-progress'));
+    } catch (e) {
+      return this.toast(`Mask not set: ${e.message}`);
+    }
+    if (res.status !== 201) return this.toast(`Mask not set: ${file.name}: ${this.problemText(res)}`);
+    const photo = await this.photo(s.image).catch(() => null);
+    if (photo && (photo.width !== res.body.width || photo.height !== res.body.height))
+      return this.toast(`Mask not set: ${file.name} is ${res.body.width}×${res.body.height}, the photo ${photo.width}×${photo.height}.`);
+    this.sendOrToast(edits.updateSticker(s.id, {mask: res.body.image}), 'Mask not set');
+  }
+
   async newSessionFromFile(file) {
     const ext = (file.name.split('.').pop() || '').toLowerCase();
     const format = MODEL_EXTENSIONS.includes(ext) ? `&format=${ext}` : '';
@@ -713,6 +730,16 @@ class App {
         if (!s) return;
         this.sendOrToast(edits.updateSticker(s.id, {[field]: read($(id))}), 'Option not changed');
       };
+    };
+    $('opt-mask').onclick = () => $('mask-file').click();
+    $('mask-file').onchange = (e) => {
+      const f = e.target.files[0];
+      e.target.value = '';
+      if (f) this.setMaskFromFile(f);
+    };
+    $('opt-mask-clear').onclick = () => {
+      const s = this.currentSticker();
+      if (s?.mask) this.sendOrToast(edits.updateSticker(s.id, {mask: null}), 'Mask not cleared');
     };
     option('opt-name', 'name', (el) => el.value);
     option('opt-mode', 'mode', (el) => el.value);
@@ -926,6 +953,8 @@ class App {
     set('opt-cull', (el) => (el.checked = s.local_cull));
     set('opt-cull-cos', (el) => (el.value = s.cull_cos));
     $('opt-cull-cos').disabled = !s.local_cull;
+    $('opt-mask-state').textContent = s.mask ? 'set' : 'none';
+    $('opt-mask-clear').disabled = !s.mask;
     const constraints = this.constraintsOf(s);
     $('constraint-count').textContent = `(${constraints.length})`;
     const list = $('constraint-list');
