@@ -8,8 +8,8 @@ import {fileURLToPath} from 'node:url';
 const root = dirname(fileURLToPath(import.meta.url));
 const three = join(root, 'node_modules', 'three');
 const dist = join(root, 'dist');
-if (!existsSync(join(three, 'package.json'))) {
-  console.error('web_client: three.js is not installed: run `npm ci --prefix web_client` first');
+if (!existsSync(join(three, 'package.json')) || !existsSync(join(root, 'node_modules', 'three-mesh-bvh', 'package.json'))) {
+  console.error('web_client: three.js / three-mesh-bvh are not installed: run `npm ci --prefix web_client` first');
   process.exit(1);
 }
 const version = JSON.parse(readFileSync(join(three, 'package.json'), 'utf8')).version;
@@ -38,6 +38,13 @@ for (const f of files) {
   const target = join(vendor, f);
   mkdirSync(dirname(target), {recursive: true});
   cpSync(join(three, f), target);
+}
+// three-mesh-bvh: bounding-volume hierarchies for fast raycasts (picking, marker occlusion).
+const bvh = join(root, 'node_modules', 'three-mesh-bvh');
+for (const f of ['build/index.module.js', 'LICENSE']) {
+  const target = join(dist, 'vendor', 'three-mesh-bvh', f);
+  mkdirSync(dirname(target), {recursive: true});
+  cpSync(join(bvh, f), target);
 }
 writeFileSync(join(dist, 'version.json'), JSON.stringify({three: version, built: new Date().toISOString()}) + '\n');
 console.log(`web_client: dist/ built (three.js ${version})`);

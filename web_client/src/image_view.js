@@ -133,7 +133,9 @@ export class ImageView {
     ctx.lineWidth = 0.6;
     ctx.beginPath();
     const X = (v) => x + vertices[v][0] * scale, Y = (v) => y + vertices[v][1] * scale;
-    for (let f = 0; f < faces.length; f += 3) {
+    // At most ~100K faces (every k-th beyond): enough to see the mapping, and a redraw stays fast.
+    const stride = 3 * Math.max(1, Math.ceil(faces.length / 3 / 100_000));
+    for (let f = 0; f < faces.length; f += stride) {
       const a = faces[f], b = faces[f + 1], c = faces[f + 2];
       if (!vertices[a] || !vertices[b] || !vertices[c]) continue;
       ctx.moveTo(X(a), Y(a));

@@ -6,6 +6,7 @@ import * as THREE from 'three';
 import {OrbitControls} from 'three/addons/controls/OrbitControls.js';
 import {GLTFLoader} from 'three/addons/loaders/GLTFLoader.js';
 import {DRACOLoader} from 'three/addons/loaders/DRACOLoader.js';
+import {acceleratedRaycast, computeBoundsTree, disposeBoundsTree} from 'three-mesh-bvh';
 import {heatColor} from './colors.js';
 
 const CLICK_SLOP_PX = 4;  // a press that moves less than this is a click, not an orbit
@@ -60,6 +61,7 @@ export class ModelView {
     this.markers = [];
     this.markerScreen = [];  // [{key, x, y, visible}] after the last render
     this.raycaster = new THREE.Raycaster();
+    this.raycaster.firstHitOnly = true;  // three-mesh-bvh: only the nearest hit is ever used
     this.renderPending = false;
     // Marker occlusion (a raycast per marker: milliseconds on a big mesh) is cached per marker
     // point and camera position, and recomputed only once the camera rests.
@@ -107,11 +109,19 @@ export class ModelView {
     }
     if (this.mesh) {
       this.scene.remove(this.mesh);
+      this.mesh.geometry.disposeBoundsTree?.();
       this.mesh.geometry.dispose();
     }
     geometry.computeBoundingSphere();
+    // A BVH for picking and marker occlusion: a ray costs microseconds instead of a pass over every
+    // triangle (38 ms on 240K faces in node). Indirect: the index buffer, i.e. the server's face
+    // order that picking reports, stays as it is.
+    geometry.computeBoundsTree = computeBoundsTree;
+    geometry.disposeBoundsTree = disposeBoundsTree;
+    geometry.computeBoundsTree({indirect: true});
     geometry.setAttribute('color', new THREE.Float32BufferAttribute(new Float32Array(3 * ids.count).fill(0.6), 3));
     this.mesh = new THREE.Mesh(geometry, this.material());
+    this.mesh.raycast = acceleratedRaycast;
     this.vertexIds = ids;
     this.glbOfVertex = glbOfVertex;
     this.numServerVertices = maxId + 1;
