@@ -371,6 +371,37 @@ try {
     await snapshot(page, 'texture');
     await page.keyboard.press('h');
     await waitFor(page, 'the mapping for the heat map', (d) => d.mappingRevision !== null && d.mappingRevision >= d.revision);
+    // The client's numbering is the server's: T interpolated at a clicked pair's (face, bary) from
+    // the server's per-vertex mapping, through the GLB's face corners and _VERTEX_ID, lands next
+    // to the pair's photo point (the mapping nearly interpolates its constraints); a face off by
+    // one, or ids off, land far away.
+    const landing = await page.evaluate(() => {
+      const app = window.flexi, m = app.mapping, s = app.currentSticker();
+      const at = (face, bary) => {
+        const ids = app.model.faceCorners(face).map((v) => app.model.serverVertexOf(v));
+        return [0, 1].map((k) => bary[0] * m.vertices[ids[0]][k] + bary[1] * m.vertices[ids[1]][k] + bary[2] * m.vertices[ids[2]][k]);
+      };
+      const err = [], wrong = [];
+      let vertexMax = 0;  // the demo's vertex constraints, for the server's maximum over all
+      for (const c of s.constraints) {
+        if (c.mesh.face === undefined) {
+          const q = m.vertices[c.mesh.vertex];
+          vertexMax = Math.max(vertexMax, Math.hypot(q[0] - c.image[0], q[1] - c.image[1]));
+          continue;
+        }
+        const q = at(c.mesh.face, c.mesh.bary), w = at((c.mesh.face + 997) % (app.meshFaces.length / 3), c.mesh.bary);
+        err.push(Math.hypot(q[0] - c.image[0], q[1] - c.image[1]));
+        wrong.push(Math.hypot(w[0] - c.image[0], w[1] - c.image[1]));
+      }
+      return {err, wrong, vertexMax, constraintErrorMax: m.stats.constraintErrorMax};
+    });
+    // The server measures the same thing (stats.constraintErrorMax: |T(p_i) - q_i| at its own
+    // faces): the largest of ours is exactly its number.
+    const ours = Math.max(landing.vertexMax, ...landing.err);
+    assert.ok(Math.abs(ours - landing.constraintErrorMax) < 0.05,
+              `the client's (face, bary) -> T agrees with the server's (${ours} vs ${landing.constraintErrorMax})`);
+    assert.ok(landing.wrong.filter((w, i) => w > 2 * landing.err[i]).length >= landing.err.length - 1, 'another face lands elsewhere');
+    console.log(`# T at the clicked (face, bary): error ${landing.err.map((e) => e.toFixed(1)).join(', ')} px (server: constraint error max ${landing.constraintErrorMax.toFixed(1)} px); with another face ${landing.wrong.map((e) => e.toFixed(0)).join(', ')} px`);
     await page.waitForTimeout(300);
     await snapshot(page, 'heat');
     const heat = await diff(page, 'texture', 'heat');
