@@ -315,8 +315,10 @@ class SessionSocket final : public WebSocketHandler {
     if (!ack) return error(static_cast<int>(httpStatus(ack.status().code())), ack.status().message(), seq);
     json reply = {{"op", "ack"}, {"revision", ack->revision}};
     if (!ack->created.empty()) reply["created"] = ack->created;
+    if (ack->repeated) reply["repeated"] = true;
     if (!seq.is_null()) reply["seq"] = seq;
     conn->send(reply.dump());
+    if (ack->repeated) return;  // nothing changed
     session->broadcast(
         {{"op", "state"}, {"revision", ack->revision}, {"state", toJson(session->state())}, {"by", conn->id()}});
   }
@@ -455,6 +457,10 @@ Response Api::route(const Request& req) {
     edits_.fetch_add(1);
     json body = {{"revision", ack->revision}};
     if (!ack->created.empty()) body["created"] = ack->created;
+    if (ack->repeated) {
+      body["repeated"] = true;
+      return jsonResponse(req, http::status::ok, body);  // nothing changed, nothing created now
+    }
     session.broadcast(
         {{"op", "state"}, {"revision", ack->revision}, {"state", toJson(session.state())}, {"by", "rest"}});
     return jsonResponse(req, ok_status, body);

@@ -26,6 +26,21 @@ AssetLoader loaderFor(std::shared_ptr<SessionStore> store) {
   };
 }
 
+// Splits an edit's "request" id off (into *request; empty when none). kInvalidArgument for an id
+// that is not a string of 1 to kMaxRequestIdBytes bytes.
+Status takeRequestId(json& edit, std::string* request) {
+  request->clear();
+  if (!edit.is_object()) return Status::ok();
+  auto it = edit.find("request");
+  if (it == edit.end()) return Status::ok();
+  if (!it->is_string() || it->get_ref<const std::string&>().empty() ||
+      it->get_ref<const std::string&>().size() > kMaxRequestIdBytes)
+    return invalidArgument("request: a request id is 1 to " + std::to_string(kMaxRequestIdBytes) + " bytes");
+  *request = it->get<std::string>();
+  edit.erase(it);
+  return Status::ok();
+}
+
 }  // namespace
 
 std::string randomSessionId() {
@@ -191,17 +206,21 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& i
   // Replay: the same edits on the same states give the same states (session_state.h).
   const MeshSize size = s->engine_->meshSize();
   for (const JournalEntry& e : record.journal) {
-    const json edit = json::parse(e.edit_json, nullptr, false);
+    json edit = json::parse(e.edit_json, nullptr, false);
+    std::string request;
+    bool ok = takeRequestId(edit, &request).isOk();
+    std::string why = "bad request id";
+    LiveSession::EditAck ack;
     const std::string op = edit.is_object() ? edit.value("op", "") : "";
-    bool ok = true;
-    std::string why;
-    if (op == "undo" || op == "redo") {
+    if (!ok) {
+    } else if (op == "undo" || op == "redo") {
       ok = op == "undo" ? s->history_.undo() : s->history_.redo();
       why = "nothing to " + op;
     } else {
       auto r = applyEdit(s->history_.current(), edit, size, options_.limits);
       if (r) {
         s->history_.push(std::move(r->state), r->merge_key);
+        ack.created = r->created;
       } else {
         ok = false;
         why = r.status().message();
@@ -209,6 +228,8 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& i
     }
     if (!ok || s->history_.revision() != e.revision)
       return parseError("session " + id + ": journal entry " + std::to_string(e.revision) + " does not replay: " + why);
+    ack.revision = e.revision;
+    s->rememberRequest(request, ack);
   }
   return s;
 }
@@ -216,8 +237,7 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& i
 void SessionManager::evictIfNeeded() {
   std::lock_guard<std::mutex> lock(mu_);
   // Idle ones first: journaled, they come back on the next get().
-  const int64_t idle_before =
-      (Clock::now() - options_.idle_unload).time_since_epoch().count();
+  const int64_t idle_before = (Clock::now() - options_.idle_unload).time_since_epoch().count();
   for (auto it = live_.begin(); it != live_.end();) {
     bool watched;
     {
@@ -288,9 +308,26 @@ void SessionManager::renderLoop() {
 
 // ---------------------------------------------------------------------------------------------
 
-Expected<LiveSession::EditAck> LiveSession::edit(const json& edit) {
+void LiveSession::rememberRequest(const std::string& request, const EditAck& ack) {
+  if (request.empty() || !requests_.emplace(request, ack).second) return;
+  request_order_.push_back(request);
+  if (request_order_.size() > kRememberedRequests) {
+    requests_.erase(request_order_.front());
+    request_order_.pop_front();
+  }
+}
+
+Expected<LiveSession::EditAck> LiveSession::edit(const json& original) {
   std::lock_guard<std::mutex> lock(mu_);
   touch();
+  json edit = original;
+  std::string request;
+  FLEXI_RETURN_IF_ERROR(takeRequestId(edit, &request));
+  if (auto seen = requests_.find(request); !request.empty() && seen != requests_.end()) {
+    EditAck again = seen->second;
+    again.repeated = true;
+    return again;
+  }
   if (!edit.is_object() || !edit.contains("op") || !edit["op"].is_string())
     return invalidArgument("an edit is a JSON object with a string \"op\"");
   const std::string op = edit["op"].get<std::string>();
@@ -299,17 +336,21 @@ Expected<LiveSession::EditAck> LiveSession::edit(const json& edit) {
   if (op == "undo" || op == "redo") {
     if (edit.size() != 1) return invalidArgument(op + " takes no fields");
     if (op == "undo" ? !history_.canUndo() : !history_.canRedo()) return failedPrecondition("nothing to " + op);
-    FLEXI_ASSIGN_OR_RETURN(ack.revision, store.append(id_, history_.revision(), json{{"op", op}}.dump()));
+    json journaled = {{"op", op}};
+    if (!request.empty()) journaled["request"] = request;
+    FLEXI_ASSIGN_OR_RETURN(ack.revision, store.append(id_, history_.revision(), journaled.dump()));
     op == "undo" ? history_.undo() : history_.redo();
   } else {
     FLEXI_ASSIGN_OR_RETURN(EditOutcome out,
                            applyEdit(history_.current(), edit, engine_->meshSize(), manager_->options().limits));
-    FLEXI_ASSIGN_OR_RETURN(ack.revision, store.append(id_, history_.revision(), edit.dump()));
+    // The journal keeps the request id, so that it is remembered after a restart.
+    FLEXI_ASSIGN_OR_RETURN(ack.revision, store.append(id_, history_.revision(), original.dump()));
     history_.push(std::move(out.state), out.merge_key);
     ack.created = out.created;
     if (isDrag(edit)) last_drag_ = Clock::now();
   }
   FLEXI_ASSERT(ack.revision == history_.revision(), "journal and history revisions diverged");
+  rememberRequest(request, ack);
   manager_->requestRender(shared_from_this());
   return ack;
 }
@@ -327,14 +368,20 @@ SessionState LiveSession::state() const {
 json LiveSession::describe() const {
   std::lock_guard<std::mutex> lock(mu_);
   const Atlas& atlas = engine_->atlas();
-  return {{"id", id_},
-          {"revision", history_.revision()},
-          {"state", toJson(history_.current())},
-          {"can_undo", history_.canUndo()},
-          {"can_redo", history_.canRedo()},
-          {"mesh", {{"asset", mesh_asset_}, {"vertices", engine_->mesh().numVertices()}, {"faces", engine_->mesh().numFaces()}}},
-          {"atlas", {{"width", atlas.width}, {"height", atlas.height}, {"charts", atlas.stats.charts}, {"generated", atlas.stats.generated}}},
-          {"renderer", engine_->rendererName()}};
+  return {
+      {"id", id_},
+      {"revision", history_.revision()},
+      {"state", toJson(history_.current())},
+      {"can_undo", history_.canUndo()},
+      {"can_redo", history_.canRedo()},
+      {"mesh",
+       {{"asset", mesh_asset_}, {"vertices", engine_->mesh().numVertices()}, {"faces", engine_->mesh().numFaces()}}},
+      {"atlas",
+       {{"width", atlas.width},
+        {"height", atlas.height},
+        {"charts", atlas.stats.charts},
+        {"generated", atlas.stats.generated}}},
+      {"renderer", engine_->rendererName()}};
 }
 
 void LiveSession::requestFrame() {

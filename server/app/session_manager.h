@@ -16,8 +16,6 @@
 //
 // Thread-safety: every member may be called from any thread.
 
-#include <nlohmann/json.hpp>
-
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -26,9 +24,11 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <thread>
+#include <unordered_map>
 #include <vector>
 
 #include "server/app/session_state.h"
@@ -38,13 +38,13 @@
 namespace flexi::server {
 
 struct ManagerOptions {
-  TexturingOptions texturing;       // atlas size, renderer, paint options
-  SessionLimits limits;             // stickers, constraints per sticker
-  size_t max_live_sessions = 64;    // in memory at once; the least recently used idle one is unloaded
+  TexturingOptions texturing;             // atlas size, renderer, paint options
+  SessionLimits limits;                   // stickers, constraints per sticker
+  size_t max_live_sessions = 64;          // in memory at once; the least recently used idle one is unloaded
   std::chrono::seconds idle_unload{600};  // a session nobody watches or edits for this long leaves memory
   int64_t max_mesh_faces = 2'000'000;
-  size_t max_sessions = 10000;      // sessions in the store; creating one more is refused (503)
-  int render_threads = 1;           // painters shared by all sessions
+  size_t max_sessions = 10000;            // sessions in the store; creating one more is refused (503)
+  int render_threads = 1;                 // painters shared by all sessions
   std::chrono::milliseconds settle{150};  // after the last drag edit, a full-resolution frame
   int frame_png_compression = 1;          // zlib level of full frames (speed over size)
   int preview_jpeg_quality = 85;          // JPEG quality of preview frames
@@ -83,7 +83,7 @@ class SessionManager {
     std::string stage;  // "reading", "atlas", "geodesics", "painter", "ready"
     double fraction = 0;
     bool done = false;
-    Status error;       // when done: why the build failed (then the session does not exist)
+    Status error;  // when done: why the build failed (then the session does not exist)
   };
   /// The build of a session createAsync started (kept until the server stops), or nullopt.
   std::optional<BuildStatus> buildStatus(const std::string& id) const;
@@ -134,8 +134,8 @@ class SessionManager {
   std::deque<Pending> queue_;
   bool stopping_ = false;
   std::vector<std::thread> render_threads_;
-  int building_ = 0;                   // createAsync threads running (detached; under mu_)
-  std::condition_variable built_cv_;   // the destructor waits for building_ == 0
+  int building_ = 0;                           // createAsync threads running (detached; under mu_)
+  std::condition_variable built_cv_;           // the destructor waits for building_ == 0
   std::map<std::string, BuildStatus> builds_;  // under mu_
   std::atomic<uint64_t> frames_{0};
   std::mutex seconds_mu_;
@@ -149,11 +149,20 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   struct EditAck {
     uint64_t revision = 0;
     std::string created;
+    bool repeated = false;  // the edit's "request" id was seen: nothing applied, the first answer
   };
   /// Validates, journals (durable), applies; then schedules a frame. Errors leave the session as
   /// it was: kInvalidArgument / kResourceExhausted for a bad edit, kFailedPrecondition for an undo
   /// with nothing to undo, store errors.
+  ///
+  /// An edit may carry "request": an id the client picks (1 to kMaxRequestIdBytes = 64 bytes). An edit
+  /// whose request id is among the session's last kRememberedRequests accepted ones is not
+  /// applied again: the answer is the first one's (its revision and created id), `repeated` set.
+  /// A client that lost an acknowledgement (a dropped connection, a server restart) can so send
+  /// the edit again without adding a second sticker or constraint. The ids are in the journal and
+  /// remembered again after a restart.
   Expected<EditAck> edit(const nlohmann::json& edit);
+  static constexpr size_t kRememberedRequests = 4096;
   uint64_t revision() const;
   SessionState state() const;
   nlohmann::json describe() const;  // id, revision, state, mesh size, atlas size, renderer, undo/redo
@@ -195,6 +204,10 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   uint64_t painted_full_ = UINT64_MAX, painted_any_ = UINT64_MAX;
   bool queued_ = false;
   std::chrono::steady_clock::time_point last_drag_{};
+  // Accepted request ids (under mu_), oldest first in request_order_.
+  void rememberRequest(const std::string& request, const EditAck& ack);
+  std::unordered_map<std::string, EditAck> requests_;
+  std::deque<std::string> request_order_;
   std::mutex sub_mu_;
   std::map<uint64_t, Subscriber> subscribers_;
   uint64_t next_token_ = 1;

@@ -10,16 +10,15 @@ namespace {
 
 using nlohmann::json;
 
-Status fieldError(const std::string& field, const std::string& what) {
-  return invalidArgument(field + ": " + what);
-}
+Status fieldError(const std::string& field, const std::string& what) { return invalidArgument(field + ": " + what); }
 
 // Only these fields may appear in each op (a typo must not be silently ignored).
 Status checkFields(const json& edit, std::initializer_list<const char*> allowed) {
   for (auto it = edit.begin(); it != edit.end(); ++it) {
-    bool ok = it.key() == "op";
+    bool ok = it.key() == "op" || it.key() == "request";  // any op may carry a request id
     for (const char* a : allowed) ok = ok || it.key() == a;
-    if (!ok) return invalidArgument("unknown field \"" + it.key() + "\" for op \"" + edit["op"].get<std::string>() + "\"");
+    if (!ok)
+      return invalidArgument("unknown field \"" + it.key() + "\" for op \"" + edit["op"].get<std::string>() + "\"");
   }
   return Status::ok();
 }
@@ -110,6 +109,11 @@ Expected<EditOutcome> applyEdit(const SessionState& state, const json& edit, con
   auto op_it = edit.find("op");
   if (op_it == edit.end() || !op_it->is_string()) return invalidArgument("op: required string field missing");
   const std::string op = op_it->get<std::string>();
+  // The request id is LiveSession's (repeats are answered, not applied); here only its form.
+  if (auto it = edit.find("request");
+      it != edit.end() && (!it->is_string() || it->get_ref<const std::string&>().empty() ||
+                           it->get_ref<const std::string&>().size() > kMaxRequestIdBytes))
+    return fieldError("request", "a request id is 1 to " + std::to_string(kMaxRequestIdBytes) + " bytes");
   EditOutcome out{state, {}};
   SessionState& s = out.state;
 
@@ -133,7 +137,8 @@ Expected<EditOutcome> applyEdit(const SessionState& state, const json& edit, con
     StickerSpec* sticker = findSticker(s, sid);
     if (!sticker) return fieldError("sticker", "no sticker \"" + sid + "\" in this session");
     if (op == "update_sticker") {
-      FLEXI_RETURN_IF_ERROR(checkFields(edit, {"sticker", "name", "mask", "mode", "dbuffer", "local_cull", "cull_cos"}));
+      FLEXI_RETURN_IF_ERROR(
+          checkFields(edit, {"sticker", "name", "mask", "mode", "dbuffer", "local_cull", "cull_cos"}));
       FLEXI_RETURN_IF_ERROR(stickerOptions(edit, *sticker));
       return out;
     }
@@ -216,8 +221,7 @@ Expected<SessionState> sessionStateFromJson(const json& value) {
   s.next_id = value["next_id"].get<int64_t>();
   for (const json& x : value["stickers"]) {
     StickerSpec sticker;
-    if (!x.is_object() || !x.contains("id") || !x["id"].is_string() || !x.contains("image") ||
-        !x["image"].is_string())
+    if (!x.is_object() || !x.contains("id") || !x["id"].is_string() || !x.contains("image") || !x["image"].is_string())
       return parseError("session state: a sticker needs a string id and image");
     sticker.id = x["id"].get<std::string>();
     sticker.image = x["image"].get<std::string>();

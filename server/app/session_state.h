@@ -18,9 +18,8 @@
 // POINT is {"vertex": v} or {"face": f, "bary": [b0, b1, b2]} (constraints.schema.json). Ids are
 // unique within a session and never reused.
 
-#include <nlohmann/json.hpp>
-
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -69,6 +68,8 @@ struct EditOutcome {
 
 /// Longest "drag" gesture id of a move_constraint, in bytes.
 inline constexpr size_t kMaxDragIdBytes = 64;
+/// Longest "request" id of an edit (LiveSession::edit), in bytes.
+inline constexpr size_t kMaxRequestIdBytes = 64;
 
 /// Applies one edit. Errors (kInvalidArgument, kResourceExhausted): unknown op, missing or
 /// wrongly typed fields, unknown ids, points outside the mesh, non-finite image positions,

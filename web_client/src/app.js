@@ -38,6 +38,7 @@ class App {
     // Drag-gesture ids: this page's random tag and a counter, so a reload (or a collaborator)
     // never continues another page's gesture.
     this.clientTag = Math.random().toString(36).slice(2, 10);
+    this.requests = 0;
     this.shading = 'texture';
     this.imageTab = 'photo';
     this.showWire = false;
@@ -283,6 +284,9 @@ class App {
   // Edits
 
   send(edit) {
+    // A request id on everything but moves (moves are idempotent): an edit resent after a lost
+    // acknowledgement is answered, not applied twice.
+    if (edit.op !== 'move_constraint') edit = {...edit, request: `${this.clientTag}.r${++this.requests}`};
     const problem = checkEdit(edit);
     if (problem) {
       this.toast(`Not sent: ${problem}`);

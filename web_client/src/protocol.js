@@ -15,6 +15,7 @@ export const FRAME_HEADER_BYTES = 16;
 export const MODES = ['affine', 'similarity', 'global-affine', 'global-perspective'];
 export const MAX_NAME_BYTES = 200;
 export const MAX_DRAG_BYTES = 64;
+export const MAX_REQUEST_BYTES = 64;
 
 // ---------------------------------------------------------------------------------------------
 // Binary frames
@@ -186,11 +187,15 @@ export function checkEdit(edit) {
   const spec = FIELDS[edit.op];
   if (!spec) return `op: unknown op "${edit.op}"`;
   for (const key of Object.keys(edit)) {
-    if (key === 'op' || key === 'seq') continue;
+    if (key === 'op' || key === 'seq' || key === 'request') continue;  // any op may carry a request id
     if (!spec.required.includes(key) && !spec.optional.includes(key))
       return `unknown field "${key}" for op "${edit.op}"`;
   }
   if (edit.seq !== undefined && !isInteger(edit.seq)) return 'seq: expected an integer';
+  if (edit.request !== undefined) {
+    const n = typeof edit.request === 'string' ? utf8Bytes(edit.request) : 0;
+    if (n < 1 || n > MAX_REQUEST_BYTES) return `request: a request id is 1 to ${MAX_REQUEST_BYTES} bytes`;
+  }
   if (edit.op === 'add_constraint' && (edit.mesh === undefined || edit.image === undefined))
     return 'a constraint needs "mesh" and "image"';
   for (const key of spec.required) if (edit[key] === undefined) return `${key}: required field missing`;
@@ -308,8 +313,8 @@ export function findSticker(state, id) {
 /// request(msg) sends a message with a fresh seq and resolves with the reply (ack, mapping, pong)
 /// or rejects with an Error carrying .status and .serverMessage. While disconnected, edits wait
 /// in order and go out after the next hello; replies to requests that were in flight when the
-/// connection dropped are not coming, so those requests are sent again (move/update edits are
-/// idempotent; an add whose ack was lost may be applied twice, which undo reverts).
+/// connection dropped are not coming, so those requests are sent again: give edits a "request"
+/// id (moves are idempotent anyway) and the server answers a resent one without applying it twice.
 export class SessionConnection {
   constructor(url, {WebSocketImpl = globalThis.WebSocket, retryDelaysMs = [200, 500, 1000, 2000, 4000], now = () => Date.now()} = {}) {
     this.url = url;

@@ -583,6 +583,27 @@ TEST_F(ProtocolExamplesLive, WebSocketMessagesAreWhatTheServerSends) {
       real["state.json"] = *state;
     }
   }
+  // An edit with a request id, sent twice (a client resending after a lost ack): the second
+  // answer is the first one's, marked repeated; nothing is applied or broadcast again.
+  {
+    json once = readJson(kExamples / "ws" / "client" / "add_constraint.json");
+    once["request"] = "examples.1";
+    const std::vector<json> first = sendWs(conn, once.dump());
+    ASSERT_FALSE(first.empty());
+    ASSERT_EQ(first[0]["op"], "ack") << first[0].dump();
+    EXPECT_FALSE(first[0].contains("repeated"));
+    EXPECT_EQ(first[0]["revision"], ++last_ack);
+    once["seq"] = 99;
+    const std::vector<json> second = sendWs(conn, once.dump());
+    ASSERT_FALSE(second.empty());
+    EXPECT_EQ(second[0]["op"], "ack");
+    EXPECT_EQ(second[0]["repeated"], true);
+    EXPECT_EQ(second[0]["revision"], first[0]["revision"]);
+    EXPECT_EQ(second[0]["created"], first[0]["created"]);
+    EXPECT_EQ(second[0]["seq"], 99);
+    EXPECT_EQ(findOp(second, "state"), nullptr);
+    real["ack_repeated.json"] = second[0];
+  }
   // A REST edit reaches the WebSocket client as a state "by": "rest".
   {
     const size_t from = conn->count();

@@ -9,6 +9,7 @@
 #include <sstream>
 #include <thread>
 
+#include "core/image/image_io.h"
 #include "core/io/obj_writer.h"
 #include "core/mesh/primitives.h"
 #include "server/app/api.h"
@@ -21,9 +22,8 @@ struct Fixture {
   std::filesystem::path dir;
   std::string obj;
   Fixture() {
-    dir = std::filesystem::temp_directory_path() /
-          ("flexi_manager_" + std::to_string(::getpid()) + "_" +
-           ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    dir = std::filesystem::temp_directory_path() / ("flexi_manager_" + std::to_string(::getpid()) + "_" +
+                                                    ::testing::UnitTest::GetInstance()->current_test_info()->name());
     std::filesystem::create_directories(dir);
     EXPECT_TRUE(writeObj(makeCylinder(1.0, 2.0, 16, 4, true), (dir / "m.obj").string()).isOk());
     std::ifstream in(dir / "m.obj", std::ios::binary);
@@ -162,6 +162,90 @@ TEST(SessionManager, AFailedAsynchronousBuildIsReportedAsAProblem) {
   EXPECT_NE(res.body().find("building the session failed"), std::string::npos) << res.body();
   // A mesh that does not parse is refused at once, not after a 202.
   EXPECT_FALSE(sessions.createAsync("not a mesh", "obj").hasValue());
+}
+
+// An edit's "request" id makes a resend harmless: the first answer comes back, nothing is applied
+// again (no second sticker, no second constraint, no second undo), and the ids are remembered
+// from the journal after a restart.
+TEST(SessionManager, ARepeatedRequestIdIsAnsweredOnceAndRememberedAfterARestart) {
+  Fixture f;
+  std::string id, image;
+  using nlohmann::json;
+  {
+    auto store = openSqliteStore((f.dir / "store").string());
+    ASSERT_TRUE(store.hasValue());
+    SessionManager sessions(std::move(store).value(), small());
+    auto session = sessions.create(f.obj, "obj");
+    ASSERT_TRUE(session.hasValue()) << session.status().toString();
+    LiveSession& s = **session;
+    id = s.id();
+    Image8 photo;
+    photo.width = photo.height = 8;
+    photo.rgba.assign(8 * 8 * 4, 200);
+    auto png = encodeImage(photo);
+    ASSERT_TRUE(png.hasValue());
+    auto stored = sessions.putImage(std::string_view(reinterpret_cast<const char*>(png->data()), png->size()), "p");
+    ASSERT_TRUE(stored.hasValue());
+    image = stored->id;
+    const json add_sticker = {{"op", "add_sticker"}, {"image", image}, {"request", "page1.1"}};
+    auto a = s.edit(add_sticker);
+    ASSERT_TRUE(a.hasValue()) << a.status().toString();
+    EXPECT_EQ(a->revision, 1u);
+    EXPECT_EQ(a->created, "s1");
+    EXPECT_FALSE(a->repeated);
+    auto again = s.edit(add_sticker);
+    ASSERT_TRUE(again.hasValue());
+    EXPECT_TRUE(again->repeated);
+    EXPECT_EQ(again->revision, 1u);
+    EXPECT_EQ(again->created, "s1");
+    EXPECT_EQ(s.revision(), 1u);
+    EXPECT_EQ(s.state().stickers.size(), 1u);
+    const json add_constraint = {{"op", "add_constraint"},
+                                 {"sticker", "s1"},
+                                 {"mesh", {{"vertex", 3}}},
+                                 {"image", {2, 3}},
+                                 {"request", "page1.2"}};
+    ASSERT_EQ(s.edit(add_constraint)->created, "c2");
+    EXPECT_TRUE(s.edit(add_constraint)->repeated);
+    EXPECT_EQ(s.state().stickers[0].constraints.size(), 1u);
+    const json undo = {{"op", "undo"}, {"request", "page1.3"}};
+    ASSERT_EQ(s.edit(undo)->revision, 3u);
+    EXPECT_TRUE(s.edit(undo)->repeated);  // not a second undo: the sticker stays
+    EXPECT_EQ(s.revision(), 3u);
+    EXPECT_EQ(s.state().stickers.size(), 1u);
+    EXPECT_TRUE(s.state().stickers[0].constraints.empty());
+    // Bad ids are refused, with nothing applied.
+    for (const json& bad : {json(""), json(7), json(std::string(65, 'r'))}) {
+      auto r = s.edit({{"op", "redo"}, {"request", bad}});
+      ASSERT_FALSE(r.hasValue()) << bad.dump();
+      EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+      EXPECT_EQ(r.status().message(), "request: a request id is 1 to 64 bytes");
+    }
+    EXPECT_EQ(s.revision(), 3u);
+  }
+  // After a restart: the journal replays, and the ids in it are remembered.
+  auto store = openSqliteStore((f.dir / "store").string());
+  ASSERT_TRUE(store.hasValue());
+  SessionManager sessions(std::move(store).value(), small());
+  auto session = sessions.get(id);
+  ASSERT_TRUE(session.hasValue()) << session.status().toString();
+  LiveSession& s = **session;
+  EXPECT_EQ(s.revision(), 3u);
+  auto resent = s.edit({{"op", "add_constraint"},
+                        {"sticker", "s1"},
+                        {"mesh", {{"vertex", 3}}},
+                        {"image", {2, 3}},
+                        {"request", "page1.2"}});
+  ASSERT_TRUE(resent.hasValue());
+  EXPECT_TRUE(resent->repeated);
+  EXPECT_EQ(resent->revision, 2u);
+  EXPECT_EQ(resent->created, "c2");
+  EXPECT_TRUE(s.edit({{"op", "undo"}, {"request", "page1.3"}})->repeated);
+  EXPECT_EQ(s.revision(), 3u);
+  auto fresh = s.edit({{"op", "redo"}, {"request", "page2.1"}});
+  ASSERT_TRUE(fresh.hasValue()) << fresh.status().toString();
+  EXPECT_EQ(fresh->revision, 4u);
+  EXPECT_EQ(s.state().stickers[0].constraints.size(), 1u);
 }
 
 }  // namespace
