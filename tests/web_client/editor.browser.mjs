@@ -154,6 +154,15 @@ const canvasRect = (page, testid) => page.evaluate((id) => {
   return {x: r.left, y: r.top, w: r.width, h: r.height};
 }, testid);
 
+async function until(what, fn, timeoutMs = 10_000) {
+  const t0 = Date.now();
+  while (Date.now() - t0 < timeoutMs) {
+    if (await fn()) return;
+    await new Promise((r) => setTimeout(r, 100));
+  }
+  throw new Error(`timed out: ${what}`);
+}
+
 const imageToClient = (page, q) => page.evaluate((q) => window.flexi.image.toClient(q), q);
 const state = (page) => page.evaluate(() => window.flexi.state);
 const modelMarker = (page, id) => page.evaluate((id) => window.flexi.model.markerClientPosition(id), id);
@@ -293,7 +302,7 @@ try {
     await shot(page, '04_undone.png');
   });
 
-  await step('dragging a model point moves the mesh end (undo restores it); Delete removes the selected pair, undo/redo', async () => {
+  await step('dragging a model point moves the mesh end (undo restores it); Delete removes the selected pair, undo/redo; arrow-key nudges', async () => {
     const target = added[4];
     const marker = await modelMarker(page, target.id);
     assert.ok(marker?.visible, 'the pair has a visible marker on the model');
@@ -324,6 +333,20 @@ try {
     await waitFor(page, 'redo of the delete', (d) => d.constraints === n - 1);
     await page.keyboard.press('Control+z');
     await waitFor(page, 'settled with the pair back', (d) => d.constraints === n && settled(d));
+    // Arrow keys nudge the selected pair's photo point; the burst is one undo step.
+    await page.mouse.click(at.x, at.y);
+    await page.waitForTimeout(100);
+    for (const k of ['ArrowRight', 'ArrowRight', 'Shift+ArrowDown', 'ArrowLeft']) await page.keyboard.press(k);
+    await until('the nudges', async () => {
+      const c = await find(victim.id);
+      return Math.abs(c.image[0] - (victim.image[0] + 1)) < 1e-6 && Math.abs(c.image[1] - (victim.image[1] + 10)) < 1e-6;
+    });
+    await waitFor(page, 'settled after the nudges', settled);
+    await page.keyboard.press('Control+z');
+    await until('one undo for the burst', async () => {
+      const c = await find(victim.id);
+      return c.image[0] === victim.image[0] && c.image[1] === victim.image[1];
+    });
   });
 
   await step('a second page on the share link sees the first page\'s edits live', async () => {
@@ -466,15 +489,6 @@ try {
     // Rename (a prompt), reorder (the list's top is painted last), mode, D-Buffer.
     page.once('dialog', (dialog) => dialog.accept('Back label'));
     await page.locator(`#sticker-list li[data-sticker="${second}"] button[title="Rename"]`).click();
-    await waitFor(page, 'the rename', async () => true);
-    const until = async (what, fn) => {
-      const t0 = Date.now();
-      while (Date.now() - t0 < 10_000) {
-        if (await fn()) return;
-        await page.waitForTimeout(100);
-      }
-      throw new Error(`timed out: ${what}`);
-    };
     await until('renamed', async () => (await find())?.name === 'Back label');
     await page.locator(`#sticker-list li[data-sticker="${second}"] button[title^="Paint earlier"]`).click();
     await until('reordered', async () => (await state(page)).stickers[0].id === second);

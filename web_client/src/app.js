@@ -418,8 +418,23 @@ class App {
         this.drags.delete(key);
         this.overrides.delete(key);
         this.refreshMarkers();
+        this.refreshUi();
       }
     });
+  }
+
+  /// Moves the selected pair's photo point by (dx, dy) pixels; a burst of nudges (less than a
+  /// second apart) on one pair is one undo step, like a drag.
+  nudge(dx, dy) {
+    const sticker = this.currentSticker();
+    const c = sticker && this.constraintsOf(sticker).find((x) => x.id === this.selectedConstraint);
+    if (!c) return;
+    const now = performance.now();
+    if (!(this.lastNudge && this.lastNudge.constraint === c.id && now - this.lastNudge.at < 1000))
+      this.gesture = `${this.clientTag}.${++this.gestures}`;
+    this.lastNudge = {constraint: c.id, at: now};
+    this.dragEnd(c.id, {image: [c.image[0] + dx, c.image[1] + dy]});
+    this.refreshUi();
   }
 
   deleteSelected() {
@@ -803,6 +818,12 @@ class App {
       e.preventDefault();
       return this.deleteSelected();
     }
+    if (e.key.startsWith('Arrow') && this.selectedConstraint) {
+      e.preventDefault();
+      const step = e.shiftKey ? 10 : 1;
+      const [dx, dy] = {ArrowLeft: [-step, 0], ArrowRight: [step, 0], ArrowUp: [0, -step], ArrowDown: [0, step]}[e.key];
+      return this.nudge(dx, dy);
+    }
     if (key === 'f') return this.model.fit(), this.image.fit();
     if (key === 'h') return this.setShading(this.shading === 'heat' ? 'texture' : 'heat');
     if (key === 'm') return this.setShowWire(!this.showWire);
@@ -875,7 +896,9 @@ class App {
 
   busy() {
     if (!this.state || !this.state.stickers.length) return false;
-    return this.latestRevision > this.frameGate.revision || (this.frameGate.revision >= 0 && this.frameGate.preview);
+    // Moves not yet in the server's state, frames behind the edits, or only a preview on screen.
+    return this.drags.size > 0 || this.latestRevision > this.frameGate.revision ||
+        (this.frameGate.revision >= 0 && this.frameGate.preview);
   }
 
   refreshUi() {
@@ -1021,6 +1044,7 @@ class App {
       selectedSticker: this.selectedSticker,
       constraints: s ? s.constraints.length : 0,
       pending: this.pending ? {mesh: !!this.pending.mesh, image: !!this.pending.image} : null,
+      dragsInFlight: this.drags.size,
       mappingRevision: this.mapping?.revision ?? null,
       photoShown: !!this.image.image,
       ...this.stats,
