@@ -43,9 +43,9 @@ const data = mkdtempSync(join(tmpdir(), 'flexistickers_browser_'));
 let server = null;
 let port = 0;
 
-function startServer(wantPort) {
+function startServer(wantPort, {dataDir = data, extra = []} = {}) {
   return new Promise((resolve, reject) => {
-    const child = spawn(serverBin, ['serve', '--host', '127.0.0.1', '--port', String(wantPort), '--data', data, '--web', webDist, '--render-threads', '1'],
+    const child = spawn(serverBin, ['serve', '--host', '127.0.0.1', '--port', String(wantPort), '--data', dataDir, '--web', webDist, '--render-threads', '1', ...extra],
                         {stdio: ['ignore', 'ignore', 'pipe']});
     let err = '';
     const timer = setTimeout(() => reject(new Error(`the server did not start in 60 s:\n${err}`)), 60_000);
@@ -614,6 +614,25 @@ try {
     await shot(page, '14_new_session.png');
     await page.locator('#open-demo').click();
     await waitFor(page, 'the demo again', (e) => e.session === demo && settled(e) && e.photoShown);
+  });
+
+  await step('a server with --token: the link with the token works, a wrong one says so', async () => {
+    const tokenData = mkdtempSync(join(tmpdir(), 'flexistickers_browser_token_'));
+    const guarded = await startServer(0, {dataDir: tokenData, extra: ['--token', 's3cret']});
+    try {
+      const ok = await openPage(browser, `http://127.0.0.1:${guarded.port}/?token=s3cret`);
+      await waitFor(ok, 'the demo behind the token', (d) => settled(d) && d.photoShown, 60_000);
+      await ok.context().close();
+      const wrong = await openPage(browser, `http://127.0.0.1:${guarded.port}/?token=nope`);
+      await wrong.locator('#banner', {hasText: 'not accepted'}).waitFor({timeout: 10_000});
+      assert.equal((await debug(wrong)).session, null);
+      await wrong.context().close();
+    } finally {
+      const exited = new Promise((r) => guarded.child.once('exit', r));
+      guarded.child.kill('SIGTERM');
+      await exited;
+      rmSync(tokenData, {recursive: true, force: true});
+    }
   });
 
   await step('no script errors on the pages', async () => {

@@ -89,6 +89,12 @@ class App {
         history.replaceState(null, '', this.pageUrl(demo));
         return this.join(demo);
       }
+      if (res.status === 401) {
+        const text = this.token ? 'The access token in this link is not accepted by the server.'
+                                : 'This server needs an access token: open the link with ?token=… added.';
+        this.banner(text);
+        return this.showStart(text);
+      }
     } catch (e) {
       // No server answer: say so below.
     }
