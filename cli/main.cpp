@@ -2,12 +2,12 @@
 //
 //   flexistickers map  --mesh MESH --constraints C.json [--mode M] [--alpha A] [--beta B] --out mapping.json
 //   flexistickers texture --mesh MESH --image IMG --constraints C.json --out model.glb [options]
-//   flexistickers demo --out DIR     (writes a generated photographed-object case to map)
+//   flexistickers demo --out DIR [--scene cylinder|mug]   (writes a generated photographed-object case)
 //
 // Any bad input ends with a non-zero exit code and one line on stderr.
 
-#include <algorithm>
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -17,16 +17,18 @@
 
 #include "cli/serve_command.h"
 #include "cli/texture_command.h"
+#include "core/image/image_convert.h"
+#include "core/image/image_io.h"
 #include "core/io/mesh_reader.h"
 #include "core/io/obj_writer.h"
 #include "core/mapping/mapping_solver.h"
-#include "core/image/image_convert.h"
-#include "core/image/image_io.h"
+#include "core/synthetic/mug_scene.h"
 #include "core/synthetic/photo_render.h"
 #include "core/synthetic/photo_scene.h"
 #include "core/synthetic/procedural_texture.h"
 #include "protocol/constraints_json.h"
 #include "protocol/mapping_json.h"
+#include "server/app/demo_session.h"
 
 namespace {
 
@@ -92,29 +94,45 @@ int runMap(const MapArgs& a) {
   return 0;
 }
 
-int runDemo(const std::string& dir) {
+// The mug case (the server's demo session, paper Fig. 12) or the cylinder case (the tests' and
+// benchmarks' ground-truth scene).
+int runDemo(const std::string& dir, const std::string& which) {
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   if (ec) return fail(dir + ": cannot create directory: " + ec.message());
-  const PhotoScene scene = makePhotoScene();
+  const bool mug = which == "mug";
+  const MugSceneOptions mug_options;
+  const PhotoScene scene = mug ? makeMugScene(mug_options) : makePhotoScene();
   const std::string mesh_path = (std::filesystem::path(dir) / "model.obj").string();
   const std::string c_path = (std::filesystem::path(dir) / "constraints.json").string();
   if (Status s = writeObj(scene.model, mesh_path); !s) return fail(s.message());
   protocol::ConstraintSet set;
-  set.mode = MappingMode::kSimilarity;
+  set.mode = mug ? MappingMode::kAffine : MappingMode::kSimilarity;
   set.constraints = scene.constraints;
   set.ids.assign(scene.constraints.size(), "");
   if (Status s = writeText(c_path, protocol::toJson(set).dump(2) + "\n"); !s) return fail(s.message());
   // The "photo": the object, carrying a procedural texture through the model's UVs, seen by the
   // scene's pinhole camera.
   const std::string photo_path = (std::filesystem::path(dir) / "photo.png").string();
-  const MipPyramid texture = MipPyramid::build(makeProceduralTexture());
-  PhotoRenderOptions po;
+  const MipPyramid texture =
+      MipPyramid::build(mug ? makeMugTexture(mugTextureOptions(mug_options)) : makeProceduralTexture());
+  PhotoRenderOptions po = mug ? mugPhotoRenderOptions(scene) : PhotoRenderOptions{};
   po.width = scene.image_width;
   po.height = scene.image_height;
   auto photo = SyntheticPhoto::render(scene.object, scene.model.uvs, scene.model.face_uvs, texture, scene.camera, po);
   if (!photo) return fail("demo photo: " + photo.status().message());
   if (Status s = writeImage(toImage8(photo->image()), photo_path); !s) return fail(s.message());
+  if (mug) {
+    // The photographed mug's silhouette, for `texture --mask` (the backdrop is never painted).
+    const std::string mask_path = (std::filesystem::path(dir) / "mask.png").string();
+    if (Status s = writeImage(server::demoSilhouetteMask(*photo), mask_path); !s) return fail(s.message());
+    std::fprintf(stderr,
+                 "demo case: a %d-face mug and %zu constraints from a %dx%d perspective photo of a wider, flared, "
+                 "printed mug\nwrote %s, %s, %s and %s\n",
+                 scene.model.numFaces(), scene.constraints.size(), scene.image_width, scene.image_height,
+                 mesh_path.c_str(), c_path.c_str(), photo_path.c_str(), mask_path.c_str());
+    return 0;
+  }
   std::fprintf(stderr,
                "demo case: a %d-face cylinder and %zu constraints from a %dx%d perspective photo of a tapered, bent "
                "cylinder\nwrote %s, %s and %s\n",
@@ -154,8 +172,7 @@ int main(int argc, char** argv) {
   tex_cmd->add_option("--sticker", tex.stickers, "Another sticker: IMAGE CONSTRAINTS.json (repeatable)")
       ->expected(2)
       ->take_all();
-  tex_cmd->add_option("--out", tex.out, "Textured model: .glb (atlas embedded) or .obj (+ .mtl + texture)")
-      ->required();
+  tex_cmd->add_option("--out", tex.out, "Textured model: .glb (atlas embedded) or .obj (+ .mtl + texture)")->required();
   tex_cmd->add_option("--atlas-out", tex.atlas_out, "Also write the atlas (PNG; alpha = sticker coverage)");
   tex_cmd->add_option("--atlas-size", tex.atlas_size, "Atlas width = height in texels, 256..8192")
       ->capture_default_str();
@@ -165,46 +182,57 @@ int main(int argc, char** argv) {
   tex_cmd->add_flag("--no-dbuffer", tex.no_dbuffer, "Paint wherever T lands in the photo (no D-Buffer test)");
   tex_cmd->add_flag("--no-local-cull", tex.no_local_cull,
                     "No culling by the local cameras' viewing directions (the paper's D-Buffer alone)");
-  tex_cmd->add_option("--cull-cos", tex.cull_cos,
-                      "Local culling: paint where the surface faces the local camera by more than this cosine")
+  tex_cmd
+      ->add_option("--cull-cos", tex.cull_cos,
+                   "Local culling: paint where the surface faces the local camera by more than this cosine")
       ->capture_default_str();
   std::vector<std::string> mask_values;
-  CLI::Option* mask_opt = tex_cmd->add_option(
-      "--mask", mask_values,
-      "Mask image of the sticker given just before it (--image or --sticker): alpha, or else grey, "
-      "0 = not painted; same size as its photo (repeatable)");
+  CLI::Option* mask_opt =
+      tex_cmd->add_option("--mask", mask_values,
+                          "Mask image of the sticker given just before it (--image or --sticker): alpha, or else grey, "
+                          "0 = not painted; same size as its photo (repeatable)");
   tex_cmd->add_flag("--draco", tex.draco, "Compress the GLB's mesh with Draco (KHR_draco_mesh_compression)");
   tex_cmd->add_option("--texture-format", tex.texture_format, "Embedded atlas encoding: png | jpeg")
       ->capture_default_str();
   tex_cmd->add_flag("--regenerate-atlas", tex.regenerate_atlas, "Ignore the mesh's own UVs and generate an atlas");
-  tex_cmd->add_option("--dbuffer-max-side", tex.dbuffer_max_side,
-                      "Cap of the D-Buffer's longer side in pixels (0: the photo's resolution)")
+  tex_cmd
+      ->add_option("--dbuffer-max-side", tex.dbuffer_max_side,
+                   "Cap of the D-Buffer's longer side in pixels (0: the photo's resolution)")
       ->capture_default_str();
-  tex_cmd->add_option("--max-image-pixels", tex.max_image_pixels,
-                      "Refuse images whose header claims more pixels (decompression bombs)")
+  tex_cmd
+      ->add_option("--max-image-pixels", tex.max_image_pixels,
+                   "Refuse images whose header claims more pixels (decompression bombs)")
       ->capture_default_str();
   tex_cmd->add_flag("--quiet", tex.quiet, "No summary on stderr");
 
   cli::ServeArgs serve;
-  CLI::App* serve_cmd = app.add_subcommand(
-      "serve", "Run the texturing server: REST API, WebSocket protocol and web client on one port");
+  CLI::App* serve_cmd =
+      app.add_subcommand("serve", "Run the texturing server: REST API, WebSocket protocol and web client on one port");
   serve_cmd->add_option("--host", serve.host, "Address to listen on")->envname("FLEXI_HOST")->capture_default_str();
-  serve_cmd->add_option("--port", serve.port, "TCP port (0: any free one)")->envname("FLEXI_PORT")->capture_default_str();
+  serve_cmd->add_option("--port", serve.port, "TCP port (0: any free one)")
+      ->envname("FLEXI_PORT")
+      ->capture_default_str();
   serve_cmd->add_option("--data", serve.data, "Directory of the embedded session store (SQLite)")
       ->envname("FLEXI_DATA")
       ->capture_default_str();
-  serve_cmd->add_option("--web", serve.web, "Directory of the web client's files (default: the build's web_client/dist)")
+  serve_cmd
+      ->add_option("--web", serve.web, "Directory of the web client's files (default: the build's web_client/dist)")
       ->envname("FLEXI_WEB");
   serve_cmd->add_option("--token", serve.token, "Bearer token required by the REST API (default: none)")
       ->envname("FLEXI_TOKEN");
-  serve_cmd->add_option("--allow-origin", serve.origins, "Origin allowed to open a WebSocket (repeatable; default: any)")
+  serve_cmd
+      ->add_option("--allow-origin", serve.origins, "Origin allowed to open a WebSocket (repeatable; default: any)")
       ->envname("FLEXI_ALLOW_ORIGINS")
       ->delimiter(',');
-  serve_cmd->add_option("--renderer", serve.renderer, "auto | egl | cpu")->envname("FLEXI_RENDERER")->capture_default_str();
+  serve_cmd->add_option("--renderer", serve.renderer, "auto | egl | cpu")
+      ->envname("FLEXI_RENDERER")
+      ->capture_default_str();
   serve_cmd->add_option("--atlas-size", serve.atlas_size, "Atlas size of new sessions")
       ->envname("FLEXI_ATLAS_SIZE")
       ->capture_default_str();
-  serve_cmd->add_option("--workers", serve.workers, "Request handler threads")->envname("FLEXI_WORKERS")->capture_default_str();
+  serve_cmd->add_option("--workers", serve.workers, "Request handler threads")
+      ->envname("FLEXI_WORKERS")
+      ->capture_default_str();
   serve_cmd->add_option("--render-threads", serve.render_threads, "Painter threads shared by all sessions")
       ->envname("FLEXI_RENDER_THREADS")
       ->capture_default_str();
@@ -217,14 +245,22 @@ int main(int argc, char** argv) {
   serve_cmd->add_option("--max-sessions", serve.max_sessions, "Sessions kept in memory (others reload on demand)")
       ->envname("FLEXI_MAX_SESSIONS")
       ->capture_default_str();
-  serve_cmd->add_option("--messages-per-second", serve.messages_per_second, "WebSocket messages per second per connection")
+  serve_cmd
+      ->add_option("--messages-per-second", serve.messages_per_second, "WebSocket messages per second per connection")
       ->envname("FLEXI_MESSAGES_PER_SECOND")
       ->capture_default_str();
-  serve_cmd->add_flag("--no-demo", serve.no_demo, "Do not create the demo session on an empty store")->envname("FLEXI_NO_DEMO");
+  serve_cmd->add_flag("--no-demo", serve.no_demo, "Do not create the demo session on an empty store")
+      ->envname("FLEXI_NO_DEMO");
 
-  std::string demo_dir;
+  std::string demo_dir, demo_scene = "cylinder";
   CLI::App* demo_cmd = app.add_subcommand("demo", "Write a generated demo case (mesh + constraints) to map");
   demo_cmd->add_option("--out", demo_dir, "Output directory")->required();
+  demo_cmd
+      ->add_option("--scene", demo_scene,
+                   "cylinder: a tapered, bent cylinder (the tests' ground truth); mug: the server's demo, a printed "
+                   "mug seen in perspective, with mask.png")
+      ->check(CLI::IsMember({"cylinder", "mug"}))
+      ->capture_default_str();
 
   try {
     app.parse(argc, argv);
@@ -257,7 +293,7 @@ int main(int argc, char** argv) {
   }
   try {
     if (*map_cmd) return runMap(map);
-    if (*demo_cmd) return runDemo(demo_dir);
+    if (*demo_cmd) return runDemo(demo_dir, demo_scene);
     if (*tex_cmd) return cli::runTexture(tex);
     if (*serve_cmd) return cli::runServe(serve);
   } catch (const std::exception& e) {

@@ -2,11 +2,10 @@
 // read back by the engine's own reader and the atlas PNG by the image module.
 
 #include <gtest/gtest.h>
-
-#include "tests/cli/cli_test_util.h"
 #include <sys/wait.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -15,6 +14,7 @@
 #include "core/image/image_convert.h"
 #include "core/image/image_io.h"
 #include "core/io/mesh_reader.h"
+#include "tests/cli/cli_test_util.h"
 
 namespace {
 
@@ -100,8 +100,8 @@ TEST_F(TextureCli, LocalCullingAndMasksChangeWhatIsPainted) {
     for (int i = 0; i < mask.width / 2; ++i)
       for (int c = 0; c < 3; ++c) mask.rgba[4 * (static_cast<size_t>(j) * mask.width + i) + c] = 0;
   ASSERT_TRUE(writeImage(mask, path("mask.png")).isOk());
-  const CliRun m = run(base() + " --mask " + path("mask.png") + " --out " + path("c.glb") + " --atlas-out " +
-                       path("masked.png"));
+  const CliRun m =
+      run(base() + " --mask " + path("mask.png") + " --out " + path("c.glb") + " --atlas-out " + path("masked.png"));
   ASSERT_EQ(m.exit_code, 0) << m.stderr_text;
   ASSERT_EQ(run(base() + " --out " + path("d.glb") + " --atlas-out " + path("plain.png")).exit_code, 0);
   auto cull = readImage(path("cull.png")), all = readImage(path("all.png"));
@@ -134,9 +134,7 @@ TEST_F(TextureCli, TwoStickersObjOutputAndDraco) {
 }
 
 TEST_F(TextureCli, BadInputEndsWithOneLineAndExitCode1) {
-  {
-    std::ofstream(path("broken.png"), std::ios::binary) << "\x89PNG\r\n\x1a\n truncated";
-  }
+  { std::ofstream(path("broken.png"), std::ios::binary) << "\x89PNG\r\n\x1a\n truncated"; }
   const std::string mesh = " --mesh " + path("model.obj");
   const std::string c = " --constraints " + path("constraints.json");
   const std::string out = " --out " + path("x.glb");
@@ -149,8 +147,10 @@ TEST_F(TextureCli, BadInputEndsWithOneLineAndExitCode1) {
       {"texture" + mesh + " --image " + path("photo.png") + c + out + " --max-image-pixels 1000", "1000"},
       {"texture" + mesh + out, "no sticker"},
       {"texture" + mesh + " --image " + path("photo.png") + c + out + " --cull-cos 1.5", "--cull-cos"},
-      {"texture" + mesh + " --mask " + path("photo.png") + " --image " + path("photo.png") + c + out, "--mask must follow"},
-      {"texture" + mesh + " --image " + path("photo.png") + c + " --mask " + path("small.png") + out, "must be the same size"},
+      {"texture" + mesh + " --mask " + path("photo.png") + " --image " + path("photo.png") + c + out,
+       "--mask must follow"},
+      {"texture" + mesh + " --image " + path("photo.png") + c + " --mask " + path("small.png") + out,
+       "must be the same size"},
       {"texture" + mesh + " --image " + path("photo.png") + c + " --mask " + path("missing_mask.png") + out,
        "missing_mask.png"},
   };
@@ -173,6 +173,56 @@ TEST_F(TextureCli, BadInputEndsWithOneLineAndExitCode1) {
     EXPECT_EQ(r.stderr_text.find('\n', last), r.stderr_text.size() - 1) << r.stderr_text;
     EXPECT_LE(lines, r.stderr_text.find("libpng error") != std::string::npos ? 2 : 1) << r.stderr_text;
   }
+}
+
+// `demo --scene mug`: the server's demo case (a printed mug in perspective) with its silhouette
+// mask; painted with the mask, (almost) no atlas texel has the photo's backdrop colour, without it
+// many do (the flared photographed mug is wider than the straight model).
+TEST(TextureCliMug, TheMugDemoCaseWithItsMaskPaintsNoBackdrop) {
+  const fs::path dir = fs::temp_directory_path() / ("flexi_tex_mug_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  auto p = [&](const char* name) { return (dir / name).string(); };
+  const CliRun demo = run("demo --scene mug --out " + dir.string());
+  ASSERT_EQ(demo.exit_code, 0) << demo.stderr_text;
+  EXPECT_NE(demo.stderr_text.find("25856-face mug and 8 constraints"), std::string::npos) << demo.stderr_text;
+  for (const char* f : {"model.obj", "constraints.json", "photo.png", "mask.png"})
+    EXPECT_TRUE(fs::exists(dir / f)) << f;
+  auto photo = readImage(p("photo.png")), mask = readImage(p("mask.png"));
+  ASSERT_TRUE(photo.hasValue() && mask.hasValue());
+  EXPECT_EQ(mask->width, photo->width);
+  EXPECT_EQ(mask->height, photo->height);
+  const std::string base = "texture --mesh " + p("model.obj") + " --image " + p("photo.png") + " --constraints " +
+                           p("constraints.json") + " --renderer cpu --atlas-size 256";
+  const CliRun masked = run(base + " --mask " + p("mask.png") + " --out " + p("a.glb") + " --atlas-out " + p("a.png"));
+  ASSERT_EQ(masked.exit_code, 0) << masked.stderr_text;
+  EXPECT_NE(masked.stderr_text.find("8 constraints, mode affine"), std::string::npos) << masked.stderr_text;
+  ASSERT_EQ(run(base + " --out " + p("b.glb") + " --atlas-out " + p("b.png")).exit_code, 0);
+  const Image8 backdrop_photo = toImage8(*photo);
+  const uint8_t* bg = backdrop_photo.pixel(0, 0);  // the corner is backdrop
+  auto backdropTexels = [&](const char* file) {
+    auto atlas = readImage(p(file));
+    EXPECT_TRUE(atlas.hasValue());
+    const Image8 a = toImage8(*atlas);
+    int64_t n = 0;
+    for (int j = 0; j < a.height; ++j)
+      for (int i = 0; i < a.width; ++i) {
+        const uint8_t* t = a.pixel(i, j);
+        bool near = t[3] == 255;
+        for (int c = 0; c < 3; ++c) near = near && std::abs(int(t[c]) - int(bg[c])) <= 4;
+        n += near;
+      }
+    return n;
+  };
+  const int64_t with_mask = backdropTexels("a.png"), without = backdropTexels("b.png");
+  std::printf("[ mug demo ] backdrop-coloured texels (256^2 atlas): %lld with the mask, %lld without\n",
+              static_cast<long long>(with_mask), static_cast<long long>(without));
+  EXPECT_LT(with_mask, 20);
+  EXPECT_GT(without, 500);
+  // An unknown scene is refused with a message.
+  const CliRun bad = run("demo --scene cube --out " + dir.string());
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.stderr_text.find("cube not in"), std::string::npos) << bad.stderr_text;
+  fs::remove_all(dir);
 }
 
 }  // namespace
