@@ -823,4 +823,8 @@ Status writeImage(const Image8& image, const std::string& path) {
   return Status::ok();
 }
 
+std::string imageFormatFromMagic(std::string_view bytes) {
+  return formatFromMagic(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size());
+}
+
 }  // namespace flexi

@@ -49,6 +49,7 @@
 #include <cstdint>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "core/common/status.h"
@@ -114,5 +115,10 @@ Status writeImage(const Image8& image, const std::string& path);
 
 /// kPng for ".png", kJpeg for ".jpg" / ".jpeg" (case-insensitive); kInvalidArgument otherwise.
 Expected<ImageFileFormat> imageFormatFromPath(const std::string& path);
+
+/// The image format the first bytes announce, as OpenImageIO names it ("png", "jpeg", "tiff",
+/// "webp", "gif", "bmp", "openexr", ...), or "" when they match no magic number the readers know
+/// (what the readers use before trying the name's extension).
+std::string imageFormatFromMagic(std::string_view bytes);
 
 }  // namespace flexi

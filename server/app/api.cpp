@@ -65,14 +65,10 @@ Response binaryResponse(const Request& req, std::string body, std::string_view t
 std::string_view sv(boost::beast::string_view s) { return {s.data(), s.size()}; }
 
 // The media type of a stored image from its first bytes (assets are stored without one).
-std::string_view imageMediaType(std::string_view bytes) {
-  auto starts = [&](std::string_view magic) { return bytes.substr(0, magic.size()) == magic; };
-  if (starts("\x89PNG\r\n\x1a\n")) return "image/png";
-  if (starts("\xff\xd8\xff")) return "image/jpeg";
-  if (starts("GIF87a") || starts("GIF89a")) return "image/gif";
-  if (starts("RIFF") && bytes.substr(8, 4) == "WEBP") return "image/webp";
-  if (starts("II*") || starts("MM\x00*")) return "image/tiff";
-  if (starts("BM")) return "image/bmp";
+std::string imageMediaType(std::string_view bytes) {
+  const std::string format = imageFormatFromMagic(bytes);
+  if (format == "png" || format == "jpeg" || format == "gif" || format == "webp" || format == "tiff" || format == "bmp")
+    return "image/" + format;
   return "application/octet-stream";
 }
 
@@ -488,7 +484,8 @@ Response Api::route(const Request& req) {
       return problemResponse(req, http::status::not_found, "no sticker of this session uses the image " + p[4]);
     auto asset = sessions_.store().getAsset(p[4]);
     if (!asset) return problemResponse(req, asset.status());
-    Response r = binaryResponse(req, std::move(asset->bytes), imageMediaType(asset->bytes));
+    const std::string type = imageMediaType(asset->bytes);  // before the bytes are moved out
+    Response r = binaryResponse(req, std::move(asset->bytes), type);
     r.set(http::field::cache_control, "private, max-age=31536000, immutable");  // content-addressed
     return r;
   }

@@ -26,18 +26,13 @@ AssetLoader loaderFor(std::shared_ptr<SessionStore> store) {
   };
 }
 
-// Splits an edit's "request" id off (into *request; empty when none). kInvalidArgument for an id
-// that is not a string of 1 to kMaxRequestIdBytes bytes.
+// Splits an edit's "request" id off (into *request; empty when none), after checkRequestId.
 Status takeRequestId(json& edit, std::string* request) {
   request->clear();
-  if (!edit.is_object()) return Status::ok();
-  auto it = edit.find("request");
-  if (it == edit.end()) return Status::ok();
-  if (!it->is_string() || it->get_ref<const std::string&>().empty() ||
-      it->get_ref<const std::string&>().size() > kMaxRequestIdBytes)
-    return invalidArgument("request: a request id is 1 to " + std::to_string(kMaxRequestIdBytes) + " bytes");
-  *request = it->get<std::string>();
-  edit.erase(it);
+  FLEXI_RETURN_IF_ERROR(checkRequestId(edit));
+  if (!edit.is_object() || !edit.contains("request")) return Status::ok();
+  *request = edit["request"].get<std::string>();
+  edit.erase("request");
   return Status::ok();
 }
 
@@ -208,15 +203,15 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& i
   for (const JournalEntry& e : record.journal) {
     json edit = json::parse(e.edit_json, nullptr, false);
     std::string request;
-    bool ok = takeRequestId(edit, &request).isOk();
-    std::string why = "bad request id";
+    const Status request_ok = takeRequestId(edit, &request);
+    bool ok = request_ok.isOk();
+    std::string why = request_ok.message();
     LiveSession::EditAck ack;
     const std::string op = edit.is_object() ? edit.value("op", "") : "";
-    if (!ok) {
-    } else if (op == "undo" || op == "redo") {
+    if (ok && (op == "undo" || op == "redo")) {
       ok = op == "undo" ? s->history_.undo() : s->history_.redo();
       why = "nothing to " + op;
-    } else {
+    } else if (ok) {
       auto r = applyEdit(s->history_.current(), edit, size, options_.limits);
       if (r) {
         s->history_.push(std::move(r->state), r->merge_key);

@@ -103,6 +103,16 @@ StickerSpec* findSticker(SessionState& s, const std::string& id) {
 
 }  // namespace
 
+Status checkRequestId(const json& edit) {
+  if (!edit.is_object()) return Status::ok();
+  auto it = edit.find("request");
+  if (it == edit.end()) return Status::ok();
+  if (!it->is_string() || it->get_ref<const std::string&>().empty() ||
+      it->get_ref<const std::string&>().size() > kMaxRequestIdBytes)
+    return fieldError("request", "a request id is 1 to " + std::to_string(kMaxRequestIdBytes) + " bytes");
+  return Status::ok();
+}
+
 Expected<EditOutcome> applyEdit(const SessionState& state, const json& edit, const MeshSize& mesh,
                                 const SessionLimits& limits) {
   if (!edit.is_object()) return invalidArgument("an edit must be a JSON object");
@@ -110,10 +120,7 @@ Expected<EditOutcome> applyEdit(const SessionState& state, const json& edit, con
   if (op_it == edit.end() || !op_it->is_string()) return invalidArgument("op: required string field missing");
   const std::string op = op_it->get<std::string>();
   // The request id is LiveSession's (repeats are answered, not applied); here only its form.
-  if (auto it = edit.find("request");
-      it != edit.end() && (!it->is_string() || it->get_ref<const std::string&>().empty() ||
-                           it->get_ref<const std::string&>().size() > kMaxRequestIdBytes))
-    return fieldError("request", "a request id is 1 to " + std::to_string(kMaxRequestIdBytes) + " bytes");
+  FLEXI_RETURN_IF_ERROR(checkRequestId(edit));
   EditOutcome out{state, {}};
   SessionState& s = out.state;
 

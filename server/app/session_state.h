@@ -77,6 +77,10 @@ inline constexpr size_t kMaxRequestIdBytes = 64;
 Expected<EditOutcome> applyEdit(const SessionState& state, const nlohmann::json& edit, const MeshSize& mesh,
                                 const SessionLimits& limits = {});
 
+/// The form of an edit's optional "request" id (LiveSession::edit answers repeats): a string of 1
+/// to kMaxRequestIdBytes bytes, else kInvalidArgument naming the field. OK when there is none.
+Status checkRequestId(const nlohmann::json& edit);
+
 nlohmann::json toJson(const SessionState& state);
 Expected<SessionState> sessionStateFromJson(const nlohmann::json& value);
 

@@ -163,6 +163,12 @@ async function until(what, fn, timeoutMs = 10_000) {
   throw new Error(`timed out: ${what}`);
 }
 
+// The bytes of one of the session's images, fetched by the page (GET …/images/{asset}).
+const fetchAsset = (page, asset) => page.evaluate(async (asset) => {
+  const res = await fetch(`/v1/sessions/${window.flexi.sessionId}/images/${asset}`);
+  return Array.from(new Uint8Array(await res.arrayBuffer()));
+}, asset);
+
 const imageToClient = (page, q) => page.evaluate((q) => window.flexi.image.toClient(q), q);
 const state = (page) => page.evaluate(() => window.flexi.state);
 const modelMarker = (page, id) => page.evaluate((id) => window.flexi.model.markerClientPosition(id), id);
@@ -477,10 +483,7 @@ try {
 
   await step('stickers: add a photo with the file picker, rename, reorder, mode, D-Buffer, culling, mask, delete, drop', async () => {
     const s0 = await state(page);
-    const photo = await page.evaluate(async (asset) => {
-      const res = await fetch(`/v1/sessions/${window.flexi.sessionId}/images/${asset}`);
-      return Array.from(new Uint8Array(await res.arrayBuffer()));
-    }, s0.stickers[0].image);
+    const photo = await fetchAsset(page, s0.stickers[0].image);
     await page.setInputFiles('#sticker-file', {name: 'second photo.png', mimeType: 'image/png', buffer: Buffer.from(photo)});
     const d1 = await waitFor(page, 'the new sticker', (d) => d.stickers === 2 && d.selectedSticker !== sticker && d.photoShown);
     const second = d1.selectedSticker;
@@ -500,10 +503,7 @@ try {
     await until('culling off', async () => (await find()).local_cull === false);
     // A mask of the photo's size (the demo sticker's own), then cleared.
     assert.ok(s0.stickers[0].mask, 'the demo sticker has a silhouette mask');
-    const mask = await page.evaluate(async (asset) => {
-      const res = await fetch(`/v1/sessions/${window.flexi.sessionId}/images/${asset}`);
-      return Array.from(new Uint8Array(await res.arrayBuffer()));
-    }, s0.stickers[0].mask);
+    const mask = await fetchAsset(page, s0.stickers[0].mask);
     await page.setInputFiles('#mask-file', {name: 'mask.png', mimeType: 'image/png', buffer: Buffer.from(mask)});
     await until('mask set', async () => (await find()).mask === s0.stickers[0].mask);
     assert.equal(await page.locator('#opt-mask-state').textContent(), 'set');

@@ -630,16 +630,25 @@ class App {
     return `${detail} (HTTP ${res.status})`;
   }
 
-  async addStickerFromFile(file) {
-    if (!this.sessionId || !this.state) return this.toast('Open a session first.');
-    if (file.type && !file.type.startsWith('image/')) return this.toast(`${file.name} is not an image (${file.type}).`);
+  /// Uploads an image to the session's assets: the 201 answer, or null after a toast `what: why`.
+  async uploadImage(file, what) {
     let res;
     try {
       res = await this.upload(`/v1/sessions/${this.sessionId}/images`, file, $('upload-progress'));
     } catch (e) {
-      return this.toast(`Photo not added: ${e.message}`);
+      this.toast(`${what}: ${e.message}`);
+      return null;
     }
-    if (res.status !== 201) return this.toast(`Photo not added: ${file.name}: ${this.problemText(res)}`);
+    if (res.status === 201) return res;
+    this.toast(`${what}: ${file.name}: ${this.problemText(res)}`);
+    return null;
+  }
+
+  async addStickerFromFile(file) {
+    if (!this.sessionId || !this.state) return this.toast('Open a session first.');
+    if (file.type && !file.type.startsWith('image/')) return this.toast(`${file.name} is not an image (${file.type}).`);
+    const res = await this.uploadImage(file, 'Photo not added');
+    if (!res) return;
     const name = new TextDecoder().decode(new TextEncoder().encode(file.name).slice(0, 200)).replace(/\uFFFD$/, '');
     const ack = await this.sendOrToast(edits.addSticker(res.body.image, {name}), 'Sticker not added');
     if (!ack) return;
@@ -651,13 +660,8 @@ class App {
   async setMaskFromFile(file) {
     const s = this.currentSticker();
     if (!s) return;
-    let res;
-    try {
-      res = await this.upload(`/v1/sessions/${this.sessionId}/images`, file, $('upload-progress'));
-    } catch (e) {
-      return this.toast(`Mask not set: ${e.message}`);
-    }
-    if (res.status !== 201) return this.toast(`Mask not set: ${file.name}: ${this.problemText(res)}`);
+    const res = await this.uploadImage(file, 'Mask not set');
+    if (!res) return;
     const photo = await this.photo(s.image).catch(() => null);
     if (photo && (photo.width !== res.body.width || photo.height !== res.body.height))
       return this.toast(`Mask not set: ${file.name} is ${res.body.width}×${res.body.height}, the photo ${photo.width}×${photo.height}.`);

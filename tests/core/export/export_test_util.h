@@ -29,6 +29,17 @@
 #include "core/mesh/primitives.h"
 #include "core/mesh/weld.h"
 
+// Where the external checkers are (tests/CMakeLists.txt); empty: the test that needs one skips.
+#ifndef FLEXI_NODE_EXECUTABLE
+#define FLEXI_NODE_EXECUTABLE ""
+#endif
+#ifndef FLEXI_EXPORT_TESTS_DIR
+#define FLEXI_EXPORT_TESTS_DIR ""
+#endif
+#ifndef FLEXI_DRACO_DECODER_EXECUTABLE
+#define FLEXI_DRACO_DECODER_EXECUTABLE ""
+#endif
+
 namespace flexi::test {
 
 /// A `width` x `height` RGB gradient encoded as `mime_type` ("image/png" or "image/jpeg") by

@@ -19,16 +19,6 @@
 #include "core/mesh/smooth_normals.h"
 #include "tests/core/export/export_test_util.h"
 
-#ifndef FLEXI_NODE_EXECUTABLE
-#define FLEXI_NODE_EXECUTABLE ""
-#endif
-#ifndef FLEXI_EXPORT_TESTS_DIR
-#define FLEXI_EXPORT_TESTS_DIR ""
-#endif
-#ifndef FLEXI_DRACO_DECODER_EXECUTABLE
-#define FLEXI_DRACO_DECODER_EXECUTABLE ""
-#endif
-
 namespace flexi {
 namespace {
 

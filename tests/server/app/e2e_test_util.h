@@ -47,16 +47,6 @@
 #include "tests/core/export/export_test_util.h"
 #include "tests/server/transport/test_clients.h"
 
-#ifndef FLEXI_NODE_EXECUTABLE
-#define FLEXI_NODE_EXECUTABLE ""
-#endif
-#ifndef FLEXI_EXPORT_TESTS_DIR
-#define FLEXI_EXPORT_TESTS_DIR ""
-#endif
-#ifndef FLEXI_DRACO_DECODER_EXECUTABLE
-#define FLEXI_DRACO_DECODER_EXECUTABLE ""
-#endif
-
 namespace flexi::server::e2e {
 
 using nlohmann::json;
