@@ -8,8 +8,8 @@ add_library(flexi::core ALIAS flexi_core)
 target_compile_features(flexi_core PUBLIC cxx_std_20)
 target_include_directories(flexi_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(flexi_core
-  PUBLIC Eigen3::Eigen
-  PRIVATE flexi_warnings nlohmann_json::nlohmann_json draco::draco Cholmod::Cholmod BLAS::BLAS Threads::Threads
+  PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
+  PRIVATE flexi_warnings draco::draco Cholmod::Cholmod BLAS::BLAS Threads::Threads
           TBB::tbb PkgConfig::OIIO)
 
 # flexi::render_egl — the OpenGL 4.5 backend through EGL; the only target that touches EGL/GL.

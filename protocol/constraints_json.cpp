@@ -6,6 +6,8 @@
 #include <set>
 #include <sstream>
 
+#include "core/common/json_parse.h"
+
 namespace flexi::protocol {
 
 using nlohmann::json;
@@ -130,15 +132,8 @@ Expected<ConstraintSet> constraintSetFromJson(const json& doc) {
 }
 
 Expected<ConstraintSet> parseConstraintSet(std::string_view text) {
-  json doc;
-  try {
-    doc = json::parse(text.begin(), text.end());
-  } catch (const json::parse_error& e) {
-    // e.byte is the offset where parsing stopped.
-    return parseError("not valid JSON at byte " + std::to_string(e.byte) + ": " + e.what());
-  } catch (const json::exception& e) {
-    return parseError(std::string("not valid JSON: ") + e.what());  // e.g. a number that overflows a double
-  }
+  // Depth-limited, duplicate keys refused (core/common/json_parse.h).
+  FLEXI_ASSIGN_OR_RETURN(const json doc, parseJson(text));
   return constraintSetFromJson(doc);
 }
 

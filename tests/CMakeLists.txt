@@ -89,7 +89,8 @@ option(FLEXI_BUILD_FUZZ "Build the libFuzzer targets (needs clang)" OFF)
 add_executable(message_parser_fuzz_smoke fuzz/message_parser_fuzz.cpp fuzz/fuzz_smoke_main.cpp)
 target_link_libraries(message_parser_fuzz_smoke PRIVATE flexi::server_app flexi_warnings)
 add_test(NAME fuzz.message_parser_smoke
-         COMMAND message_parser_fuzz_smoke 20 ${PROJECT_SOURCE_DIR}/protocol/examples)
+         COMMAND message_parser_fuzz_smoke 20 ${PROJECT_SOURCE_DIR}/protocol/examples
+                 ${PROJECT_SOURCE_DIR}/tests/fuzz/seeds)
 set_tests_properties(fuzz.message_parser_smoke PROPERTIES TIMEOUT 120)
 if(FLEXI_BUILD_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")

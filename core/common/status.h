@@ -86,6 +86,9 @@ class [[nodiscard]] Expected {
     check();
     return std::get<T>(std::move(data_));
   }
+  /// The value, or `fallback` when there is none.
+  T value_or(T fallback) const& { return hasValue() ? std::get<T>(data_) : std::move(fallback); }
+  T value_or(T fallback) && { return hasValue() ? std::get<T>(std::move(data_)) : std::move(fallback); }
   T* operator->() { return &value(); }
   const T* operator->() const { return &value(); }
   T& operator*() & { return value(); }

@@ -33,6 +33,12 @@ int main(int argc, char** argv) {
       }
   corpus.push_back("--B\r\nContent-Disposition: form-data; name=\"mesh\"\r\n\r\nx\r\n--B--");
   corpus.push_back("{\"op\":\"undo\"}");
+  // The remote crash of issue 12: an edit with a field nested 70,000 objects / 300,000 arrays deep.
+  std::string deep = "{\"op\":\"undo\",\"x\":";
+  for (int k = 0; k < 70000; ++k) deep += "{\"a\":";
+  deep += "1" + std::string(70000, '}') + "}";
+  corpus.push_back(deep);
+  corpus.push_back("{\"op\":\"undo\",\"x\":" + std::string(300000, '[') + std::string(300000, ']') + "}");
   for (const std::string& c : corpus) LLVMFuzzerTestOneInput(reinterpret_cast<const uint8_t*>(c.data()), c.size());
   std::mt19937_64 rng(12345);
   const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);

@@ -15,6 +15,8 @@
 #include <cstdlib>
 #include <string_view>
 
+#include "core/common/json_parse.h"
+#include "core/io/mesh_reader.h"
 #include "protocol/constraints_json.h"
 #include "server/app/multipart.h"
 #include "server/app/session_state.h"
@@ -50,8 +52,11 @@ void check(bool ok) {
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string_view in(reinterpret_cast<const char*>(data), size);
-  const nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
-  if (!j.is_discarded()) {
+  // As the server parses every message: depth-limited (a deep document is refused here, before
+  // anything could recurse on it).
+  const auto parsed = parseJson(in);
+  if (parsed) {
+    const nlohmann::json& j = *parsed;
     auto r = applyEdit(seededState(), j, {1000, 2000}, {4, 8});
     if (r) {
       auto back = sessionStateFromJson(nlohmann::json::parse(toJson(r->state).dump()));
@@ -63,5 +68,12 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   (void)protocol::parseConstraintSet(in);
   (void)parseMultipart(in, "B", 16);
   if (size > 0) (void)multipartBoundary(in);
+  // Small limits keep each run fast; a file declaring more must be refused before it costs
+  // memory (seeds in tests/fuzz/seeds/mesh: lying glTF accessor counts, ...).
+  MeshReadOptions limits;
+  limits.max_faces = 20000;
+  limits.max_vertices = 60000;
+  (void)readMeshFromMemory(in, "", limits);
+  (void)readMeshFromMemory(in, "fuzz.obj", limits);
   return 0;
 }
