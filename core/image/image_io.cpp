@@ -232,6 +232,10 @@ uint32_t le24(const uint8_t* p) { return uint32_t{p[0]} | (uint32_t{p[1]} << 8) 
 
 struct ClaimedSize {
   int64_t width = 0, height = 0;
+  // JPEG only: the start-of-frame marker (0xc0..0xcf) and the largest sampling factors, which
+  // give the MCU size.
+  uint8_t sof_marker = 0;
+  int h_max = 1, v_max = 1;
 };
 
 std::optional<ClaimedSize> jpegClaimedSize(const ByteSource& src) {
@@ -256,7 +260,15 @@ std::optional<ClaimedSize> jpegClaimedSize(const ByteSource& src) {
     const bool sof = marker >= 0xc0 && marker <= 0xcf && marker != 0xc4 && marker != 0xc8 && marker != 0xcc;
     if (sof) {
       if (src.read(pos, seg, 7) != 7) return std::nullopt;
-      return ClaimedSize{be16(seg + 5), be16(seg + 3)};
+      ClaimedSize claimed{be16(seg + 5), be16(seg + 3), marker};
+      // Nf, then (id, sampling HV, table) per component; factors outside 1..4 are libjpeg's to refuse.
+      uint8_t nf = 0, component[3];
+      src.read(pos + 7, &nf, 1);
+      for (int c = 0; c < nf && src.read(pos + 8 + 3 * static_cast<uint64_t>(c), component, 3) == 3; ++c) {
+        claimed.h_max = std::max(claimed.h_max, std::clamp(component[1] >> 4, 1, 4));
+        claimed.v_max = std::max(claimed.v_max, std::clamp(component[1] & 15, 1, 4));
+      }
+      return claimed;
     }
     pos += length;
   }
@@ -288,6 +300,53 @@ std::optional<ClaimedSize> claimedSize(const std::string& format, const ByteSour
   }
   if (format == "jpeg") return jpegClaimedSize(src);
   return std::nullopt;
+}
+
+// The claimed pixels of a PNG or Huffman-coded JPEG must fit the bytes of the file: a header
+// copied onto a few bytes of data otherwise costs the whole decoded image (16384 x 16384 RGBA from
+// a 74-byte PNG: 2.2 GB zero-filled and 1.4 s before libpng finds the data missing).
+//   - PNG: the rows (a filter byte and the packed samples each) are deflate-compressed into the
+//     IDAT chunks, and deflate expands at most 1032 times (a 258-byte match coded in 2 bits).
+//   - JPEG with Huffman coding (SOF0..3, 5..7): every MCU codes at least one block and every block
+//     at least one bit (its DC difference). Arithmetic coding has no such floor; max_pixels alone
+//     bounds it, as it does the other formats.
+// Interlacing, palettes and chroma subsampling only add bytes, so the bounds are lower bounds.
+Status checkBacking(const std::string& name, const std::string& format, const ByteSource& src,
+                    const ClaimedSize& claimed) {
+  const long double w = static_cast<long double>(claimed.width), h = static_cast<long double>(claimed.height);
+  long double need = 0;  // the fewest bytes that can hold the claimed pixels
+  uint64_t have = 0;
+  const char* what = "";
+  if (format == "png") {
+    uint8_t ihdr[29];
+    if (src.read(0, ihdr, sizeof ihdr) != sizeof ihdr) return Status::ok();  // libpng reports it
+    static constexpr int kChannels[7] = {1, 0, 3, 1, 2, 0, 4};               // by colour type
+    const int depth = ihdr[24], colour = ihdr[25];
+    if (colour > 6 || kChannels[colour] == 0 || depth == 0 || depth > 16) return Status::ok();
+    const long double raw = h * (1 + std::ceil(w * kChannels[colour] * depth / 8));
+    need = std::ceil(raw / 1032);
+    what = "PNG image data (IDAT)";
+    // Sum the IDAT chunks (a cut file counts what is there), stopping once they are enough.
+    for (uint64_t pos = 8; pos + 8 <= src.size() && static_cast<long double>(have) < need;) {
+      uint8_t chunk[8];
+      if (src.read(pos, chunk, 8) != 8) break;
+      const uint64_t length = be32(chunk);
+      if (std::memcmp(chunk + 4, "IDAT", 4) == 0) have += std::min(length, src.size() - pos - 8);
+      if (std::memcmp(chunk + 4, "IEND", 4) == 0) break;
+      pos += 12 + length;
+    }
+  } else if (format == "jpeg" && claimed.sof_marker <= 0xc7) {
+    need = std::ceil(std::ceil(w / (8 * claimed.h_max)) * std::ceil(h / (8 * claimed.v_max)) / 8);
+    have = src.size();
+    what = "JPEG data";
+  } else {
+    return Status::ok();
+  }
+  if (static_cast<long double>(have) >= need) return Status::ok();
+  return parseError(name + ": the header claims " + std::to_string(claimed.width) + " x " +
+                    std::to_string(claimed.height) + " pixels, which need at least " +
+                    std::to_string(static_cast<uint64_t>(need)) + " bytes of " + what + ", but the file has " +
+                    std::to_string(have));
 }
 
 Status checkSize(const std::string& name, int64_t width, int64_t height, int64_t max_pixels) {
@@ -372,8 +431,10 @@ Expected<std::unique_ptr<OpenImage>> openImage(const std::string& name, const st
   FLEXI_ASSIGN_OR_RETURN(image->format, chooseFormat(name, head, head_size));
   const std::string& format = image->format;
 
-  if (const std::optional<ClaimedSize> claimed = claimedSize(format, *src))
+  if (const std::optional<ClaimedSize> claimed = claimedSize(format, *src)) {
     FLEXI_RETURN_IF_ERROR(checkSize(name, claimed->width, claimed->height, options.max_pixels));
+    FLEXI_RETURN_IF_ERROR(checkBacking(name, format, *src, *claimed));
+  }
 
   image->in = OIIO::ImageInput::create(format);
   if (!image->in)
@@ -657,13 +718,15 @@ Expected<LinearImage> decodePixels(OpenImage& image, const ImageReadOptions& opt
   rows = std::min(rows, h);
   std::vector<uint8_t> strip;
   std::vector<uint16_t> decoded;
+  auto cannotAllocate = [&] {
+    return resourceExhausted(image.name + ": cannot allocate " + std::to_string(w) + " x " + std::to_string(h) +
+                             " pixels");
+  };
   try {
-    out.rgba.resize(static_cast<size_t>(w) * static_cast<size_t>(h) * 4);
     strip.resize(row_bytes * static_cast<size_t>(rows));
     decoded.resize(static_cast<size_t>(w) * 4);
   } catch (const std::bad_alloc&) {
-    return resourceExhausted(image.name + ": cannot allocate " + std::to_string(w) + " x " + std::to_string(h) +
-                             " pixels");
+    return cannotAllocate();
   }
   RowDecoder decoder(d, w);
   OIIO::ImageInput& in = *image.in;
@@ -679,6 +742,17 @@ Expected<LinearImage> decodePixels(OpenImage& image, const ImageReadOptions& opt
       return parseError(image.name + ": corrupt or truncated " + displayName(image.format) + " data (rows " +
                         std::to_string(y0) + " to " + std::to_string(y1 - 1) + " of " + std::to_string(h) +
                         "): " + image.errors());
+    // The image is allocated (and zero-filled) only once its first rows have decoded, so that a
+    // header claiming far more pixels than the data behind it is mostly found out before: a
+    // 132-byte TIFF claiming 16384 x 16384 cost 2.2 GB and 1 s. (PNG and JPEG claims are also
+    // checked against their bytes before opening, see checkBacking.)
+    if (y0 == 0) {
+      try {
+        out.rgba.resize(static_cast<size_t>(w) * static_cast<size_t>(h) * 4);
+      } catch (const std::bad_alloc&) {
+        return cannotAllocate();
+      }
+    }
     for (int y = y0; y < y1; ++y) {
       decoder.decode(strip.data() + static_cast<size_t>(y - y0) * row_bytes, decoded.data());
       const RowPlacement p = placeRow(o, w, h, y);

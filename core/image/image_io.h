@@ -29,13 +29,16 @@
 //     that row 0 is the displayed top; a tag outside 1..8 is ignored.
 // Pixels are converted in strips of rows straight from the reader's native layout, so the peak
 // memory of a read is the LinearImage plus about 1 MiB (plus whatever the reader itself keeps:
-// OpenImageIO's WebP, GIF and interlaced-PNG readers hold the whole 8-bit image).
+// OpenImageIO's WebP, GIF and interlaced-PNG readers hold the whole 8-bit image). The LinearImage
+// is allocated once the first strip has decoded, so data cut short there costs no more.
 //
 // Errors (each message starts with the path or name_for_errors):
 //   - kIoError: the file does not exist or cannot be read (message has the system's reason);
 //   - kParseError: empty input, content no reader recognises, corrupt or truncated data (also
 //     when the decoder only warns and would return partial pixels, as libjpeg does for a cut-off
-//     JPEG), a header that claims a zero-sized image;
+//     JPEG), a header that claims a zero-sized image, or more pixels than the data of a PNG
+//     (deflate expands at most 1032 times) or a Huffman-coded JPEG (a bit per MCU at least) can
+//     hold, checked before OpenImageIO opens the data;
 //   - kResourceExhausted: the claimed width x height exceeds ImageReadOptions::max_pixels. For
 //     PNG, JPEG, WebP and GIF the claim is read from the header bytes before OpenImageIO opens the
 //     data (its JPEG, WebP and GIF readers allocate or decode at open); for other formats it is

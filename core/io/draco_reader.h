@@ -25,6 +25,10 @@ struct DracoAttributeIds {
 /// the bottom-left origin, while Draco data inside glTF already uses the top-left one.
 /// A point cloud, a mesh without faces or without a 3-component position attribute, and a missing
 /// attribute id are errors (kParseError, message starting with `name`).
+///
+/// The face and vertex counts the Draco data declares are read and checked before Draco decodes
+/// it (Draco allocates from them first): beyond MeshReadOptions, or for edgebreaker data more than
+/// 256 faces per byte that follows them, is kResourceExhausted.
 Expected<Mesh> readDracoFromMemory(std::string_view bytes, std::string_view name, const MeshReadOptions& options = {},
                                    const DracoAttributeIds& ids = {}, bool flip_v = true);
 

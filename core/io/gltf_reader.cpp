@@ -7,9 +7,9 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <sstream>
 #include <vector>
 
+#include "core/common/json_parse.h"
 #include "core/io/draco_reader.h"
 
 namespace flexi {
@@ -178,19 +178,30 @@ class GltfParser {
                       std::vector<double>* out);
   Status readPrimitive(const Json& primitive, int64_t mode, const std::string& path, Primitive* out);
   Status readDracoPrimitive(const Json& primitive, const Json& extension, const std::string& path, Primitive* out);
-  Status addNode(int64_t index, const Eigen::Matrix4d& parent, std::vector<char>* visited);
+  Status localTransform(const Json& node, const std::string& path, Eigen::Matrix4d* local) const;
+  Status visitNode(int64_t index, const Eigen::Matrix4d& parent, Eigen::Matrix4d* world);
+  Status addSceneTree(int64_t root);
   Status addPrimitive(const Json& primitive, const std::string& path, const Eigen::Matrix4d& world);
+  Status countVisit();
   void noteTexture(const Json& primitive);
 
   std::string name_, base_dir_;
   MeshReadOptions options_;
   int64_t max_vertices_, max_faces_;
+  uint64_t input_size_ = 0;  // bytes of the glTF / GLB input (not counting external buffers)
   Json root_;
   std::string_view bin_chunk_;
   bool has_bin_chunk_ = false;
   std::vector<std::string> buffer_storage_;
   std::vector<std::string_view> buffers_;
   std::vector<char> buffer_loaded_;
+
+  // Scene walk: per node, the number (from 1) of the last scene that reached it, so that the
+  // "reached twice" check needs no per-scene allocation; and the nodes, primitives and scenes
+  // visited so far (see countVisit).
+  std::vector<uint64_t> node_scene_;
+  uint64_t scene_number_ = 0;
+  uint64_t visits_ = 0;
 
   std::vector<double> positions_, normals_, uvs_;  // flat, per vertex
   std::vector<int32_t> faces_;
@@ -296,12 +307,22 @@ Status GltfParser::buffer(int64_t index, const std::string& referrer, std::strin
     if (base_dir_.empty())
       return fail(path + ".uri refers to the external file '" + u + "', which in-memory input cannot read");
     const std::filesystem::path file = std::filesystem::path(base_dir_) / percentDecode(u);
+    // Only byteLength bytes are read, and only once the file is known to hold them: the file
+    // could be far larger than the buffer, or a device or FIFO that never ends (/dev/zero).
+    std::error_code ec;
+    const bool regular = std::filesystem::is_regular_file(file, ec);
+    const uintmax_t file_size = regular ? std::filesystem::file_size(file, ec) : 0;
+    if (!regular || ec) return ioError(name_ + ": cannot read " + path + " file '" + file.string() + "'");
+    if (file_size < static_cast<uint64_t>(byte_length))
+      return fail(path + " file '" + file.string() + "' has " + std::to_string(file_size) +
+                  " bytes, fewer than its byteLength " + std::to_string(byte_length));
     std::ifstream in(file, std::ios::binary);
-    std::stringstream ss;
-    ss << in.rdbuf();
-    if (!in) return ioError(name_ + ": cannot read " + path + " file '" + file.string() + "'");
-    buffer_storage_[i] = ss.str();
-    data = buffer_storage_[i];
+    std::string& storage = buffer_storage_[i];
+    storage.resize(static_cast<size_t>(byte_length));
+    in.read(storage.data(), static_cast<std::streamsize>(byte_length));
+    if (!in || in.gcount() != static_cast<std::streamsize>(byte_length))
+      return ioError(name_ + ": cannot read " + path + " file '" + file.string() + "'");
+    data = storage;
   }
   if (data.size() < static_cast<uint64_t>(byte_length))
     return fail(path + " has " + std::to_string(data.size()) + " bytes, fewer than its byteLength " +
@@ -357,12 +378,23 @@ Status GltfParser::readAccessor(int64_t index, int components, uint64_t max_coun
     return resourceExhausted(name_ + ": " + path + " has " + std::to_string(count) +
                              " elements, more than the limit of " + std::to_string(max_count) + " (MeshReadOptions)");
   const size_t n = static_cast<size_t>(count);
-  out->assign(n * static_cast<size_t>(components), 0.0);
-  if (view < 0) return Status::ok();  // no bufferView: all zeros (glTF 2.0 §3.6.2.3)
+  // The count is only a claim: it is checked against the bytes behind it before anything is
+  // allocated, so that a file of a few hundred bytes cannot make us zero-fill gigabytes.
+  const size_t element_size = component_size * static_cast<size_t>(components);
+  if (view < 0) {
+    // No bufferView: all zeros (glTF 2.0 §3.6.2.3), a placeholder for sparse substitution or an
+    // extension (Draco primitives never read their accessors). No such data exists in the file;
+    // zeros beyond the size of the whole input can only be a lie about the count.
+    if (static_cast<uint64_t>(count) * element_size > input_size_)
+      return fail(path + " has no bufferView but claims " + std::to_string(count) + " elements (" +
+                  std::to_string(static_cast<uint64_t>(count) * element_size) + " bytes), more than the whole " +
+                  std::to_string(input_size_) + "-byte input could hold");
+    out->assign(n * static_cast<size_t>(components), 0.0);
+    return Status::ok();
+  }
   std::string_view bytes;
   int64_t stride = 0;
   FLEXI_RETURN_IF_ERROR(bufferView(view, path, &bytes, &stride));
-  const size_t element_size = component_size * static_cast<size_t>(components);
   const size_t step = stride != 0 ? static_cast<size_t>(stride) : element_size;
   if (step < element_size)
     return fail(at("bufferViews", view) + ".byteStride " + std::to_string(step) + " is smaller than the elements of " +
@@ -370,7 +402,9 @@ Status GltfParser::readAccessor(int64_t index, int components, uint64_t max_coun
   if (n > 0 && (static_cast<uint64_t>(offset) > bytes.size() || bytes.size() - offset < element_size ||
                 (n - 1) > (bytes.size() - offset - element_size) / step))
     return fail(path + " (" + std::to_string(n) + " elements from byte " + std::to_string(offset) +
-                ") extends past the end of " + at("bufferViews", view));
+                ") extends past the end of " + at("bufferViews", view) + " (" + std::to_string(bytes.size()) +
+                " bytes)");
+  out->assign(n * static_cast<size_t>(components), 0.0);
   for (size_t i = 0; i < n; ++i) {
     const char* e = bytes.data() + offset + i * step;
     for (int k = 0; k < components; ++k)
@@ -446,8 +480,9 @@ Status GltfParser::readPrimitive(const Json& primitive, int64_t mode, const std:
     const int64_t t = type != nullptr && type->is_number_integer() ? type->get<int64_t>() : 0;
     if (t != kUnsignedByte && t != kUnsignedShort && t != kUnsignedInt)
       return fail(path + ".indices: " + at("accessors", indices) + " must have unsigned byte, short or int components");
-    FLEXI_RETURN_IF_ERROR(
-        readAccessor(indices, 1, 3 * static_cast<uint64_t>(max_faces_) + 2, path + ".indices", &index));
+    // More indices than 3 per remaining triangle (+ 2 for a strip or fan) cannot all be kept.
+    const uint64_t room_faces = static_cast<uint64_t>(max_faces_) - faces_.size() / 3;
+    FLEXI_RETURN_IF_ERROR(readAccessor(indices, 1, 3 * room_faces + 2, path + ".indices", &index));
   } else {
     index.resize(n);
     for (size_t i = 0; i < n; ++i) index[i] = static_cast<double>(i);
@@ -553,32 +588,54 @@ Status GltfParser::addPrimitive(const Json& primitive, const std::string& path, 
   return Status::ok();
 }
 
-Status GltfParser::addNode(int64_t index, const Eigen::Matrix4d& parent, std::vector<char>* visited) {
+// Walking the scenes costs time for every node and primitive reached, also where nothing is added
+// (a node without a mesh, a primitive of points or without vertices), and scenes or nodes sharing
+// subtrees multiply the walk: 20,000 scenes listing one node with 20,000 children are 4e8 visits
+// (242 s) from 450 KB. Visits are allowed one per byte of input plus one per vertex and triangle read
+// (those are paid for by the output, which MeshReadOptions bounds); a single scene walks every node
+// once, and every node and primitive takes several bytes, so real files never get near.
+Status GltfParser::countVisit() {
+  const uint64_t allowed = input_size_ + positions_.size() / 3 + faces_.size() / 3;
+  if (++visits_ <= allowed) return Status::ok();
+  return resourceExhausted(name_ + ": the scenes reach nodes and primitives more than " + std::to_string(allowed) +
+                           " times (one per input byte plus one per vertex and triangle read): the file reuses node "
+                           "trees or meshes that hold no geometry");
+}
+
+Status GltfParser::localTransform(const Json& node, const std::string& path, Eigen::Matrix4d* local) const {
+  *local = Eigen::Matrix4d::Identity();
+  std::vector<double> matrix, translation, rotation, scale;
+  FLEXI_RETURN_IF_ERROR(numbers(node, "matrix", path, 16, &matrix));
+  FLEXI_RETURN_IF_ERROR(numbers(node, "translation", path, 3, &translation));
+  FLEXI_RETURN_IF_ERROR(numbers(node, "rotation", path, 4, &rotation));
+  FLEXI_RETURN_IF_ERROR(numbers(node, "scale", path, 3, &scale));
+  if (!matrix.empty()) {
+    *local = Eigen::Map<const Eigen::Matrix4d>(matrix.data());  // column-major, like glTF
+    return Status::ok();
+  }
+  if (!scale.empty()) local->topLeftCorner<3, 3>() = Eigen::Vector3d(scale[0], scale[1], scale[2]).asDiagonal();
+  if (!rotation.empty()) {
+    const Eigen::Quaterniond q(rotation[3], rotation[0], rotation[1], rotation[2]);
+    local->topLeftCorner<3, 3>() = q.normalized().toRotationMatrix() * local->topLeftCorner<3, 3>();
+  }
+  if (!translation.empty())
+    local->topRightCorner<3, 1>() = Eigen::Vector3d(translation[0], translation[1], translation[2]);
+  return Status::ok();
+}
+
+// One node on its own: the "reached twice" check, its world transform and its primitives.
+Status GltfParser::visitNode(int64_t index, const Eigen::Matrix4d& parent, Eigen::Matrix4d* world) {
   const Json* node;
   FLEXI_RETURN_IF_ERROR(element("nodes", index, "the scene", &node));
   const std::string path = at("nodes", index);
-  char& seen = (*visited)[static_cast<size_t>(index)];
-  if (seen) return fail(path + " is reached twice (glTF nodes must form trees)");
-  seen = 1;
+  uint64_t& seen = node_scene_[static_cast<size_t>(index)];
+  if (seen == scene_number_) return fail(path + " is reached twice (glTF nodes must form trees)");
+  seen = scene_number_;
+  FLEXI_RETURN_IF_ERROR(countVisit());
 
-  Eigen::Matrix4d local = Eigen::Matrix4d::Identity();
-  std::vector<double> matrix, translation, rotation, scale;
-  FLEXI_RETURN_IF_ERROR(numbers(*node, "matrix", path, 16, &matrix));
-  FLEXI_RETURN_IF_ERROR(numbers(*node, "translation", path, 3, &translation));
-  FLEXI_RETURN_IF_ERROR(numbers(*node, "rotation", path, 4, &rotation));
-  FLEXI_RETURN_IF_ERROR(numbers(*node, "scale", path, 3, &scale));
-  if (!matrix.empty()) {
-    local = Eigen::Map<const Eigen::Matrix4d>(matrix.data());  // column-major, like glTF
-  } else {
-    if (!scale.empty()) local.topLeftCorner<3, 3>() = Eigen::Vector3d(scale[0], scale[1], scale[2]).asDiagonal();
-    if (!rotation.empty()) {
-      const Eigen::Quaterniond q(rotation[3], rotation[0], rotation[1], rotation[2]);
-      local.topLeftCorner<3, 3>() = q.normalized().toRotationMatrix() * local.topLeftCorner<3, 3>();
-    }
-    if (!translation.empty())
-      local.topRightCorner<3, 1>() = Eigen::Vector3d(translation[0], translation[1], translation[2]);
-  }
-  const Eigen::Matrix4d world = parent * local;
+  Eigen::Matrix4d local;
+  FLEXI_RETURN_IF_ERROR(localTransform(*node, path, &local));
+  *world = parent * local;
 
   int64_t mesh_index = -1;
   FLEXI_RETURN_IF_ERROR(integer(*node, "mesh", path, false, &mesh_index));
@@ -588,28 +645,61 @@ Status GltfParser::addNode(int64_t index, const Eigen::Matrix4d& parent, std::ve
     const auto primitives = mesh->find("primitives");
     if (primitives == mesh->end() || !primitives->is_array())
       return fail(at("meshes", mesh_index) + ".primitives is missing");
-    for (size_t p = 0; p < primitives->size(); ++p)
+    for (size_t p = 0; p < primitives->size(); ++p) {
+      FLEXI_RETURN_IF_ERROR(countVisit());
       FLEXI_RETURN_IF_ERROR(
-          addPrimitive((*primitives)[p], at("meshes", mesh_index) + ".primitives[" + std::to_string(p) + "]", world));
-  }
-  if (const auto children = node->find("children"); children != node->end()) {
-    if (!children->is_array()) return fail(path + ".children is not an array");
-    for (const Json& child : *children) {
-      if (!child.is_number_integer()) return fail(path + ".children must hold node indices");
-      FLEXI_RETURN_IF_ERROR(addNode(child.get<int64_t>(), world, visited));
+          addPrimitive((*primitives)[p], at("meshes", mesh_index) + ".primitives[" + std::to_string(p) + "]", *world));
     }
+  }
+  if (const auto children = node->find("children"); children != node->end() && !children->is_array())
+    return fail(path + ".children is not an array");
+  return Status::ok();
+}
+
+// The tree under `root`, depth-first in pre-order (a node's primitives, then each child's subtree in
+// order). An explicit stack, not recursion: the depth is the file's to choose (a chain of 200,000
+// nodes, each the only child of the previous one, overflowed the call stack).
+Status GltfParser::addSceneTree(int64_t root) {
+  struct Frame {
+    Eigen::Matrix4d world;
+    const Json* children;  // the node's "children" array, or null
+    size_t next;           // the child to walk next
+    int64_t node;
+  };
+  std::vector<Frame> stack;
+  auto push = [&](int64_t index, const Eigen::Matrix4d& parent) {
+    Eigen::Matrix4d world;
+    FLEXI_RETURN_IF_ERROR(visitNode(index, parent, &world));
+    const Json* children = child((*child(root_, "nodes"))[static_cast<size_t>(index)], "children");
+    if (children != nullptr && !children->empty()) stack.push_back({world, children, 0, index});
+    return Status::ok();
+  };
+  FLEXI_RETURN_IF_ERROR(push(root, Eigen::Matrix4d::Identity()));
+  while (!stack.empty()) {
+    Frame& top = stack.back();
+    if (top.next == top.children->size()) {
+      stack.pop_back();
+      continue;
+    }
+    const Json& c = (*top.children)[top.next++];
+    if (!c.is_number_integer()) return fail(at("nodes", top.node) + ".children must hold node indices");
+    const Eigen::Matrix4d parent = top.world;  // `top` dangles once push() grows the stack
+    FLEXI_RETURN_IF_ERROR(push(c.get<int64_t>(), parent));
   }
   return Status::ok();
 }
 
 Expected<Mesh> GltfParser::parse(std::string_view bytes) {
+  input_size_ = bytes.size();
   std::string_view json = bytes;
   if (bytes.starts_with("glTF")) FLEXI_RETURN_IF_ERROR(splitGlb(bytes, &json));
-  try {
-    root_ = Json::parse(json.begin(), json.end());
-  } catch (const Json::exception& e) {
-    return fail(std::string("invalid JSON: ") + e.what());
-  }
+  // Depth-limited (an `extras` nested 100,000 deep must not recurse anything to death later);
+  // duplicate keys keep nlohmann's last-one-wins, as exporters have been seen to write them.
+  JsonParseOptions jo;
+  jo.reject_duplicate_keys = false;
+  auto parsed = parseJson(json, jo);
+  if (!parsed) return fail("invalid JSON: " + parsed.status().message());
+  root_ = std::move(parsed).value();
   if (!root_.is_object()) return fail("the glTF JSON is not an object");
   const Json* asset = child(root_, "asset");
   const Json* version = asset ? child(*asset, "version") : nullptr;
@@ -649,13 +739,15 @@ Expected<Mesh> GltfParser::parse(std::string_view bytes) {
       if (!is_child[i]) all_roots.push_back(i);
     roots.push_back(&all_roots);
   }
+  node_scene_.assign(num_nodes, 0);
   for (const Json* list : roots) {
+    ++scene_number_;  // a new scene: every node may be reached once more
+    FLEXI_RETURN_IF_ERROR(countVisit());
     if (list == nullptr) continue;
     if (!list->is_array()) return fail("scene nodes must be an array");
-    std::vector<char> visited(num_nodes, 0);
     for (const Json& r : *list) {
       if (!r.is_number_integer()) return fail("scene nodes must be node indices");
-      FLEXI_RETURN_IF_ERROR(addNode(r.get<int64_t>(), Eigen::Matrix4d::Identity(), &visited));
+      FLEXI_RETURN_IF_ERROR(addSceneTree(r.get<int64_t>()));
     }
   }
   if (faces_.empty())

@@ -35,10 +35,18 @@ namespace flexi {
 /// (percent-decoded, resolved against `base_dir` when given); embedded images are never decoded
 /// and leave it empty.
 ///
-/// Buffers come from the GLB BIN chunk, data URIs, or external files relative to `base_dir`; with
-/// an empty `base_dir` nothing is read from disk. Errors start with `name` and give the JSON path,
-/// e.g. "duck.glb: meshes[0].primitives[0]: index 2400 out of range (the primitive has 2399
-/// vertices)". Sparse accessors, glTF 1.0 and required meshopt compression are kUnimplemented.
+/// Buffers come from the GLB BIN chunk, data URIs, or external files relative to `base_dir`
+/// (regular files only, of which byteLength bytes are read); with an empty `base_dir` nothing is
+/// read from disk. Errors start with `name` and give the JSON path, e.g. "duck.glb:
+/// meshes[0].primitives[0]: index 2400 out of range (the primitive has 2399 vertices)". Sparse
+/// accessors, glTF 1.0 and required meshopt compression are kUnimplemented.
+///
+/// Hostile input. Every accessor count is checked against the bytes behind it and against what
+/// MeshReadOptions leaves room for before anything is allocated; an accessor without bufferView
+/// (zeros by the spec) that claims more bytes than the whole input is kParseError. The node tree
+/// is walked with an explicit stack (any depth). Walking the scenes may take one node or primitive
+/// visit per input byte plus one per vertex and triangle read; more (scenes or nodes reusing
+/// subtrees that hold no geometry) is kResourceExhausted.
 Expected<Mesh> readGltfFromMemory(std::string_view bytes, std::string_view name, const MeshReadOptions& options = {},
                                   const std::string& base_dir = {});
 

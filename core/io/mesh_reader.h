@@ -18,7 +18,8 @@
 namespace flexi {
 
 /// Limits that keep a hostile or broken file from exhausting memory or time. Exceeding one is
-/// kResourceExhausted. Counts declared in a header are checked before anything is allocated.
+/// kResourceExhausted. Counts declared in a header are checked, against these limits and against
+/// the bytes that must back them, before anything is allocated from them.
 struct MeshReadOptions {
   // Refuse files declaring or containing more vertices than this (also capped at 2^31 - 1).
   int64_t max_vertices = 50'000'000;

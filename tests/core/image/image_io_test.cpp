@@ -7,10 +7,12 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <thread>
 
 #include "core/image/image_convert.h"
 #include "tests/core/image/image_test_util.h"
+#include "tests/core/io/memory_cap_util.h"
 
 namespace flexi {
 namespace {
@@ -424,6 +426,101 @@ TEST(ImageIo, HugeJpegFrameIsRefusedBeforeLibjpegAllocates) {
   ASSERT_FALSE(m.hasValue());
   EXPECT_EQ(m.status().code(), StatusCode::kResourceExhausted);
   expectMessage(m.status(), "60000 x 60000");
+}
+
+// The IDAT chunks of `source` (a real PNG) under an IHDR claiming w x h RGBA8.
+std::vector<uint8_t> pngWithIdatOf(const std::vector<uint8_t>& source, uint32_t w, uint32_t h) {
+  std::vector<uint8_t> png = image_test::pngHeaderOnly(w, h);
+  png.resize(png.size() - 12);  // drop IEND
+  for (size_t pos = 8; pos + 12 <= source.size();) {
+    const size_t length = (size_t{source[pos]} << 24) | (size_t{source[pos + 1]} << 16) |
+                          (size_t{source[pos + 2]} << 8) | source[pos + 3];
+    if (std::memcmp(&source[pos + 4], "IDAT", 4) == 0)
+      png.insert(png.end(), source.begin() + static_cast<ptrdiff_t>(pos),
+                 source.begin() + static_cast<ptrdiff_t>(pos + 12 + length));
+    pos += 12 + length;
+  }
+  image_test::appendPngChunk(png, "IEND", {});
+  return png;
+}
+
+TEST(ImageIo, PngWhoseDataCannotHoldItsPixelsIsRefusedBeforeAllocating) {
+  // A real IDAT of a few hundred bytes under a header claiming 16384 x 16384 RGBA8 (within
+  // max_pixels): the 2 GiB LinearImage was allocated and zero-filled (2.2 GB, 1.4 s) before libpng
+  // found the data missing. Deflate expands at most 1032 times, so the claim is checked first.
+  const std::vector<uint8_t> small = encodeOk(image_test::randomImage8(8, 8, 3));
+  const std::vector<uint8_t> bomb = pngWithIdatOf(small, 16384, 16384);
+  const test::CappedRun r = test::runWithMemoryCap([&] { return readImageFromMemory(bomb, "bomb.png").status(); });
+  ASSERT_TRUE(r.exited) << r.how;
+  EXPECT_EQ(r.code, StatusCode::kParseError) << r.message;
+  // Rows of 1 + 16384 * 4 bytes, 16384 of them, / 1032.
+  expectMessage(r.status(),
+                "bomb.png: the header claims 16384 x 16384 pixels, which need at least 1040464 bytes of "
+                "PNG image data (IDAT), but the file has ");
+
+  // The bound is the format's own: the most compressible image there is (all zero, zlib level 9)
+  // still reads.
+  Image8 black;
+  black.width = black.height = 2048;
+  black.rgba.assign(size_t{2048} * 2048 * 4, 0);
+  ImageWriteOptions tightest;
+  tightest.png_compression = 9;
+  const std::vector<uint8_t> png = encodeOk(black, tightest);
+  EXPECT_LT(png.size(), 2048u * 8193 / 1000);  // close to the bound indeed
+  const LinearImage read = readMemoryOk(png, "black.png");
+  EXPECT_EQ(read.width, 2048);
+}
+
+TEST(ImageIo, JpegWhoseDataCannotHoldItsMcusIsRefusedBeforeAllocating) {
+  // A real 64 x 48 JPEG (4:2:0, 16 x 16 MCUs) with its SOF0 patched to 16000 x 16000: every MCU
+  // takes at least one bit, so 1000 x 1000 MCUs need 125000 bytes.
+  ImageWriteOptions jpeg;
+  jpeg.format = ImageFileFormat::kJpeg;
+  std::vector<uint8_t> bytes = encodeOk(image_test::smoothImage8(64, 48), jpeg);
+  const size_t sof = sof0Payload(bytes);
+  ASSERT_GT(sof, 0u);
+  bytes[sof + 1] = bytes[sof + 3] = 16000 >> 8;
+  bytes[sof + 2] = bytes[sof + 4] = 16000 & 0xff;
+  const test::CappedRun r = test::runWithMemoryCap([&] { return readImageFromMemory(bytes, "bomb.jpg").status(); });
+  ASSERT_TRUE(r.exited) << r.how;
+  EXPECT_EQ(r.code, StatusCode::kParseError) << r.message;
+  expectMessage(r.status(),
+                "bomb.jpg: the header claims 16000 x 16000 pixels, which need at least 125000 bytes of "
+                "JPEG data, but the file has " +
+                    std::to_string(bytes.size()));
+}
+
+TEST(ImageIo, TiffWhoseStripIsCutShortFailsBeforeTheImageIsAllocated) {
+  // A baseline TIFF header claiming 16384 x 16384 gray over a 10-byte strip: nothing bounds
+  // TIFF's compression ratios, so the claim cannot be checked up front, but the first rows fail
+  // before the 2 GiB LinearImage is allocated (it was allocated and zero-filled first: 2.2 GB).
+  std::vector<uint8_t> tiff = {'I', 'I', 42, 0, 8, 0, 0, 0};
+  const std::array<std::array<uint32_t, 3>, 9> entries = {{{256, 4, 16384},  // ImageWidth (LONG)
+                                                           {257, 4, 16384},  // ImageLength
+                                                           {258, 3, 8},      // BitsPerSample (SHORT)
+                                                           {259, 3, 1},      // no compression
+                                                           {262, 3, 1},      // BlackIsZero
+                                                           {273, 4, 122},    // StripOffsets: after the IFD
+                                                           {277, 3, 1},      // SamplesPerPixel
+                                                           {278, 4, 16384},  // RowsPerStrip
+                                                           {279, 4, 10}}};   // StripByteCounts
+  auto put = [&](uint32_t v, int bytes) {
+    for (int i = 0; i < bytes; ++i) tiff.push_back(static_cast<uint8_t>(v >> (8 * i)));
+  };
+  put(static_cast<uint32_t>(entries.size()), 2);
+  for (const auto& [tag, type, value] : entries) {
+    put(tag, 2);
+    put(type, 2);
+    put(1, 4);
+    put(value, 4);  // a SHORT sits in the first two bytes of the (little-endian) value field
+  }
+  put(0, 4);  // no next IFD
+  ASSERT_EQ(tiff.size(), 122u);
+  tiff.resize(132, 0);
+  const test::CappedRun r = test::runWithMemoryCap([&] { return readImageFromMemory(tiff, "bomb.tif").status(); });
+  ASSERT_TRUE(r.exited) << r.how;
+  EXPECT_EQ(r.code, StatusCode::kParseError) << r.message;
+  expectMessage(r.status(), "bomb.tif: corrupt or truncated TIFF data (rows 0 to ");
 }
 
 TEST(ImageIo, MaxPixelsAppliesToEveryFormat) {

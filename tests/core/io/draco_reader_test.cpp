@@ -102,5 +102,80 @@ TEST(DracoReader, VertexLimitIsEnforced) {
   expectMessage(m.status(), "cube.drc: 8 vertices, more than the limit of 7");
 }
 
+// ---------------------------------------------------------------------------------------------
+// Counts declared before the data: Draco allocates from them before reading what they describe,
+// so they are read and checked first (see readDeclaredCounts in draco_reader.cpp).
+
+TEST(DracoReader, LyingEdgebreakerCountsAreRefusedBeforeDracoAllocates) {
+  // 58 bytes claiming 90 million faces (under max_faces): the corner table Draco sized from the
+  // claim took 2.2 GB and 1.5 s; 1.4 billion faces took more than 13 GB. Run under a 1 GB cap.
+  auto readCapped = [](const std::string& bytes) {
+    const test::CappedRun r = test::runWithMemoryCap([&] { return readMeshFromMemory(bytes, "bomb.drc").status(); });
+    EXPECT_TRUE(r.exited) << r.how;
+    return r.status();
+  };
+  Status s = readCapped(test::dracoEdgebreakerClaiming(45000000, 90000000));
+  EXPECT_EQ(s.code(), StatusCode::kResourceExhausted) << s.message();
+  expectMessage(s, "bomb.drc: the Draco header declares 90000000 faces in 32 bytes of data, more than 256 per byte");
+  s = readCapped(test::dracoEdgebreakerClaiming(1000000000, 1400000000));
+  EXPECT_EQ(s.code(), StatusCode::kResourceExhausted) << s.message();
+  expectMessage(s,
+                "bomb.drc: 1000000000 vertices, more than the limit of 50000000 (MeshReadOptions::max_vertices), "
+                "declared in the Draco header");
+  // Within the ratio, Draco runs and finds the data missing.
+  s = readCapped(test::dracoEdgebreakerClaiming(3, 1));
+  EXPECT_EQ(s.code(), StatusCode::kParseError) << s.message();
+  expectMessage(s, "bomb.drc: ");
+  // Cut inside the counts.
+  const std::string cut = test::dracoEdgebreakerClaiming(45000000, 90000000).substr(0, 15);
+  expectMessage(readMeshFromMemory(cut, "cut.drc").status(),
+                "cut.drc: Draco decoding failed: the header or the connectivity counts are truncated or invalid");
+}
+
+TEST(DracoReader, FaceLimitIsCheckedOnTheDeclaredCounts) {
+  MeshReadOptions options;
+  options.max_faces = 11;
+  const std::string drc = test::toDrcWith(test::makeCube(), draco::MESH_EDGEBREAKER_ENCODING);
+  const Expected<Mesh> m = readDracoFromMemory(drc, "cube.drc", options);
+  ASSERT_FALSE(m.hasValue());
+  EXPECT_EQ(m.status().code(), StatusCode::kResourceExhausted);
+  expectMessage(m.status(),
+                "cube.drc: 12 faces, more than the limit of 11 (MeshReadOptions::max_faces), declared in "
+                "the Draco header");
+}
+
+TEST(DracoReader, EveryEncodingStillDecodesAfterTheCountCheck) {
+  // Standard and valence edgebreaker, sequential, and metadata before the counts: the pre-check
+  // must read each the way Draco does.
+  const Mesh cube = test::withVertexAttributes(test::makeCube());
+  struct Case {
+    const char* what;
+    draco::MeshEncoderMethod method;
+    int traversal;
+    bool metadata;
+  };
+  constexpr int kStandard = draco::MESH_EDGEBREAKER_STANDARD_ENCODING;
+  constexpr int kValence = draco::MESH_EDGEBREAKER_VALENCE_ENCODING;
+  for (const Case& c : {Case{"edgebreaker standard", draco::MESH_EDGEBREAKER_ENCODING, kStandard, false},
+                        Case{"edgebreaker valence", draco::MESH_EDGEBREAKER_ENCODING, kValence, false},
+                        Case{"edgebreaker with metadata", draco::MESH_EDGEBREAKER_ENCODING, kValence, true},
+                        Case{"sequential with metadata", draco::MESH_SEQUENTIAL_ENCODING, -1, true}}) {
+    SCOPED_TRACE(c.what);
+    const std::string drc = test::toDrcWith(cube, c.method, c.traversal, c.metadata);
+    ASSERT_GT(drc.size(), 11u);
+    EXPECT_EQ(drc[8], c.method == draco::MESH_EDGEBREAKER_ENCODING ? 1 : 0);
+    EXPECT_EQ((static_cast<uint8_t>(drc[10]) & 0x80) != 0, c.metadata);  // flags, big byte of a little-endian uint16
+    if (c.method == draco::MESH_EDGEBREAKER_ENCODING && !c.metadata) {   // the traversal follows the header
+      EXPECT_EQ(drc[11], c.traversal);
+    }
+    const Expected<Mesh> m = readDracoFromMemory(drc, "cube.drc");
+    ASSERT_TRUE(m.hasValue()) << m.status().toString();
+    EXPECT_EQ(m->numVertices(), 8);
+    EXPECT_EQ(m->numFaces(), 12);
+    EXPECT_TRUE(m->hasUVs());
+    EXPECT_TRUE(m->hasNormals());
+  }
+}
+
 }  // namespace
 }  // namespace flexi

@@ -45,6 +45,22 @@ TEST(GltfReader, GlbCubeRoundTrip) {
   EXPECT_EQ(m->texture_path, "");
 }
 
+TEST(GltfReader, DeeplyNestedJsonIsRefusedBeforeAnyTreeExists) {
+  // An `extras` nested 100,000 arrays deep: the parse stops at level 65 (core/common/json_parse.h),
+  // so nothing recurses on it later (destroying it was enough to overflow the stack).
+  std::string text = test::toGltfJson(cubeDoc());
+  const size_t brace = text.rfind('}');
+  ASSERT_NE(brace, std::string::npos);
+  text.insert(brace, ",\"extras\":" + std::string(100000, '[') + std::string(100000, ']'));
+  const Expected<Mesh> deep = readMeshFromMemory(text, "deep.gltf");
+  ASSERT_FALSE(deep);
+  expectMessage(deep.status(), "deep.gltf: invalid JSON: JSON nested deeper than 64 levels");
+  // Duplicate keys are tolerated in glTF (last one wins), as before.
+  std::string dup = test::toGltfJson(cubeDoc());
+  dup.insert(dup.find('{') + 1, "\"scene\":7,");
+  EXPECT_TRUE(readMeshFromMemory(dup, "dup.gltf")) << "a repeated \"scene\" key refused";
+}
+
 TEST(GltfReader, JsonWithDataUriBuffer) {
   const Expected<Mesh> m = readMeshFromMemory(test::toGltfJson(cubeDoc()), "model.gltf");
   ASSERT_TRUE(m.hasValue()) << m.status().toString();
@@ -291,7 +307,7 @@ TEST(GltfReader, EmptyGarbageTruncatedAndNonFiniteInputAreRejected) {
                 "nothing.gltf: no triangles");
   expectMessage(readMeshFromMemory("[1, 2]", "array.gltf").status(), "array.gltf: the glTF JSON is not an object");
   const std::string deep = std::string(200000, '[') + std::string(200000, ']');
-  expectMessage(readMeshFromMemory(deep, "deep.gltf").status(), "deep.gltf: the glTF JSON is not an object");
+  expectMessage(readMeshFromMemory(deep, "deep.gltf").status(), "deep.gltf: invalid JSON: JSON nested deeper than 64");
 
   Mesh cube = test::makeCube();
   cube.positions(3, 0) = std::numeric_limits<double>::infinity();
@@ -344,6 +360,193 @@ TEST(GltfReader, NodeCyclesAndBadReferencesAreErrors) {
   doc = cubeDoc();
   doc.json["nodes"][0]["matrix"] = {1, 2, 3};
   expectMessage(readGlb(doc).status(), "model.glb: nodes[0].matrix must be an array of 16 numbers");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Hostile files: counts that lie about the bytes behind them, and structure that repeats. The
+// reads run under test::runWithMemoryCap (1 GB of address space beyond the test process), so a
+// reader that allocates from a lying count fails with "out of memory" instead of the refusal.
+
+Status readCapped(const std::string& bytes, const std::string& name, const MeshReadOptions& options = {}) {
+  const test::CappedRun r = test::runWithMemoryCap([&] { return readMeshFromMemory(bytes, name, options).status(); });
+  EXPECT_TRUE(r.exited) << r.how;
+  return r.status();
+}
+
+TEST(GltfReader, IndexCountWithoutBufferViewIsCheckedAgainstTheInputBeforeAllocating) {
+  // The reported file: indices without a bufferView (all zeros by the spec) claiming 300 million
+  // elements, under 3 * max_faces + 2. The reader allocated 2.4 GB of doubles, then accepted 100
+  // million degenerate triangles (5.6 GB and 57 s for 500 bytes).
+  GltfDoc doc = cubeDoc();
+  doc.json["accessors"][1].erase("bufferView");
+  doc.json["accessors"][1]["count"] = 300000000;
+  const std::string glb = test::toGlbBytes(doc);
+  const Status s = readCapped(glb, "model.glb");
+  EXPECT_EQ(s.code(), StatusCode::kParseError) << s.message();
+  expectMessage(s,
+                "model.glb: accessors[1] has no bufferView but claims 300000000 elements (1200000000 bytes), "
+                "more than the whole " +
+                    std::to_string(glb.size()) + "-byte input could hold");
+
+  // POSITION likewise (49 million vertices, under max_vertices).
+  doc = cubeDoc();
+  doc.json["accessors"][0].erase("bufferView");
+  doc.json["accessors"][0]["count"] = 49000000;
+  expectMessage(readCapped(test::toGlbBytes(doc), "model.glb"),
+                "model.glb: accessors[0] has no bufferView but claims 49000000 elements (588000000 bytes)");
+
+  // What the spec means by it still works: a small accessor without bufferView reads as zeros.
+  doc = cubeDoc();
+  primitive0(doc)["attributes"]["TEXCOORD_0"] = doc.addAccessor(-1, 5126, "VEC2", 8);
+  const Expected<Mesh> m = readGlb(doc);
+  ASSERT_TRUE(m.hasValue()) << m.status().toString();
+  EXPECT_EQ(m->uvs, TexCoords::Zero(8, 2));
+}
+
+TEST(GltfReader, AccessorCountIsCheckedAgainstItsBufferViewBeforeAllocating) {
+  // The same lie with a bufferView: the count was checked against it only after allocating
+  // count x components doubles (2.5 GB and 5 s for the indices, 1.3 GB for 49M positions).
+  GltfDoc doc = cubeDoc();
+  doc.json["accessors"][1]["count"] = 300000000;
+  Status s = readCapped(test::toGlbBytes(doc), "model.glb");
+  EXPECT_EQ(s.code(), StatusCode::kParseError) << s.message();
+  expectMessage(s,
+                "model.glb: accessors[1] (300000000 elements from byte 0) extends past the end of "
+                "bufferViews[1] (144 bytes)");
+  doc = cubeDoc();
+  doc.json["accessors"][0]["count"] = 49000000;
+  s = readCapped(test::toGlbBytes(doc), "model.glb");
+  EXPECT_EQ(s.code(), StatusCode::kParseError) << s.message();
+  expectMessage(s, "model.glb: accessors[0] (49000000 elements from byte 0) extends past the end of bufferViews[0]");
+}
+
+TEST(GltfReader, IndexLimitIsWhatRemainsOfMaxFaces) {
+  // The second cube's 36 indices cannot fit in the 3 triangles left under max_faces = 15, and
+  // are refused before they are read (they were read against 3 * 15 + 2 before).
+  GltfDoc doc = cubeDoc();
+  doc.json["meshes"][0]["primitives"].push_back(primitive0(doc));
+  MeshReadOptions options;
+  options.max_faces = 15;
+  const Expected<Mesh> m = readMeshFromMemory(test::toGlbBytes(doc), "model.glb", options);
+  ASSERT_FALSE(m.hasValue());
+  EXPECT_EQ(m.status().code(), StatusCode::kResourceExhausted);
+  expectMessage(m.status(), "model.glb: accessors[1] has 36 elements, more than the limit of 11 (MeshReadOptions)");
+  options.max_faces = 24;
+  EXPECT_TRUE(readMeshFromMemory(test::toGlbBytes(doc), "model.glb", options).hasValue());
+}
+
+// The cube at the end of a chain of `n` nodes, each the only child of the previous one
+// and each moving its subtree by (1, 0, 0).
+GltfDoc chainDoc(int n) {
+  GltfDoc doc = cubeDoc();
+  doc.json["nodes"] = nlohmann::json::array();
+  for (int i = 0; i < n; ++i) {
+    nlohmann::json node = {{"translation", {1, 0, 0}}};
+    if (i + 1 < n) node["children"] = {i + 1};
+    doc.json["nodes"].push_back(node);
+  }
+  doc.json["nodes"][n - 1]["mesh"] = 0;
+  return doc;
+}
+
+TEST(GltfReader, DeepNodeChainIsWalkedWithoutRecursion) {
+  // 200,000 nested nodes overflowed the stack of the recursive walk (SIGSEGV); the child process
+  // keeps a crash from taking the test binary down.
+  const int n = 200000;
+  const std::string glb = test::toGlbBytes(chainDoc(n));
+  const test::CappedRun r = test::runWithMemoryCap([&]() -> Status {
+    const Expected<Mesh> m = readMeshFromMemory(glb, "chain.glb");
+    if (!m.hasValue()) return m.status();
+    // Every translation of the chain composes into the world transform.
+    if (m->numVertices() != 8 || m->positions(6, 0) != n + 1.0 || m->positions(6, 1) != 1.0)
+      return invalidArgument("wrong positions: vertex 6 at x = " + std::to_string(m->positions(6, 0)));
+    return Status::ok();
+  });
+  ASSERT_TRUE(r.exited) << r.how;
+  EXPECT_EQ(r.code, StatusCode::kOk) << r.message;
+
+  GltfDoc cycle = chainDoc(n);
+  cycle.json["nodes"][n - 1]["children"] = {0};
+  const Status s = readCapped(test::toGlbBytes(cycle), "cycle.glb");
+  expectMessage(s, "cycle.glb: nodes[0] is reached twice (glTF nodes must form trees)");
+}
+
+TEST(GltfReader, PrimitivesFollowTheNodesInDepthFirstPreOrder) {
+  // 0 -> (1 -> 2), 3, each node with the cube: its block of 8 vertices shows where each node went.
+  GltfDoc doc = cubeDoc();
+  doc.json["nodes"] = {{{"mesh", 0}, {"translation", {1, 0, 0}}, {"children", {1, 3}}},
+                       {{"mesh", 0}, {"translation", {0, 10, 0}}, {"children", {2}}},
+                       {{"mesh", 0}, {"translation", {0, 0, 100}}},
+                       {{"mesh", 0}, {"translation", {0, 20, 0}}}};
+  const Expected<Mesh> m = readGlb(doc);
+  ASSERT_TRUE(m.hasValue()) << m.status().toString();
+  ASSERT_EQ(m->numVertices(), 32);
+  EXPECT_EQ(m->positions.row(0), Eigen::RowVector3d(1, 0, 0));
+  EXPECT_EQ(m->positions.row(8), Eigen::RowVector3d(1, 10, 0));
+  EXPECT_EQ(m->positions.row(16), Eigen::RowVector3d(1, 10, 100));
+  EXPECT_EQ(m->positions.row(24), Eigen::RowVector3d(1, 20, 0));
+  doc.json["nodes"][1]["children"] = {2, "two"};  // checked where the walk gets to it
+  expectMessage(readGlb(doc).status(), "model.glb: nodes[1].children must hold node indices");
+}
+
+TEST(GltfReader, ScenesReusingOneTreeAreRefusedInsteadOfWalkedQuadratically) {
+  // 2,000 scenes (no default scene: all are walked) listing node 0, whose 1,999 children are
+  // empty: 4 million visits from 30 KB. 20,000 x 20,000 (450 KB) took 242 s.
+  GltfDoc doc = cubeDoc();
+  doc.json.erase("scene");
+  doc.json["scenes"] = nlohmann::json::array();
+  for (int i = 0; i < 2000; ++i) doc.json["scenes"].push_back({{"nodes", {0}}});
+  for (int i = 1; i < 2000; ++i) {
+    doc.json["nodes"][0]["children"].push_back(i);
+    doc.json["nodes"].push_back(nlohmann::json::object());
+  }
+  const Expected<Mesh> m = readGlb(doc);
+  ASSERT_FALSE(m.hasValue());
+  EXPECT_EQ(m.status().code(), StatusCode::kResourceExhausted);
+  expectMessage(m.status(), "model.glb: the scenes reach nodes and primitives more than ");
+  // Reuse that produces geometry is paid for by it (and bounded by MeshReadOptions).
+  doc.json["nodes"][0].erase("children");
+  const Expected<Mesh> instanced = readGlb(doc);
+  ASSERT_TRUE(instanced.hasValue()) << instanced.status().toString();
+  EXPECT_EQ(instanced->numVertices(), 2000 * 8);
+}
+
+TEST(GltfReader, ExternalBuffersAreReadOnlyUpToTheirByteLength) {
+  GltfDoc doc = cubeDoc();
+  const std::filesystem::path dir = test::tempDir("gltf_external_length");
+  test::writeFile(dir / "cube.gltf", test::toGltfJson(doc, "cube.bin"));
+  test::writeFile(dir / "cube.bin", doc.bin + std::string(1000, 'x'));  // longer than byteLength
+  Expected<Mesh> m = readMesh((dir / "cube.gltf").string());
+  ASSERT_TRUE(m.hasValue()) << m.status().toString();
+  EXPECT_EQ(m->faces, test::makeCube().faces);
+
+  test::writeFile(dir / "cube.bin", doc.bin.substr(0, 100));
+  m = readMesh((dir / "cube.gltf").string());
+  EXPECT_EQ(m.status().code(), StatusCode::kParseError);
+  expectMessage(m.status(), "cube.gltf: buffers[0] file '" + (dir / "cube.bin").string() +
+                                "' has 100 bytes, fewer than its byteLength 240");
+
+  // A device that never ends was read until memory ran out.
+  test::writeFile(dir / "zero.gltf", test::toGltfJson(doc, "/dev/zero"));
+  const test::CappedRun r = test::runWithMemoryCap([&] { return readMesh((dir / "zero.gltf").string()).status(); });
+  ASSERT_TRUE(r.exited) << r.how;
+  EXPECT_EQ(r.code, StatusCode::kIoError) << r.message;
+  expectMessage(r.status(), "zero.gltf: cannot read buffers[0] file '/dev/zero'");
+}
+
+TEST(GltfReader, DracoPrimitiveDeclaringHugeCountsIsRefusedBeforeDecoding) {
+  // 58 bytes of Draco claiming 90 million faces: Draco's edgebreaker decoder sized its corner
+  // table from the claim (2.2 GB) before finding no data.
+  GltfDoc doc = cubeDoc();
+  const std::string drc = test::dracoEdgebreakerClaiming(45000000, 90000000);
+  const int view = doc.addView(drc.data(), drc.size());
+  primitive0(doc)["extensions"]["KHR_draco_mesh_compression"] = {{"bufferView", view},
+                                                                 {"attributes", {{"POSITION", 0}}}};
+  const Status s = readCapped(test::toGlbBytes(doc), "model.glb");
+  EXPECT_EQ(s.code(), StatusCode::kResourceExhausted) << s.message();
+  expectMessage(s,
+                "model.glb: meshes[0].primitives[0]: the Draco header declares 90000000 faces in 32 bytes of "
+                "data, more than 256 per byte");
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 
 #include <draco/compression/encode.h>
 #include <draco/mesh/mesh.h>
+#include <draco/metadata/geometry_metadata.h>
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -17,6 +18,7 @@
 
 #include "core/io/mesh_reader.h"
 #include "core/mesh/mesh.h"
+#include "tests/core/io/memory_cap_util.h"
 
 namespace flexi::test {
 
@@ -268,10 +270,14 @@ inline std::string toGltfJson(const GltfDoc& doc, const std::string& uri = {}) {
 
 inline std::string toGlb(const Mesh& m) { return toGlbBytes(toGltfDoc(m)); }
 
-/// Draco bytes of `m` (sequential encoding, unquantised float positions, per-vertex TEX_COORD
-/// stored with OBJ's bottom-left origin and NORMAL when the mesh has per-vertex attributes).
-/// Attribute unique ids: position 0, texcoord 1, normal 2.
-inline std::string toDrc(const Mesh& m) {
+/// Draco bytes of `m` (with `method`, unquantised float
+/// positions, per-vertex TEX_COORD stored with OBJ's bottom-left origin and NORMAL when the mesh
+/// has per-vertex attributes). Attribute unique ids: position 0, texcoord 1, normal 2. `traversal`
+/// (a draco::MeshEdgebreakerConnectivityEncodingMethod, when not -1) forces the edgebreaker
+/// traversal, which Draco otherwise picks by speed and size (standard below 1000 points);
+/// `with_metadata` adds geometry and attribute metadata (which comes before the counts).
+inline std::string toDrcWith(const Mesh& m, draco::MeshEncoderMethod method, int traversal = -1,
+                             bool with_metadata = false) {
   draco::Mesh dm;
   const int n = m.numVertices();
   dm.set_num_points(static_cast<uint32_t>(n));
@@ -297,12 +303,46 @@ inline std::string toDrc(const Mesh& m) {
     dm.AddFace({draco::PointIndex(static_cast<uint32_t>(m.faces(f, 0))),
                 draco::PointIndex(static_cast<uint32_t>(m.faces(f, 1))),
                 draco::PointIndex(static_cast<uint32_t>(m.faces(f, 2)))});
+  if (with_metadata) {
+    auto metadata = std::make_unique<draco::GeometryMetadata>();
+    metadata->AddEntryString("name", "cube");
+    auto sub = std::make_unique<draco::Metadata>();
+    sub->AddEntryInt("level", 2);
+    metadata->AddSubMetadata("detail", std::move(sub));
+    auto attribute_metadata = std::make_unique<draco::AttributeMetadata>();  // of unique id 0, POSITION
+    attribute_metadata->AddEntryString("unit", "metre");
+    metadata->AddAttributeMetadata(std::move(attribute_metadata));
+    dm.AddMetadata(std::move(metadata));
+  }
   draco::Encoder encoder;
-  encoder.SetEncodingMethod(draco::MESH_SEQUENTIAL_ENCODING);
+  encoder.SetEncodingMethod(method);
+  if (traversal >= 0) encoder.options().SetGlobalInt("edgebreaker_method", traversal);
   draco::EncoderBuffer buffer;
   const draco::Status status = encoder.EncodeMeshToBuffer(dm, &buffer);
   EXPECT_TRUE(status.ok()) << status.error_msg_string();
   return std::string(buffer.data(), buffer.size());
+}
+
+/// toDrcWith, sequential encoding.
+inline std::string toDrc(const Mesh& m) { return toDrcWith(m, draco::MESH_SEQUENTIAL_ENCODING); }
+
+/// Draco varint (LEB128: 7 bits a byte, least significant first).
+inline std::string dracoVarint(uint64_t v) {
+  std::string out;
+  do {
+    const uint8_t low = v & 0x7f;
+    v >>= 7;
+    out += static_cast<char>(v ? low | 0x80 : low);
+  } while (v);
+  return out;
+}
+
+/// The start of a Draco 2.2 edgebreaker mesh (standard traversal) declaring `vertices` and
+/// `faces` (and as many symbols as faces, no split symbols), followed by 32 zero bytes instead of
+/// the connectivity data: what a file lying about its counts looks like to the decoder.
+inline std::string dracoEdgebreakerClaiming(uint32_t vertices, uint32_t faces) {
+  return std::string("DRACO\x02\x02\x01\x01\0\0\0", 12) + dracoVarint(vertices) + dracoVarint(faces) +
+         std::string(1, '\0') + dracoVarint(faces) + dracoVarint(0) + std::string(32, '\0');
 }
 
 }  // namespace flexi::test
