@@ -7,7 +7,16 @@
 // Model:
 //  - Assets (meshes, images, ...) are content-addressed: the id of an asset is the lowercase hex
 //    SHA-256 of its bytes, so the same bytes are stored once however many sessions use them.
-//    Assets are not owned by sessions: deleteSession leaves them in place (they may be shared).
+//  - Asset references: a session records the assets it uses (addAssetRefs). Assets are shared, not
+//    owned: deleteSession deletes an asset only when that session referenced it and no other
+//    session references it any more (reference counting over the recorded references). An asset
+//    that no session ever referenced (an upload whose session has not recorded it yet, or was
+//    never created) is left in place by every deleteSession. Implementations may keep some assets
+//    forever (SqliteStore: those stored before references existed, see sqlite_store.h).
+//    Between putAsset and addAssetRefs an asset is unprotected: if the last session referencing
+//    the same bytes is deleted in that window, the asset goes with it and addAssetRefs answers
+//    kNotFound for it; the caller then puts the bytes again (putAsset is idempotent) and retries.
+//    Recording the reference as soon as the session exists keeps that window short.
 //  - A session is a metadata document plus an append-only journal of edits. Every entry has a
 //    revision: 1 for the first edit, then +1 per edit, without gaps. append() is a compare-and-set
 //    on the session's last revision (optimistic concurrency), so two writers that both saw
@@ -27,7 +36,8 @@
 //
 // Errors: every method reports bad input and storage failures as a Status, never by throwing:
 //  - kInvalidArgument: a malformed id (see the rules below), an empty media type;
-//  - kNotFound: the named session or asset does not exist;
+//  - kNotFound: the named session or asset does not exist (an asset deleted with its last
+//    session included);
 //  - kFailedPrecondition: the session already exists (createSession), the expected revision is not
 //    the current one (append; the message states the current revision), a snapshot past the end
 //    of the journal or older than the stored one (putSnapshot);
@@ -107,7 +117,8 @@ class SessionStore {
   /// asset already exists this writes nothing and returns the same id (the first media type
   /// stays). `media_type` must be non-empty. Durable on return.
   virtual Expected<std::string> putAsset(std::string_view bytes, std::string_view media_type) = 0;
-  /// The asset with this id; kNotFound when there is none, kInvalidArgument for a malformed id.
+  /// The asset with this id; kNotFound when there is none (also when a concurrent deleteSession
+  /// deletes it during the read), kInvalidArgument for a malformed id.
   virtual Expected<Asset> getAsset(const std::string& id) = 0;
   /// True when getAsset(id) would find the asset (false for a malformed id or a storage error).
   virtual bool hasAsset(const std::string& id) = 0;
@@ -121,10 +132,25 @@ class SessionStore {
   virtual Expected<SessionRecord> loadSession(const std::string& id) = 0;
   /// Every session, oldest first (by creation time, then id). Journals are not read.
   virtual Expected<std::vector<SessionSummary>> listSessions() = 0;
-  /// Deletes the session with its journal and snapshots (not the assets); kNotFound. Durable on return.
+  /// Deletes the session with its journal, snapshots and asset references, and every asset this
+  /// session referenced that no other session references any more (see "Asset references" above;
+  /// assets it never referenced stay). Atomic: the session and the assets it takes with it go
+  /// together. kNotFound for an unknown session. Durable on return.
   virtual Status deleteSession(const std::string& id) = 0;
   /// Sets the session's last activity to now (e.g. when a client joins without editing); kNotFound.
   virtual Status touch(const std::string& id) = 0;
+
+  // ---- Asset references --------------------------------------------------------------------------
+
+  /// Records that session `session_id` uses the assets `asset_ids`, so that they are kept while it
+  /// exists (see deleteSession). Idempotent: an id already recorded, or repeated in the list, is
+  /// recorded once. All or nothing: kInvalidArgument for a malformed session or asset id,
+  /// kNotFound for an unknown session or an asset that is not stored (the message names it); then
+  /// nothing is recorded. An empty list only checks the session. Durable on return.
+  virtual Status addAssetRefs(const std::string& session_id, const std::vector<std::string>& asset_ids) = 0;
+  /// The asset ids recorded for the session, sorted, each once; kNotFound for an unknown session.
+  /// (For diagnostics and tests: the application keeps its own list in its metadata.)
+  virtual Expected<std::vector<std::string>> assetRefs(const std::string& session_id) = 0;
 
   // ---- Journal and snapshots ----------------------------------------------------------------------
 

@@ -393,6 +393,20 @@ CREATE TABLE snapshots(               -- the latest snapshot of each session
   unix_ms INTEGER NOT NULL
 ) STRICT;
 )sql",
+    // 1 -> 2: asset references. Every asset stored so far is pinned: no version-1 session
+    // recorded which assets it uses, so none of them may ever be collected (see the header).
+    R"sql(
+ALTER TABLE assets ADD COLUMN pinned INTEGER NOT NULL DEFAULT 0;  -- 1: never deleted
+UPDATE assets SET pinned = 1;
+CREATE TABLE asset_refs(              -- session_id uses asset_id (addAssetRefs)
+  session_id TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+  asset_id TEXT NOT NULL REFERENCES assets(id),
+  PRIMARY KEY(session_id, asset_id)
+) STRICT, WITHOUT ROWID;
+-- "does any session still use this asset" at deletion, and SQLite's foreign key check when an
+-- asset row is deleted.
+CREATE INDEX asset_refs_by_asset ON asset_refs(asset_id);
+)sql",
 };
 static_assert(std::size(kMigrations) == static_cast<std::size_t>(kSqliteSchemaVersion),
               "one migration per schema version");
@@ -451,6 +465,40 @@ Status configureWriter(Connection& db, const std::string& path) {
   return Status::ok();
 }
 
+/// Unlinks assets_dir/<id> for each id that has no row, holding SQLite's write lock from the row
+/// check to the unlink: a putAsset inserts a row only under that lock and after seeing its file, so
+/// no row appears between our check and our unlink, and a putAsset whose file we unlinked sees it
+/// gone and writes it again (see the header's "Deleting assets"). The caller holds write_mu_ (or
+/// is the open, before the store exists). A file that fails to unlink stays for the next open.
+Status unlinkFilesWithoutRow(Connection& db, const fs::path& assets_dir, const std::vector<std::string>& ids,
+                             std::string_view what) {
+  if (ids.empty()) return Status::ok();
+  Transaction txn(db);
+  FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
+  for (const std::string& id : ids) {
+    FLEXI_ASSIGN_OR_RETURN(Stmt s, db.prepare("SELECT 1 FROM assets WHERE id = ?1", what));
+    s.bind(1, std::string_view(id));
+    FLEXI_ASSIGN_OR_RETURN(const bool has_row, s.step(what));
+    if (!has_row) ::unlink((assets_dir / id).c_str());  // ENOENT: already gone, fine
+  }
+  // Nothing was written: the commit only releases the lock (no WAL write, no fsync).
+  return txn.commit(what);
+}
+
+/// The open's sweep: removes asset files that have no row (a crash after a deleteSession's commit
+/// and before its unlink, or between a putAsset's rename and its row).
+Status removeOrphanAssetFiles(Connection& db, const fs::path& assets_dir) {
+  std::vector<std::string> candidates;
+  std::error_code ec;
+  for (fs::directory_iterator it(assets_dir, ec), end; !ec && it != end; it.increment(ec)) {
+    std::string name = it->path().filename().string();
+    if (isSha256Hex(name)) candidates.push_back(std::move(name));
+  }
+  if (ec) return ioError("listing " + assets_dir.string() + ": " + ec.message());
+  return unlinkFilesWithoutRow(db, assets_dir, candidates,
+                               "removing asset files without a row in " + assets_dir.string());
+}
+
 // ---- The store --------------------------------------------------------------------------------------
 
 class SqliteStore final : public SessionStore {
@@ -478,25 +526,24 @@ class SqliteStore final : public SessionStore {
     // Hashing and the file write hold no lock: concurrent uploads and journal appends go on.
     std::string id = sha256Hex(bytes);
     const std::string what = "storing asset " + id;
+    const fs::path path = assets_dir_ / id;
     FLEXI_ASSIGN_OR_RETURN(const std::optional<AssetRow> row, findAsset(id, what));
-    const std::optional<std::uint64_t> file_size = regularFileSize(assets_dir_ / id);
-    if (row && file_size == row->size) return id;  // stored already: nothing to write
-    // A file of the right size is a complete earlier write (it was renamed in only after fsync)
-    // whose row a crash prevented; adopt it. Otherwise (missing, damaged) write it.
-    if (file_size != bytes.size()) FLEXI_RETURN_IF_ERROR(writeFileAtomically(assets_dir_, id, bytes));
-    if (!row) {
-      std::lock_guard lock(write_mu_);
-      FLEXI_ASSIGN_OR_RETURN(
-          Stmt insert, writer_->prepare("INSERT INTO assets(id, media_type, size, created_ms) VALUES(?1, ?2, ?3, ?4) "
-                                        "ON CONFLICT(id) DO NOTHING",
-                                        what));
-      FLEXI_RETURN_IF_ERROR(insert.bind(1, std::string_view(id))
-                                .bind(2, media_type)
-                                .bind(3, static_cast<std::int64_t>(bytes.size()))
-                                .bind(4, nowMs())
-                                .run(what));
+    if (row && regularFileSize(path) == row->size) return id;  // stored already: nothing to write
+    // Each round: make the file complete, then insert the row if the file is still there. A
+    // concurrent deleteSession collecting these bytes may unlink the file between the two (it
+    // unlinks only files without a row); then write it again. Each retry needs another deletion of
+    // these very bytes in that window, so a few rounds are plenty.
+    constexpr int kMaxRounds = 8;
+    for (int round = 0; round < kMaxRounds; ++round) {
+      // A file of the right size is a complete earlier write (it was renamed in only after fsync)
+      // whose row a crash prevented, or a racing putAsset's; adopt it. Otherwise (missing,
+      // damaged) write it.
+      if (regularFileSize(path) != bytes.size()) FLEXI_RETURN_IF_ERROR(writeFileAtomically(assets_dir_, id, bytes));
+      FLEXI_ASSIGN_OR_RETURN(const bool stored, insertRowIfFileIsThere(id, media_type, bytes.size(), what));
+      if (stored) return id;
     }
-    return id;
+    return ioError(what + ": its file was deleted " + std::to_string(kMaxRounds) +
+                   " times while being stored (by concurrent deletions of sessions using these bytes)");
   }
 
   Expected<Asset> getAsset(const std::string& id) override {
@@ -507,7 +554,17 @@ class SqliteStore final : public SessionStore {
     Asset asset;
     asset.id = id;
     asset.media_type = row->media_type;
-    FLEXI_ASSIGN_OR_RETURN(asset.bytes, readWholeFile(assets_dir_ / id, row->size));
+    Expected<std::string> bytes = readWholeFile(assets_dir_ / id, row->size);
+    if (!bytes) {
+      // A deleteSession may have collected the asset between the row lookup and the read: that is
+      // "not found", while a file missing under a row is damage (the I/O error says which file).
+      if (!regularFileSize(assets_dir_ / id)) {
+        FLEXI_ASSIGN_OR_RETURN(const std::optional<AssetRow> again, findAsset(id, what));
+        if (!again) return notFound("no asset " + id + " (deleted with the last session that used it)");
+      }
+      return bytes.status();
+    }
+    asset.bytes = std::move(bytes).value();
     if (options_.verify_assets_on_read && sha256Hex(asset.bytes) != id)
       return parseError("asset file " + (assets_dir_ / id).string() + " does not hash to its id (damaged)");
     return asset;
@@ -600,11 +657,94 @@ class SqliteStore final : public SessionStore {
     FLEXI_RETURN_IF_ERROR(checkSessionId(id));
     const std::string what = "deleting session " + quoteId(id);
     std::lock_guard lock(write_mu_);
-    // One statement, so atomic; the journal and snapshot rows go with it (ON DELETE CASCADE).
-    FLEXI_ASSIGN_OR_RETURN(Stmt del, writer_->prepare("DELETE FROM sessions WHERE id = ?1", what));
-    FLEXI_RETURN_IF_ERROR(del.bind(1, std::string_view(id)).run(what));
-    if (sqlite3_changes(writer_->handle()) == 0) return notFound("no session " + quoteId(id));
+    std::vector<std::string> collected;  // asset rows deleted, whose files go after the commit
+    {
+      Transaction txn(*writer_);
+      FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
+      std::vector<std::string> referenced;
+      {
+        FLEXI_ASSIGN_OR_RETURN(Stmt s, writer_->prepare("SELECT asset_id FROM asset_refs WHERE session_id = ?1", what));
+        s.bind(1, std::string_view(id));
+        while (true) {
+          FLEXI_ASSIGN_OR_RETURN(const bool row, s.step(what));
+          if (!row) break;
+          referenced.push_back(s.text(0));
+        }
+      }
+      {
+        // The journal, snapshot and reference rows go with it (ON DELETE CASCADE).
+        FLEXI_ASSIGN_OR_RETURN(Stmt del, writer_->prepare("DELETE FROM sessions WHERE id = ?1", what));
+        FLEXI_RETURN_IF_ERROR(del.bind(1, std::string_view(id)).run(what));
+        if (sqlite3_changes(writer_->handle()) == 0) return notFound("no session " + quoteId(id));
+      }
+      for (const std::string& asset_id : referenced) {
+        // This session's references are gone now; any left belong to other sessions.
+        FLEXI_ASSIGN_OR_RETURN(Stmt del, writer_->prepare("DELETE FROM assets WHERE id = ?1 AND pinned = 0 AND NOT "
+                                                          "EXISTS(SELECT 1 FROM asset_refs WHERE asset_id = ?1)",
+                                                          what));
+        FLEXI_RETURN_IF_ERROR(del.bind(1, std::string_view(asset_id)).run(what));
+        if (sqlite3_changes(writer_->handle()) != 0) collected.push_back(asset_id);
+      }
+      FLEXI_RETURN_IF_ERROR(txn.commit(what));
+    }
+    // The deletion is durable; the files are cleanup. Should it fail (SQLite busy, I/O error), the
+    // files have no row, so the next open removes them: the session is deleted either way.
+    (void)unlinkFilesWithoutRow(*writer_, assets_dir_, collected, "removing the asset files of " + what);
     return Status::ok();
+  }
+
+  Status addAssetRefs(const std::string& session_id, const std::vector<std::string>& asset_ids) override {
+    FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
+    for (const std::string& asset_id : asset_ids)
+      if (!isSha256Hex(asset_id))
+        return invalidArgument("malformed asset id " + quoteId(asset_id) + " (64 lowercase hex digits)");
+    const std::string what = "recording the assets of session " + quoteId(session_id);
+    std::lock_guard lock(write_mu_);
+    Transaction txn(*writer_);
+    FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
+    FLEXI_RETURN_IF_ERROR(lastRevision(session_id, what).status());  // kNotFound for an unknown session
+    for (const std::string& asset_id : asset_ids) {
+      // Checked here rather than left to the foreign key, for a kNotFound that names the asset.
+      {
+        FLEXI_ASSIGN_OR_RETURN(Stmt s, writer_->prepare("SELECT 1 FROM assets WHERE id = ?1", what));
+        s.bind(1, std::string_view(asset_id));
+        FLEXI_ASSIGN_OR_RETURN(const bool found, s.step(what));
+        if (!found) return notFound("no asset " + asset_id + " (never stored, or deleted with its last session)");
+      }
+      FLEXI_ASSIGN_OR_RETURN(Stmt ins, writer_->prepare("INSERT INTO asset_refs(session_id, asset_id) VALUES(?1, ?2) "
+                                                        "ON CONFLICT DO NOTHING",
+                                                        what));
+      FLEXI_RETURN_IF_ERROR(ins.bind(1, std::string_view(session_id)).bind(2, std::string_view(asset_id)).run(what));
+    }
+    return txn.commit(what);
+  }
+
+  Expected<std::vector<std::string>> assetRefs(const std::string& session_id) override {
+    FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
+    const std::string what = "listing the assets of session " + quoteId(session_id);
+    FLEXI_ASSIGN_OR_RETURN(ReaderLease reader, acquireReader(what));
+    Connection& db = reader.conn();
+    Transaction txn(db);  // the session check and the list from the same committed state
+    FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/false, what));
+    {
+      FLEXI_ASSIGN_OR_RETURN(Stmt s, db.prepare("SELECT 1 FROM sessions WHERE id = ?1", what));
+      s.bind(1, std::string_view(session_id));
+      FLEXI_ASSIGN_OR_RETURN(const bool found, s.step(what));
+      if (!found) return notFound("no session " + quoteId(session_id));
+    }
+    std::vector<std::string> out;
+    {
+      FLEXI_ASSIGN_OR_RETURN(
+          Stmt s, db.prepare("SELECT asset_id FROM asset_refs WHERE session_id = ?1 ORDER BY asset_id", what));
+      s.bind(1, std::string_view(session_id));
+      while (true) {
+        FLEXI_ASSIGN_OR_RETURN(const bool row, s.step(what));
+        if (!row) break;
+        out.push_back(s.text(0));
+      }
+    }
+    FLEXI_RETURN_IF_ERROR(txn.commit(what));
+    return out;
   }
 
   Status touch(const std::string& id) override {
@@ -761,6 +901,29 @@ class SqliteStore final : public SessionStore {
     return std::optional<AssetRow>(AssetRow{s.text(0), static_cast<std::uint64_t>(s.int64(1))});
   }
 
+  /// Inserts the asset's row (when missing) if its file is in place with `size` bytes; false, with
+  /// nothing written, when the file is gone. The check and the insert happen under write_mu_ and
+  /// SQLite's write lock, which every unlink of an asset file also holds (unlinkFilesWithoutRow), so
+  /// the file cannot vanish between them: a row is never inserted without its file.
+  Expected<bool> insertRowIfFileIsThere(const std::string& id, std::string_view media_type, std::uint64_t size,
+                                        std::string_view what) {
+    std::lock_guard lock(write_mu_);
+    Transaction txn(*writer_);
+    FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
+    if (regularFileSize(assets_dir_ / id) != size) return false;  // rolls back the empty transaction
+    FLEXI_ASSIGN_OR_RETURN(
+        Stmt insert, writer_->prepare("INSERT INTO assets(id, media_type, size, created_ms) VALUES(?1, ?2, ?3, ?4) "
+                                      "ON CONFLICT(id) DO NOTHING",
+                                      what));
+    FLEXI_RETURN_IF_ERROR(insert.bind(1, std::string_view(id))
+                              .bind(2, media_type)
+                              .bind(3, static_cast<std::int64_t>(size))
+                              .bind(4, nowMs())
+                              .run(what));
+    FLEXI_RETURN_IF_ERROR(txn.commit(what));
+    return true;
+  }
+
   /// The session's last revision, on the writer inside its transaction; kNotFound.
   Expected<std::uint64_t> lastRevision(const std::string& session_id, std::string_view what) {
     FLEXI_ASSIGN_OR_RETURN(Stmt s, writer_->prepare("SELECT last_revision FROM sessions WHERE id = ?1", what));
@@ -811,6 +974,7 @@ Expected<std::unique_ptr<SessionStore>> openSqliteStore(const std::string& data_
   FLEXI_RETURN_IF_ERROR(fsyncDirectory(dir));
   FLEXI_RETURN_IF_ERROR(fsyncDirectory(assets_dir));
   removeDeadTempFiles(assets_dir);
+  FLEXI_RETURN_IF_ERROR(removeOrphanAssetFiles(*writer, assets_dir));
 
   auto store = std::make_unique<SqliteStore>(db_path, assets_dir, options, std::move(writer));
   // Open one reader now so that an unusable file is reported here rather than on the first read.

@@ -2,7 +2,8 @@
 // The embedded SessionStore: SQLite (Debian's libsqlite3) in a data directory, assets as files.
 //
 // Layout of `data_dir`:
-//   flexistickers.db (+ -wal, -shm)  sessions, journals, snapshots, and one row per asset
+//   flexistickers.db (+ -wal, -shm)  sessions, journals, snapshots, one row per asset, and the
+//                                    asset references (session, asset) of addAssetRefs
 //   assets/<sha256>                  the bytes of each asset, one immutable file per hash
 //
 // Why assets are files and not BLOBs: meshes and photographs reach hundreds of MB. As a BLOB, a
@@ -14,10 +15,38 @@
 //   1. write assets/.tmp-<unique> , fsync it, rename it to assets/<sha256>, fsync the directory
 //      (rename is atomic: a reader or a crash sees no file or the whole file; same bytes from two
 //      racing writers rename onto the same name harmlessly);
-//   2. only then insert the asset's row (one small transaction).
-// A crash between 1 and 2 leaves an unreferenced but correct file that the next putAsset of those
-// bytes adopts; a row never points at a file that was not durable first. Leftover .tmp- files
-// from a crash are removed when the store opens.
+//   2. only then insert the asset's row (one small transaction), after checking -- under the
+//      write lock, in that transaction -- that the file is still there (see "Deleting assets");
+//      if it is not, write it again and retry.
+// A row never points at a file that was not durable first. A crash between 1 and 2 leaves a
+// correct file without a row, which the next open removes (below); leftover .tmp- files from a
+// crash are removed then too. (A file without a row found by a running putAsset is adopted.)
+//
+// Deleting assets (deleteSession): one transaction deletes the session (its journal, snapshots and
+// references go by ON DELETE CASCADE) and the rows of the assets it referenced that are now
+// referenced by no session and not pinned; after the COMMIT the files of those rows are unlinked.
+// Rows go before files so that a crash never leaves a row without its file: a crash between the
+// commit and the unlink leaves files without a row, which the next open removes. Every unlink of
+// an asset file -- here and at open -- happens while holding SQLite's write lock (BEGIN
+// IMMEDIATE) and only after checking that the file has no row; every row insert checks that the
+// file exists while holding the same lock. So a putAsset of the same bytes racing the deletion
+// (in this process or another) either inserts its row first, and the file is kept, or finds its
+// freshly written file unlinked and writes it again: it never ends with a row but no file. A
+// putAsset that found the asset complete and returned before the deletion committed loses it
+// (the deletion came after it); see SessionStore's "Asset references" for what the caller does.
+// Files that fail to unlink (an I/O error) stay as orphans for the next open; deleteSession still
+// succeeds, its rows are gone. The open's sweep lists assets/ and removes every file named like
+// an asset id that has no row; it follows the same locking rule, so it is safe even while another
+// process on the directory stores assets (its putAsset writes the file again). Other file names
+// are left alone. The rule holds for every process that runs this code; a version-1 build that
+// still has the directory open while a newer one migrates it does not check, so stop old servers
+// before upgrading (the usual deployment: one server process per data directory).
+//
+// Pinned assets (schema version 2): the assets of a version-1 database were stored before
+// sessions recorded references, so which old session uses which asset is unknown. The migration
+// marks every asset that exists then as pinned, and pinned assets are never deleted: a legacy
+// asset shared by an old session and a new one survives the deletion of the new one (and of the
+// old one). Only assets first stored by this version can be collected.
 //
 // Durability settings (fixed, not options, because the server's contract depends on them):
 //  - journal_mode=WAL: readers never block the writer and vice versa, and a commit is one
@@ -28,7 +57,8 @@
 //    NOT a power loss or kernel crash, which can roll back the last acknowledged edits. "An edit is
 //    acknowledged only after it is durable" therefore needs FULL. (A kill -9 test cannot tell the
 //    two apart: only a power cut can, so this comment and the code review are the guard.)
-//  - foreign_keys=ON: journal and snapshot rows die with their session (ON DELETE CASCADE).
+//  - foreign_keys=ON: journal, snapshot and reference rows die with their session (ON DELETE
+//    CASCADE), and a reference cannot name a missing asset.
 //  - busy_timeout: another process on the same directory (a second server by mistake, the sqlite3
 //    shell) makes us wait that long for its lock instead of failing at once.
 //
@@ -56,7 +86,8 @@
 namespace flexi::server {
 
 /// The schema version this build writes (PRAGMA user_version).
-inline constexpr int kSqliteSchemaVersion = 1;
+/// 1: assets, sessions, journal, snapshots. 2: asset_refs, assets.pinned (see "Pinned assets").
+inline constexpr int kSqliteSchemaVersion = 2;
 /// PRAGMA application_id of a FlexiStickers database ("FLXS").
 inline constexpr std::int32_t kSqliteApplicationId = 0x464C5853;
 /// The database's file name inside the data directory.
@@ -77,7 +108,8 @@ struct SqliteStoreOptions {
 };
 
 /// Opens (creating when missing) the store in `data_dir`: creates the directory, `data_dir/
-/// flexistickers.db` and `data_dir/assets/`, and migrates the schema to kSqliteSchemaVersion.
+/// flexistickers.db` and `data_dir/assets/`, migrates the schema to kSqliteSchemaVersion, and
+/// removes the leftovers of crashed writers (dead .tmp- files, asset files without a row).
 /// Errors: kIoError (directory or file not creatable, SQLite I/O error), kParseError (not a SQLite
 /// database, corrupt), kFailedPrecondition (newer schema version, another application's database),
 /// kInvalidArgument (bad options). Several stores (or processes) may open one directory; SQLite's

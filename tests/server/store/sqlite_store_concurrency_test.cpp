@@ -1,13 +1,19 @@
 // The store from many threads at once: the server's worker pool calls it this way.
 
 #include <gtest/gtest.h>
+#include <sqlite3.h>
 
+#include <algorithm>
 #include <atomic>
+#include <chrono>
+#include <filesystem>
 #include <latch>
+#include <random>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "server/store/sha256.h"
 #include "server/store/sqlite_store.h"
 #include "tests/server/store/store_test_util.h"
 
@@ -189,6 +195,102 @@ TEST(SqliteStoreConcurrency, SameAssetFromManyThreads) {
   }
   EXPECT_EQ(files, 2u);
   for (int t = 0; t < 2; ++t) EXPECT_TRUE(store.getAsset(ids[t])) << ids[t];
+}
+
+TEST(SqliteStoreConcurrency, PutAssetRacingTheDeletionOfItsLastSessionStaysConsistent) {
+  // Each round: session r<k> is the only user of bytes X; one thread deletes it (collecting X: row,
+  // commit, then unlink) while another puts X again after a random delay, so that the put's row
+  // lookup, file check, write and insert land all over the deletion. Whatever the order, X must
+  // end stored completely (row, file, bytes) or not at all (no row, no file).
+  TempDir dir;
+  auto opened = openSqliteStore(dir.str());
+  ASSERT_TRUE(opened) << opened.status().toString();
+  SessionStore& store = **opened;
+  const std::string bytes(4096, 'x');  // small: the put's hashing adds little to its delay
+  const std::string id = sha256Hex(bytes);
+  const std::filesystem::path file = dir.path() / "assets" / id;
+  sqlite3* db = nullptr;  // to look at the row beside the store
+  ASSERT_EQ(sqlite3_open_v2((dir.path() / kSqliteDatabaseFileName).c_str(), &db, SQLITE_OPEN_READONLY, nullptr),
+            SQLITE_OK);
+  sqlite3_stmt* row_query = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(db, "SELECT 1 FROM assets WHERE id = ?1", -1, &row_query, nullptr), SQLITE_OK);
+  sqlite3_bind_text(row_query, 1, id.c_str(), -1, SQLITE_TRANSIENT);
+  auto rowExists = [&] {
+    const int rc = sqlite3_step(row_query);
+    sqlite3_reset(row_query);
+    EXPECT_TRUE(rc == SQLITE_ROW || rc == SQLITE_DONE) << sqlite3_errmsg(db);
+    return rc == SQLITE_ROW;
+  };
+
+  // How long a collecting deletion takes here (the median of a few), to spread the put's start
+  // around its end, where the commit and the unlink are: with the put's row insert not checking
+  // for the file, this test fails within about a hundred rounds.
+  std::vector<long> delete_us;
+  for (int k = 0; k < 5; ++k) {
+    const std::string session = cat({"calibrate", std::to_string(k)});
+    ASSERT_TRUE(store.putAsset(bytes, "a/b"));
+    ASSERT_TRUE(store.createSession(session, "{}"));
+    ASSERT_TRUE(store.addAssetRefs(session, {id}));
+    const auto t0 = std::chrono::steady_clock::now();
+    ASSERT_TRUE(store.deleteSession(session));
+    delete_us.push_back(static_cast<long>(
+        std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now() - t0).count()));
+    ASSERT_FALSE(store.hasAsset(id));
+  }
+  std::sort(delete_us.begin(), delete_us.end());
+  const long median_us = std::max<long>(delete_us[2], 10);
+
+  std::mt19937 rng(12345);
+  std::uniform_int_distribution<long> delay_us(median_us / 2, 3 * median_us / 2);
+  constexpr int kRounds = 200;
+  int ended_stored = 0;
+  for (int round = 0; round < kRounds; ++round) {
+    SCOPED_TRACE(cat({"round ", std::to_string(round)}));
+    const std::string session = cat({"r", std::to_string(round)});
+    ASSERT_TRUE(store.createSession(session, "{}"));
+    // X is stored (maybe again: the previous round may have ended without it) and used only here.
+    ASSERT_TRUE(store.putAsset(bytes, "a/b"));
+    ASSERT_TRUE(store.addAssetRefs(session, {id}));
+    const auto put_delay = std::chrono::microseconds(delay_us(rng));
+    Status deleted;
+    Expected<std::string> put = Status(StatusCode::kIoError, "unset");
+    std::latch start(2);
+    std::thread deleter([&] {
+      start.arrive_and_wait();
+      deleted = store.deleteSession(session);
+    });
+    std::thread putter([&] {
+      start.arrive_and_wait();
+      std::this_thread::sleep_for(put_delay);
+      put = store.putAsset(bytes, "a/b");
+    });
+    deleter.join();
+    putter.join();
+    ASSERT_TRUE(deleted) << deleted.toString();
+    ASSERT_TRUE(put) << put.status().toString();
+    ASSERT_EQ(*put, id);
+    const bool row = rowExists();
+    const bool has_file = std::filesystem::exists(file);
+    ASSERT_EQ(row, has_file) << (row ? "a row without its file" : "a file without its row");
+    ASSERT_EQ(store.hasAsset(id), row);
+    Expected<Asset> got = store.getAsset(id);
+    if (row) {
+      ASSERT_TRUE(got) << got.status().toString();
+      ASSERT_TRUE(got->bytes == bytes);
+      ++ended_stored;
+    } else {
+      ASSERT_EQ(got.status().code(), StatusCode::kNotFound) << got.status().toString();
+    }
+  }
+  sqlite3_finalize(row_query);
+  sqlite3_close(db);
+  // Both outcomes happen: otherwise the rounds did not race (the put came always before or always after).
+  EXPECT_GT(ended_stored, 0);
+  EXPECT_LT(ended_stored, kRounds);
+  std::size_t temp_files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir.path() / "assets"))
+    temp_files += e.path().filename().string().size() != 64u;
+  EXPECT_EQ(temp_files, 0u);
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
-// "Acknowledged means durable" under kill -9: a child process appends (or stores assets) and
-// reports each acknowledgement through a pipe; the parent SIGKILLs it at a random point, reopens the
-// store and checks that everything acknowledged is there, and that the journal has no gap.
+// "Acknowledged means durable" under kill -9: a child process appends (or stores assets, or deletes
+// sessions with their assets) and reports each acknowledgement through a pipe; the parent SIGKILLs
+// it at a random point, reopens the store and checks that everything acknowledged is there (or, for
+// deletions, gone), that the journal has no gap, and that no asset file and row lost each other.
 
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -169,6 +170,68 @@ TEST(SqliteStoreCrash, AcknowledgedAssetsSurviveKill9) {
   // The temp file of the write the kill interrupted (if any) was cleaned up by the reopen.
   for (const auto& e : fs::directory_iterator(dir.path() / "assets"))
     EXPECT_NE(e.path().filename().string().rfind(".tmp-", 0), 0u) << e.path();
+}
+
+TEST(SqliteStoreCrash, DeletedSessionsAssetsNeitherDangleNorComeBackAfterKill9) {
+  // The child creates sessions that each use a fresh asset and a shared one, deletes each again
+  // (collecting the fresh asset: rows, commit, unlink), and acknowledges each deletion. Killed at a
+  // random point -- maybe between a commit and its unlink, or between a put's rename and its row --
+  // the reopened store must hold no asset file without a row and no row without its file.
+  TempDir dir;
+  const std::string shared = assetBytes(1'000'000);
+  const std::string shared_id = sha256Hex(shared);
+  {
+    auto store = openSqliteStore(dir.str());
+    ASSERT_TRUE(store) << store.status().toString();
+    ASSERT_TRUE((*store)->putAsset(shared, "application/octet-stream"));
+    ASSERT_TRUE((*store)->createSession("keeper", "{}"));
+    ASSERT_TRUE((*store)->addAssetRefs("keeper", {shared_id}));
+  }
+  std::random_device rd;
+  const unsigned seed = rd();
+  SCOPED_TRACE(cat({"seed ", std::to_string(seed)}));
+  std::mt19937 rng(seed);
+  const std::size_t n = std::uniform_int_distribution<std::size_t>(5, 30)(rng);
+  const std::vector<std::uint64_t> acked = runAndKill(n, [&](int out) {
+    auto store = openSqliteStore(dir.str());
+    if (!store) return 2;
+    for (std::uint64_t i = 0;; ++i) {
+      const std::string session = cat({"s", std::to_string(i)});
+      if (!(*store)->createSession(session, "{}")) return 3;
+      Expected<std::string> id = (*store)->putAsset(assetBytes(i), "application/octet-stream");
+      if (!id) return 4;
+      if (!(*store)->addAssetRefs(session, {*id, shared_id})) return 5;
+      if (!(*store)->deleteSession(session)) return 6;
+      if (!writeAll(out, &i, sizeof(i))) return 7;
+    }
+  });
+  ASSERT_GE(acked.size(), n);
+
+  auto store = openSqliteStore(dir.str());
+  ASSERT_TRUE(store) << store.status().toString();
+  // Acknowledged deletions took their asset with them, and it did not come back.
+  for (std::uint64_t i : acked) {
+    const std::string id = sha256Hex(assetBytes(i));
+    EXPECT_EQ((*store)->getAsset(id).status().code(), StatusCode::kNotFound) << i;
+    EXPECT_FALSE(fs::exists(dir.path() / "assets" / id)) << i;
+  }
+  // The shared asset stayed with its other session.
+  Expected<Asset> a = (*store)->getAsset(shared_id);
+  ASSERT_TRUE(a) << a.status().toString();
+  EXPECT_TRUE(a->bytes == shared);
+  // Every file left is a complete asset with its row (hasAsset checks both); no temp files.
+  std::size_t files = 0;
+  for (const auto& e : fs::directory_iterator(dir.path() / "assets")) {
+    const std::string name = e.path().filename().string();
+    EXPECT_TRUE(isSha256Hex(name)) << name;
+    EXPECT_TRUE((*store)->hasAsset(name)) << "a file without its row: " << name;
+    ++files;
+  }
+  // At most the session in flight at the kill still holds its asset.
+  EXPECT_LE(files, 2u);
+  Expected<std::vector<SessionSummary>> sessions = (*store)->listSessions();
+  ASSERT_TRUE(sessions) << sessions.status().toString();
+  EXPECT_LE(sessions->size(), 2u);
 }
 
 }  // namespace

@@ -57,6 +57,38 @@ void rawSql(const TempDir& dir, const char* sql) {
   sqlite3_close(db);
 }
 
+/// True when the store's database has a row for asset `id` (read directly, beside the store).
+bool assetRowExists(const TempDir& dir, const std::string& id) {
+  sqlite3* db = nullptr;
+  EXPECT_EQ(sqlite3_open_v2((dir.path() / kSqliteDatabaseFileName).c_str(), &db, SQLITE_OPEN_READONLY, nullptr),
+            SQLITE_OK);
+  sqlite3_stmt* st = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(db, "SELECT 1 FROM assets WHERE id = ?1", -1, &st, nullptr), SQLITE_OK);
+  sqlite3_bind_text(st, 1, id.c_str(), -1, SQLITE_TRANSIENT);
+  const int rc = sqlite3_step(st);
+  EXPECT_TRUE(rc == SQLITE_ROW || rc == SQLITE_DONE) << sqlite3_errmsg(db);
+  sqlite3_finalize(st);
+  sqlite3_close(db);
+  return rc == SQLITE_ROW;
+}
+
+bool assetFileExists(const TempDir& dir, const std::string& id) { return fs::exists(dir.path() / "assets" / id); }
+
+/// Stored completely (row, file, bytes) or not at all (no row, no file); anything else fails.
+void expectAssetState(SessionStore& store, const TempDir& dir, const std::string& bytes, bool stored) {
+  const std::string id = sha256Hex(bytes);
+  EXPECT_EQ(assetRowExists(dir, id), stored) << id;
+  EXPECT_EQ(assetFileExists(dir, id), stored) << id;
+  EXPECT_EQ(store.hasAsset(id), stored) << id;
+  Expected<Asset> a = store.getAsset(id);
+  if (stored) {
+    ASSERT_TRUE(a) << a.status().toString();
+    EXPECT_TRUE(a->bytes == bytes) << id;
+  } else {
+    EXPECT_EQ(a.status().code(), StatusCode::kNotFound) << a.status().toString();
+  }
+}
+
 // ---- Opening ----------------------------------------------------------------------------------------
 
 TEST(SqliteStore, OpenCreatesDirectoryAndDatabase) {
@@ -459,6 +491,230 @@ TEST(SqliteStore, SnapshotReturnedWithLaterEntries) {
   ASSERT_TRUE(store->deleteSession("s"));
   ASSERT_TRUE(store->createSession("s", "{}"));
   EXPECT_FALSE(store->loadSession("s")->snapshot);
+}
+
+// ---- Asset references and deletion ------------------------------------------------------------------
+
+TEST(SqliteStore, AssetRefsAreRecordedOnceAndListedSorted) {
+  TempDir dir;
+  auto store = openOrDie(dir);
+  ASSERT_TRUE(store);
+  Expected<std::string> x = store->putAsset("x bytes", "a/b");
+  Expected<std::string> y = store->putAsset("y bytes", "a/b");
+  ASSERT_TRUE(x && y);
+  ASSERT_TRUE(store->createSession("s", "{}"));
+  ASSERT_TRUE(store->createSession("t", "{}"));
+  Expected<std::vector<std::string>> refs = store->assetRefs("s");
+  ASSERT_TRUE(refs) << refs.status().toString();
+  EXPECT_TRUE(refs->empty());
+  EXPECT_TRUE(store->addAssetRefs("s", {}));  // only checks the session
+  ASSERT_TRUE(store->addAssetRefs("s", {*y, *x, *y}));
+  ASSERT_TRUE(store->addAssetRefs("s", {*x}));  // idempotent
+  std::vector<std::string> sorted{*x, *y};
+  std::sort(sorted.begin(), sorted.end());
+  refs = store->assetRefs("s");
+  ASSERT_TRUE(refs) << refs.status().toString();
+  EXPECT_EQ(*refs, sorted);
+  EXPECT_TRUE(store->assetRefs("t")->empty());  // per session
+  // Durable: still there after a reopen.
+  store.reset();
+  store = openOrDie(dir);
+  ASSERT_TRUE(store);
+  EXPECT_EQ(*store->assetRefs("s"), sorted);
+}
+
+TEST(SqliteStore, AssetRefErrorsRecordNothing) {
+  TempDir dir;
+  auto store = openOrDie(dir);
+  ASSERT_TRUE(store);
+  Expected<std::string> x = store->putAsset("x bytes", "a/b");
+  ASSERT_TRUE(x);
+  ASSERT_TRUE(store->createSession("s", "{}"));
+  const std::string absent = sha256Hex("never stored");
+
+  Status unknown_session = store->addAssetRefs("nope", {*x});
+  EXPECT_EQ(unknown_session.code(), StatusCode::kNotFound) << unknown_session.toString();
+  EXPECT_EQ(store->addAssetRefs("nope", {}).code(), StatusCode::kNotFound);
+  EXPECT_EQ(store->assetRefs("nope").status().code(), StatusCode::kNotFound);
+
+  // All or nothing: the stored asset before the missing one is not recorded either.
+  Status unknown_asset = store->addAssetRefs("s", {*x, absent});
+  EXPECT_EQ(unknown_asset.code(), StatusCode::kNotFound) << unknown_asset.toString();
+  EXPECT_NE(unknown_asset.message().find(absent), std::string::npos) << unknown_asset.toString();
+  for (const std::string& bad :
+       std::vector<std::string>{"", "abc", "../flexistickers.db", std::string(64, 'G'), std::string(64, 'A')}) {
+    EXPECT_EQ(store->addAssetRefs("s", {*x, bad}).code(), StatusCode::kInvalidArgument) << bad;
+  }
+  EXPECT_TRUE(store->assetRefs("s")->empty());
+  EXPECT_EQ(store->addAssetRefs("", {*x}).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->addAssetRefs(std::string(kMaxSessionIdBytes + 1, 's'), {*x}).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->assetRefs("").status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(SqliteStore, DeleteSessionRemovesOnlyAssetsNoOtherSessionUses) {
+  TempDir dir;
+  auto store = openOrDie(dir);
+  ASSERT_TRUE(store);
+  const std::string own_a = randomBytes(50'000, 10), own_b = randomBytes(50'000, 11);
+  const std::string shared = randomBytes(50'000, 12), upload = randomBytes(50'000, 13);
+  for (const std::string* bytes : {&own_a, &own_b, &shared, &upload}) ASSERT_TRUE(store->putAsset(*bytes, "a/b"));
+  ASSERT_TRUE(store->createSession("a", "{}"));
+  ASSERT_TRUE(store->createSession("b", "{}"));
+  ASSERT_TRUE(store->createSession("bystander", "{}"));
+  ASSERT_TRUE(store->addAssetRefs("a", {sha256Hex(own_a), sha256Hex(shared)}));
+  ASSERT_TRUE(store->addAssetRefs("b", {sha256Hex(shared), sha256Hex(own_b)}));
+  ASSERT_TRUE(store->append("a", 0, "{}"));
+
+  // A session without references takes nothing with it.
+  ASSERT_TRUE(store->deleteSession("bystander"));
+  for (const std::string* bytes : {&own_a, &own_b, &shared, &upload}) expectAssetState(*store, dir, *bytes, true);
+
+  ASSERT_TRUE(store->deleteSession("a"));
+  expectAssetState(*store, dir, own_a, false);  // only a used it: row and file gone
+  expectAssetState(*store, dir, shared, true);  // b still uses it
+  expectAssetState(*store, dir, own_b, true);
+  expectAssetState(*store, dir, upload, true);   // never referenced: never collected
+  EXPECT_EQ(store->assetRefs("b")->size(), 2u);  // b's references untouched
+
+  ASSERT_TRUE(store->deleteSession("b"));
+  expectAssetState(*store, dir, shared, false);  // its last session is gone
+  expectAssetState(*store, dir, own_b, false);
+  expectAssetState(*store, dir, upload, true);
+  EXPECT_EQ(filesIn(dir.path() / "assets").size(), 1u);
+
+  // A reopen changes nothing (the upload has its row, so the orphan sweep keeps it).
+  store.reset();
+  store = openOrDie(dir);
+  ASSERT_TRUE(store);
+  expectAssetState(*store, dir, upload, true);
+  expectAssetState(*store, dir, shared, false);
+}
+
+TEST(SqliteStore, CollectedAssetCanBeStoredAndReferencedAgain) {
+  TempDir dir;
+  auto store = openOrDie(dir);
+  ASSERT_TRUE(store);
+  const std::string bytes = randomBytes(10'000, 20);
+  Expected<std::string> id = store->putAsset(bytes, "image/png");
+  ASSERT_TRUE(id);
+  ASSERT_TRUE(store->createSession("old", "{}"));
+  ASSERT_TRUE(store->addAssetRefs("old", {*id}));
+  ASSERT_TRUE(store->deleteSession("old"));
+  expectAssetState(*store, dir, bytes, false);
+  ASSERT_TRUE(store->createSession("new", "{}"));
+  EXPECT_EQ(store->addAssetRefs("new", {*id}).code(), StatusCode::kNotFound);  // what the caller then does:
+  Expected<std::string> again = store->putAsset(bytes, "image/jpeg");
+  ASSERT_TRUE(again) << again.status().toString();
+  EXPECT_EQ(*again, *id);
+  ASSERT_TRUE(store->addAssetRefs("new", {*id}));
+  expectAssetState(*store, dir, bytes, true);
+  EXPECT_EQ(store->getAsset(*id)->media_type, "image/jpeg");  // a new asset: the new put's type
+}
+
+TEST(SqliteStore, MigrationFromVersion1PinsTheExistingAssets) {
+  TempDir dir;
+  // A database as version 1 wrote it: its tables as kMigrations[0] creates them, one session, two
+  // assets (one shared later by a new session, one only by the old session as far as anyone knows).
+  const std::string legacy_shared = randomBytes(20'000, 30), legacy_only = randomBytes(20'000, 31);
+  const std::string shared_id = sha256Hex(legacy_shared), only_id = sha256Hex(legacy_only);
+  fs::create_directories(dir.path() / "assets");
+  std::ofstream(dir.path() / "assets" / shared_id, std::ios::binary) << legacy_shared;
+  std::ofstream(dir.path() / "assets" / only_id, std::ios::binary) << legacy_only;
+  rawSql(dir, R"sql(
+PRAGMA application_id = 1179408467;
+PRAGMA user_version = 1;
+CREATE TABLE assets(
+  id TEXT PRIMARY KEY NOT NULL, media_type TEXT NOT NULL, size INTEGER NOT NULL, created_ms INTEGER NOT NULL
+) STRICT, WITHOUT ROWID;
+CREATE TABLE sessions(
+  id TEXT PRIMARY KEY NOT NULL, meta_json TEXT NOT NULL, created_ms INTEGER NOT NULL,
+  last_activity_ms INTEGER NOT NULL, last_revision INTEGER NOT NULL DEFAULT 0
+) STRICT;
+CREATE TABLE journal(
+  session_id TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE, revision INTEGER NOT NULL,
+  edit_json TEXT NOT NULL, unix_ms INTEGER NOT NULL, PRIMARY KEY(session_id, revision)
+) STRICT;
+CREATE TABLE snapshots(
+  session_id TEXT PRIMARY KEY NOT NULL REFERENCES sessions(id) ON DELETE CASCADE, revision INTEGER NOT NULL,
+  state_json TEXT NOT NULL, unix_ms INTEGER NOT NULL
+) STRICT;
+INSERT INTO sessions VALUES('old', '{"mesh":"legacy"}', 1, 2, 1);
+INSERT INTO journal VALUES('old', 1, 'edit1', 2);
+)sql");
+  static_assert(kSqliteApplicationId == 1179408467);
+  rawSql(dir, cat({"INSERT INTO assets VALUES('", shared_id, "', 'model/gltf-binary', 20000, 1)"}).c_str());
+  rawSql(dir, cat({"INSERT INTO assets VALUES('", only_id, "', 'image/png', 20000, 1)"}).c_str());
+
+  auto store = openOrDie(dir);
+  ASSERT_TRUE(store);
+  // The old data reads as before, the old session has no references.
+  Expected<SessionRecord> old = store->loadSession("old");
+  ASSERT_TRUE(old) << old.status().toString();
+  ASSERT_EQ(old->journal.size(), 1u);
+  EXPECT_EQ(old->journal[0].edit_json, "edit1");
+  EXPECT_TRUE(store->assetRefs("old")->empty());
+  expectAssetState(*store, dir, legacy_shared, true);
+  EXPECT_EQ(store->getAsset(shared_id)->media_type, "model/gltf-binary");
+
+  // A new session uses a legacy asset and a new one; deleting it collects only the new one.
+  const std::string fresh = randomBytes(20'000, 32);
+  Expected<std::string> fresh_id = store->putAsset(fresh, "a/b");
+  ASSERT_TRUE(fresh_id);
+  ASSERT_TRUE(store->createSession("new", "{}"));
+  ASSERT_TRUE(store->addAssetRefs("new", {shared_id, *fresh_id}));
+  ASSERT_TRUE(store->deleteSession("new"));
+  expectAssetState(*store, dir, legacy_shared, true);  // the old session may still need it
+  expectAssetState(*store, dir, fresh, false);
+  // Pinned for good: even a session that references the legacy asset explicitly, and the old session
+  // itself, do not take it with them.
+  ASSERT_TRUE(store->addAssetRefs("old", {only_id}));
+  ASSERT_TRUE(store->deleteSession("old"));
+  expectAssetState(*store, dir, legacy_shared, true);
+  expectAssetState(*store, dir, legacy_only, true);
+
+  store.reset();
+  store = openOrDie(dir);  // migrated once: reopening neither re-migrates nor sweeps them
+  ASSERT_TRUE(store);
+  expectAssetState(*store, dir, legacy_shared, true);
+  expectAssetState(*store, dir, legacy_only, true);
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open((dir.path() / kSqliteDatabaseFileName).c_str(), &db), SQLITE_OK);
+  sqlite3_stmt* st = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA user_version", -1, &st, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_step(st), SQLITE_ROW);
+  EXPECT_EQ(sqlite3_column_int(st, 0), 2);
+  sqlite3_finalize(st);
+  sqlite3_close(db);
+}
+
+TEST(SqliteStore, AssetFilesWithoutRowAreRemovedAtOpen) {
+  TempDir dir;
+  const std::string kept = randomBytes(10'000, 40), collected = randomBytes(10'000, 41);
+  {
+    auto store = openOrDie(dir);
+    ASSERT_TRUE(store);
+    ASSERT_TRUE(store->putAsset(kept, "a/b"));
+    ASSERT_TRUE(store->putAsset(collected, "a/b"));
+  }
+  // A crash after deleteSession's commit and before its unlink: the row is gone, the file is not.
+  rawSql(dir, cat({"DELETE FROM assets WHERE id = '", sha256Hex(collected), "'"}).c_str());
+  // A crash between putAsset's rename and its row: a complete file nobody recorded.
+  const std::string unrecorded = randomBytes(10'000, 42);
+  std::ofstream(dir.path() / "assets" / sha256Hex(unrecorded), std::ios::binary) << unrecorded;
+  // Not named like an asset: not ours to judge, left alone.
+  std::ofstream(dir.path() / "assets" / "README") << "x";
+  ASSERT_EQ(filesIn(dir.path() / "assets").size(), 4u);
+
+  auto store = openOrDie(dir);
+  ASSERT_TRUE(store);
+  expectAssetState(*store, dir, kept, true);
+  expectAssetState(*store, dir, collected, false);
+  expectAssetState(*store, dir, unrecorded, false);
+  EXPECT_TRUE(fs::exists(dir.path() / "assets" / "README"));
+  EXPECT_EQ(filesIn(dir.path() / "assets").size(), 2u);
+  // The removed bytes can be stored again.
+  ASSERT_TRUE(store->putAsset(collected, "a/b"));
+  expectAssetState(*store, dir, collected, true);
 }
 
 // ---- Reopening --------------------------------------------------------------------------------------
