@@ -251,6 +251,33 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   serve_cmd->add_flag("--no-demo", serve.no_demo, "Do not create the demo session on an empty store")
       ->envname("FLEXI_NO_DEMO");
+  serve_cmd
+      ->add_option("--session-ttl", serve.session_ttl,
+                   "Delete sessions idle (no edit, nobody connected) for longer than this: seconds or 90s, 15m, "
+                   "12h, 30d; 0 keeps them forever (the demo session is always kept)")
+      ->envname("FLEXI_SESSION_TTL")
+      ->capture_default_str();
+  serve_cmd
+      ->add_option("--max-connections-per-address", serve.max_connections_per_address,
+                   "Open connections from one client address (0 = unlimited; trusted proxies are exempt)")
+      ->envname("FLEXI_MAX_CONNECTIONS_PER_ADDRESS")
+      ->capture_default_str();
+  serve_cmd
+      ->add_option("--max-websockets-per-address", serve.max_websockets_per_address,
+                   "Open WebSockets per client address (behind a trusted proxy: per X-Forwarded-For client)")
+      ->envname("FLEXI_MAX_WEBSOCKETS_PER_ADDRESS")
+      ->capture_default_str();
+  serve_cmd
+      ->add_option("--trust-proxy", serve.trusted_proxies,
+                   "Address of a load balancer in front of the server (repeatable): not limited per address, and "
+                   "its X-Forwarded-For names the client")
+      ->envname("FLEXI_TRUST_PROXY")
+      ->delimiter(',');
+  serve_cmd
+      ->add_option("--max-ws-queued-bytes", serve.max_ws_queued_bytes,
+                   "Bytes all WebSocket outbound queues may hold together; past it the slowest reader is closed")
+      ->envname("FLEXI_MAX_WS_QUEUED_BYTES")
+      ->capture_default_str();
 
   std::string demo_dir, demo_scene = "cylinder";
   CLI::App* demo_cmd = app.add_subcommand("demo", "Write a generated demo case (mesh + constraints) to map");

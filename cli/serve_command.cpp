@@ -1,5 +1,6 @@
 #include "cli/serve_command.h"
 
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 
@@ -9,6 +10,21 @@
 #include "server/transport/server.h"
 
 namespace flexi::cli {
+
+std::optional<long long> parseDurationSeconds(const std::string& text) {
+  if (text.empty() || text.size() > 12) return std::nullopt;
+  long long unit = 1;
+  std::string digits = text;
+  switch (text.back()) {
+    case 's': unit = 1; digits.pop_back(); break;
+    case 'm': unit = 60; digits.pop_back(); break;
+    case 'h': unit = 3600; digits.pop_back(); break;
+    case 'd': unit = 86400; digits.pop_back(); break;
+    default: break;
+  }
+  if (digits.empty() || digits.find_first_not_of("0123456789") != std::string::npos) return std::nullopt;
+  return std::stoll(digits) * unit;  // at most 11 digits × 86400: no overflow
+}
 
 int runServe(const ServeArgs& a) {
   auto fail = [](const std::string& m) {
@@ -28,6 +44,11 @@ int runServe(const ServeArgs& a) {
   mo.max_mesh_faces = a.max_faces;
   mo.max_live_sessions = static_cast<size_t>(std::max(1, a.max_sessions));
   mo.render_threads = a.render_threads;
+  const auto ttl = parseDurationSeconds(a.session_ttl);
+  if (!ttl) return fail("--session-ttl: expected seconds or a duration like 90s, 15m, 12h, 30d; got \"" + a.session_ttl + "\"");
+  mo.session_ttl = std::chrono::seconds(*ttl);
+  if (a.max_connections_per_address < 0 || a.max_websockets_per_address < 0 || a.max_ws_queued_bytes < 0)
+    return fail("the per-address limits and --max-ws-queued-bytes must be >= 0");
   server::SessionManager sessions(store, mo);
 
   server::ApiOptions ao;
@@ -49,6 +70,7 @@ int runServe(const ServeArgs& a) {
     }
   }
   ao.demo_session = demo;
+  if (!demo.empty()) sessions.pin(demo);  // everybody's: neither DELETE nor --session-ttl removes it
   server::Api api(sessions, ao);
 
   server::ServerOptions so;
@@ -59,6 +81,10 @@ int runServe(const ServeArgs& a) {
   so.allowed_origins = a.origins;
   so.ws_messages_per_second = a.messages_per_second;
   so.ws_message_burst = a.messages_per_second;
+  so.max_connections_per_address = static_cast<size_t>(a.max_connections_per_address);
+  so.max_websockets_per_address = static_cast<size_t>(a.max_websockets_per_address);
+  so.trusted_proxies = a.trusted_proxies;
+  so.ws_total_queue_bytes = static_cast<size_t>(a.max_ws_queued_bytes);
   server::Server srv(
       so, [&api](server::Request r) { return api.handle(std::move(r)); }, api.webSocketHandler());
   if (Status st = srv.start(); !st) return fail(st.message());

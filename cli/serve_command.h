@@ -3,6 +3,7 @@
 // WebSocket protocol and the web client's files (server/app/api.h), sessions journaled in the
 // embedded SQLite store under --data (server/store), a demo session on the first start.
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -24,8 +25,16 @@ struct ServeArgs {
   int max_sessions = 64;
   double messages_per_second = 200;
   bool no_demo = false;
+  std::string session_ttl = "0";               // idle sessions older than this are deleted ("0" = never)
+  int max_connections_per_address = 256;       // 0 = unlimited
+  int max_websockets_per_address = 128;        // 0 = unlimited
+  std::vector<std::string> trusted_proxies;    // balancer addresses (X-Forwarded-For trusted from them)
+  long long max_ws_queued_bytes = 256LL << 20;  // all WebSocket outbound queues together; 0 = unlimited
 };
 
 int runServe(const ServeArgs& args);
+
+/// "90", "90s", "15m", "12h", "30d" → seconds; nullopt for anything else (negative, junk, overflow).
+std::optional<long long> parseDurationSeconds(const std::string& text);
 
 }  // namespace flexi::cli

@@ -85,7 +85,9 @@ R = lambda name: {"$ref": "#/components/responses/" + name}
 P = lambda name: {"$ref": "#/components/parameters/" + name}
 problem = lambda desc: {"description": desc, "content": {"application/problem+json": {"schema": {"$ref": "#/components/schemas/Problem"}}}}
 responses = {
-  "BadRequest": problem("Malformed request: body not JSON or not an object, bad query parameter, bad mesh or image file (parse error)."),
+  "BadRequest": problem("Malformed request: body not JSON or not an object, JSON nested deeper than 64 levels or with a duplicate key (the detail names it), bad query parameter, bad mesh or image file (parse error)."),
+  "Forbidden": problem("The demo session cannot be deleted."),
+  "TooManyRequests": dict(problem("Too many connections or WebSockets from this client address (the transport's per-address limits)."), headers={"Retry-After": {"schema": {"type": "integer"}}}),
   "Unauthorized": dict(problem("The server has a bearer token and the request did not carry it."), headers={"WWW-Authenticate": {"schema": {"type": "string", "const": "Bearer"}}}),
   "NotFound": problem("No such session (or resource)."),
   "MethodNotAllowed": problem("Method not allowed on this path."),
@@ -98,7 +100,7 @@ responses = {
   "Created": {"description": "The edit is durable and applied; \"created\" is the new id.", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/EditResult"}}}},
 }
 def errs(*codes):
-    names = {"400": "BadRequest", "401": "Unauthorized", "404": "NotFound", "405": "MethodNotAllowed", "409": "Conflict", "413": "TooLarge", "422": "Unprocessable", "500": "Internal", "503": "Unavailable"}
+    names = {"400": "BadRequest", "401": "Unauthorized", "403": "Forbidden", "404": "NotFound", "429": "TooManyRequests", "405": "MethodNotAllowed", "409": "Conflict", "413": "TooLarge", "422": "Unprocessable", "500": "Internal", "503": "Unavailable"}
     return {c: R(names[c]) for c in codes}
 params = {
   "SessionId": {"name": "id", "in": "path", "required": True, "description": "Session id (32 lowercase hex digits).", "schema": {"$ref": "#/components/schemas/SessionId"}},
@@ -120,9 +122,12 @@ paths = {
    "requestBody": {"required": True, "content": {"application/octet-stream": {"schema": {"type": "string", "format": "binary"}}}},
    "responses": dict({"201": {"description": "Created.", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/SessionDescription"}}}},
                       "202": {"description": "Accepted (?async=1): the session is being built.", "headers": {"Location": {"schema": {"type": "string"}}},
-                              "content": {"application/json": {"schema": {"$ref": "#/components/schemas/BuildProgress"}}}}}, **errs("400", "401", "405", "413", "422", "500", "503"))}},
+                              "content": {"application/json": {"schema": {"$ref": "#/components/schemas/BuildProgress"}}}}}, **errs("400", "401", "405", "413", "422", "429", "500", "503"))}},
  "/v1/sessions/{id}": {"parameters": [P("SessionId")], "get": {"operationId": "getSession", "summary": "Session description and state",
-   "responses": dict({"202": {"description": "The session is still being built (POST ?async=1).", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/BuildProgress"}}}}, "200": {"description": "The session (what the WebSocket hello carries, without op and session).", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/SessionDescription"}}}}}, **errs("401", "404", "405", "500"))}},
+   "responses": dict({"202": {"description": "The session is still being built (POST ?async=1).", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/BuildProgress"}}}}, "200": {"description": "The session (what the WebSocket hello carries, without op and session).", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/SessionDescription"}}}}}, **errs("401", "404", "405", "500"))},
+   "delete": {"operationId": "deleteSession", "summary": "Delete a session",
+     "description": "Removes the session's journal and snapshots, and the assets (mesh, photos, masks) no other session uses. Its WebSocket clients get an error message and a close with code 4404. Servers started with --session-ttl delete idle sessions the same way. The demo session cannot be deleted.",
+     "responses": dict({"204": {"description": "Deleted."}, "409": problem("The session is still being built (POST ?async=1).")}, **errs("401", "403", "404", "500"))}},
  "/v1/sessions/{id}/images": {"parameters": [P("SessionId")], "post": {"operationId": "uploadImage", "summary": "Upload a photo or mask",
    "description": "The body is the image file (PNG, JPEG, ...). Stored once by content hash; the returned id is what add_sticker's image and mask name.",
    "requestBody": {"required": True, "content": {"application/octet-stream": {"schema": {"type": "string", "format": "binary"}}}},
@@ -181,14 +186,15 @@ paths["/v1/texture"] = {"post": {"operationId": "textureOneShot", "summary": "On
      "draco": {"type": "string", "enum": ["0", "1", "true"]}}},
      "encoding": {"constraints": {"contentType": "application/json"}}}}},
   "responses": dict({"200": {"description": "GLB.", "headers": {"X-Painted-Texels": {"schema": {"type": "integer"}}}, "content": {"model/gltf-binary": {"schema": {"type": "string", "format": "binary"}}}},
-                     "415": problem("The body is not multipart/form-data with a boundary.")}, **errs("400", "401", "405", "413", "422", "500"))}}
+                     "415": problem("The body is not multipart/form-data."),
+                     "400": problem("Malformed: multipart/form-data without a boundary or with one over 70 characters, a broken part, a missing mesh, image or constraints part, a bad constraint set or mesh file.")}, **errs("401", "405", "413", "422", "500"))}}
 paths["/v1/demo"] = {"get": {"operationId": "getDemo", "summary": "The demo session's id (where the web client goes when its page has no ?session=)",
   "responses": dict({"200": {"description": "The demo session.", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/DemoSession"}}}},
                      "404": problem("This server has no demo session (started with --no-demo).")}, **errs("401", "405"))}}
 C["DemoSession"] = {"type": "object", "required": ["session"], "additionalProperties": False, "properties": {"session": {"$ref": "#/components/schemas/SessionId"}}}
 paths["/v1/openapi.json"] = {"get": {"operationId": "getOpenApi", "summary": "This document", "responses": dict({"200": {"description": "OpenAPI 3.1.", "content": {"application/json": {"schema": {"type": "object"}}}}}, **errs("401", "404"))}}
 text = lambda d: {"description": d, "content": {"text/plain": {"schema": {"type": "string"}}}}
-paths["/healthz"] = {"get": {"operationId": "healthz", "summary": "Liveness", "security": [], "responses": {"200": text("\"ok\\n\"")}}}
+paths["/healthz"] = {"get": {"operationId": "healthz", "summary": "Liveness", "description": "Answered by the transport itself, never queued behind the application's handlers. GET and HEAD only (else 405).", "security": [], "responses": {"200": text("\"ok\\n\""), "405": R("MethodNotAllowed")}}}
 paths["/readyz"] = {"get": {"operationId": "readyz", "summary": "Readiness: the store answers", "security": [], "responses": {"200": text("\"ready\\n\""), "503": problem("The store does not answer.")}}}
 paths["/metrics"] = {"get": {"operationId": "metrics", "summary": "Prometheus metrics (text format 0.0.4)", "security": [],
   "responses": {"200": {"description": "Counters, gauges and the paint latency histogram.", "content": {"text/plain": {"schema": {"type": "string"}, "example": "# TYPE flexi_live_sessions gauge\nflexi_live_sessions 1\n"}}}}}}

@@ -20,6 +20,7 @@
 #include <sstream>
 #include <thread>
 
+#include "core/common/json_parse.h"
 #include "core/image/image_convert.h"
 #include "core/image/image_io.h"
 #include "core/io/mesh_reader.h"
@@ -88,6 +89,31 @@ std::vector<std::string> splitPath(std::string_view target) {
   return parts;
 }
 
+bool iequals(std::string_view a, std::string_view b) {
+  return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) {
+           return std::tolower(static_cast<unsigned char>(x)) == std::tolower(static_cast<unsigned char>(y));
+         });
+}
+
+// Compares in time independent of where the strings differ (the token is a secret; its length is
+// not).
+bool constantTimeEquals(std::string_view a, std::string_view b) {
+  if (a.size() != b.size()) return false;
+  unsigned char diff = 0;
+  for (size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
+  return diff == 0;
+}
+
+// `Authorization: Bearer TOKEN`: the scheme is case-insensitive (RFC 9110 §11.1), one or more
+// spaces before the token.
+bool bearerTokenMatches(std::string_view header, std::string_view token) {
+  const size_t space = header.find(' ');
+  if (space == std::string_view::npos || !iequals(header.substr(0, space), "bearer")) return false;
+  std::string_view credentials = header.substr(space);
+  while (!credentials.empty() && credentials.front() == ' ') credentials.remove_prefix(1);
+  return constantTimeEquals(credentials, token);
+}
+
 std::string queryParam(std::string_view target, const std::string& name) {
   const size_t q = target.find('?');
   if (q == std::string_view::npos) return {};
@@ -103,10 +129,15 @@ std::string queryParam(std::string_view target, const std::string& name) {
   return {};
 }
 
+// Depth-limited and without duplicate keys (core/common/json_parse.h): a hostile body can neither
+// recurse the server to death nor say two things at once.
 Expected<json> parseBody(const Request& req) {
-  json body = json::parse(req.body(), nullptr, false);
-  if (body.is_discarded()) return parseError("the request body is not valid JSON");
-  if (!body.is_object()) return parseError("the request body must be a JSON object");
+  auto body = parseJson(req.body());
+  if (!body) {
+    const std::string& why = body.status().message();  // "not valid JSON at byte ...", or depth / duplicate key
+    return parseError(why.starts_with("not valid JSON") ? "the request body is " + why : "the request body is refused: " + why);
+  }
+  if (!body->is_object()) return parseError("the request body must be a JSON object");
   return body;
 }
 
@@ -142,6 +173,23 @@ std::string Api::frameHeader(uint8_t opcode, uint8_t format, uint8_t flags, uint
 
 namespace {
 
+// One painted frame to one client: the binary atlas frame, then its "frame" summary.
+void sendFrame(Connection& c, const FrameEvent& e) {
+  std::string msg = Api::frameHeader(1, e.jpeg ? 2 : 1, e.preview ? 1 : 0, e.revision, e.width, e.height);
+  msg.append(e.encoded);
+  c.send(std::move(msg), true);
+  json problems = json::array();
+  for (const StickerStatus& st : e.stickers)
+    if (!st.painted) problems.push_back({{"sticker", st.id}, {"problem", st.problem}});
+  c.send(json{{"op", "frame"},
+              {"revision", e.revision},
+              {"preview", e.preview},
+              {"painted_texels", e.painted_texels},
+              {"seconds", e.seconds},
+              {"unpainted", problems}}
+             .dump());
+}
+
 // A joining connection's subscription before and after its hello (SessionSocket::onOpen).
 struct JoinGate {
   std::mutex mu;
@@ -161,8 +209,8 @@ class SessionSocket final : public WebSocketHandler {
     if (!options_.bearer_token.empty()) {
       // Browsers cannot set Authorization on a WebSocket: the token may also come as the
       // access_token query parameter (RFC 6750 §2.3).
-      const bool header = sv(upgrade[http::field::authorization]) == "Bearer " + options_.bearer_token;
-      if (!header && queryParam(sv(upgrade.target()), "access_token") != options_.bearer_token)
+      const bool header = bearerTokenMatches(sv(upgrade[http::field::authorization]), options_.bearer_token);
+      if (!header && !constantTimeEquals(queryParam(sv(upgrade.target()), "access_token"), options_.bearer_token))
         return UpgradeDecision::reject(http::status::unauthorized, "this server needs a bearer token");
     }
     if (auto build = sessions_.buildStatus(p[2]); build && !build->done)
@@ -217,20 +265,13 @@ class SessionSocket final : public WebSocketHandler {
       if (!c) return;
       std::lock_guard<std::mutex> lock(gate->mu);
       if (!gate->open || e.revision < gate->revision) return;
-      std::string msg =
-          Api::frameHeader(1, e.jpeg ? 2 : 1, e.frame->preview ? 1 : 0, e.revision, e.frame->width, e.frame->height);
-      msg.append(e.encoded);
-      c->send(std::move(msg), true);
-      json problems = json::array();
-      for (const StickerStatus& st : e.frame->stickers)
-        if (!st.painted) problems.push_back({{"sticker", st.id}, {"problem", st.problem}});
-      c->send(json{{"op", "frame"},
-                   {"revision", e.revision},
-                   {"preview", e.frame->preview},
-                   {"painted_texels", e.frame->painted_texels},
-                   {"seconds", e.frame->seconds},
-                   {"unpainted", problems}}
-                  .dump());
+      sendFrame(*c, e);
+    };
+    sub.on_removed = [weak](const std::string& reason) {
+      auto c = weak.lock();
+      if (!c) return;
+      c->send(json{{"op", "error"}, {"status", 404}, {"message", reason}}.dump());
+      c->close(kSessionDeletedCloseCode, reason);
     };
     sub.on_event = [weak, gate](const json& event) {
       auto c = weak.lock();
@@ -249,6 +290,8 @@ class SessionSocket final : public WebSocketHandler {
     }
     auto glb = session->meshGlb();
     json hello = session->describe();
+    // Read before the gate's lock: the painter takes the session's subscriber lock, then gate locks.
+    const std::shared_ptr<const FrameEvent> latest = session->latestFrame();
     hello["op"] = "hello";
     hello["session"] = session->id();
     {
@@ -264,6 +307,11 @@ class SessionSocket final : public WebSocketHandler {
       for (const json& event : gate->held)  // what happened after the hello's state
         if (!event.contains("revision") || event["revision"].get<uint64_t>() > gate->revision) conn->send(event.dump());
       gate->held.clear();
+      // The current full frame, when there is one, to this client alone; else a paint for all.
+      if (latest && latest->revision == gate->revision && !latest->preview) {
+        sendFrame(*conn, *latest);
+        return;
+      }
     }
     session->requestFrame();
   }
@@ -282,8 +330,13 @@ class SessionSocket final : public WebSocketHandler {
     };
     if (!session) return error(410, "this connection has no session", nullptr);
     if (binary) return error(400, "binary messages are not accepted from clients", nullptr);
-    json msg = json::parse(payload, nullptr, false);
-    if (msg.is_discarded() || !msg.is_object()) return error(400, "not a JSON object", nullptr);
+    auto parsed = parseJson(payload);
+    if (!parsed) {
+      const std::string& why = parsed.status().message();
+      return error(400, why.starts_with("not valid JSON") ? "not a JSON object: " + why : why, nullptr);
+    }
+    json msg = std::move(*parsed);
+    if (!msg.is_object()) return error(400, "not a JSON object", nullptr);
     json seq = nullptr;
     if (auto it = msg.find("seq"); it != msg.end()) {
       seq = *it;
@@ -369,8 +422,7 @@ HttpResponse Api::handle(Request req) {
     return problemResponse(req, http::status::not_found, "no such resource: " + std::string(sv(req.target())));
   }
   if (api && !options_.bearer_token.empty()) {
-    const auto auth = req[http::field::authorization];
-    if (auth != "Bearer " + options_.bearer_token) {
+    if (!bearerTokenMatches(sv(req[http::field::authorization]), options_.bearer_token)) {
       Response r = problemResponse(req, http::status::unauthorized, "this server needs a bearer token");
       r.set(http::field::www_authenticate, "Bearer");
       return r;
@@ -385,6 +437,16 @@ Response Api::route(const Request& req) {
   const std::vector<std::string> p = splitPath(sv(req.target()));
   const auto method = req.method();
   auto bad_method = [&] { return problemResponse(req, http::status::method_not_allowed, "method not allowed here"); };
+  const bool read_only = method == http::verb::get || method == http::verb::head;
+  // The operational routes and the OpenAPI document are read-only.
+  if ((p.size() == 1 && (p[0] == "healthz" || p[0] == "readyz" || p[0] == "metrics")) ||
+      (p.size() == 2 && p[1] == "openapi.json")) {
+    if (!read_only) {
+      Response r = problemResponse(req, http::status::method_not_allowed, "only GET and HEAD are allowed here");
+      r.set(http::field::allow, "GET, HEAD");
+      return r;
+    }
+  }
   if (p.size() == 1 && p[0] == "healthz") return makeTextResponse(req, http::status::ok, "ok\n");
   if (p.size() == 1 && p[0] == "readyz") {
     auto list = sessions_.store().listSessions();
@@ -432,6 +494,14 @@ Response Api::route(const Request& req) {
     if (!s) return problemResponse(req, s.status());
     return jsonResponse(req, http::status::created, (*s)->describe());
   }
+  if (p.size() == 3 && method == http::verb::delete_) {
+    // An asset pipeline's cleanup: journal, snapshots and the assets no other session uses go;
+    // connected clients are closed with the reason.
+    if (p[2] == options_.demo_session)
+      return problemResponse(req, http::status::forbidden, "the demo session cannot be deleted");
+    if (Status st = sessions_.remove(p[2], "the session was deleted"); !st) return problemResponse(req, st);
+    return makeTextResponse(req, http::status::no_content, "");
+  }
   if (auto build = sessions_.buildStatus(p[2]); build) {
     if (!build->done) {
       if (p.size() != 3 || method != http::verb::get)
@@ -468,7 +538,7 @@ Response Api::route(const Request& req) {
   const std::string& what = p[3];
   if (p.size() == 4 && what == "images") {
     if (method != http::verb::post) return bad_method();
-    auto image = sessions_.putImage(req.body(), "image");
+    auto image = sessions_.putImage(req.body(), "image", session.id());
     if (!image) return problemResponse(req, image.status());
     return jsonResponse(req, http::status::created,
                         {{"image", image->id}, {"width", image->width}, {"height", image->height}});
@@ -579,7 +649,11 @@ Response Api::route(const Request& req) {
 
 Response Api::textureOneShot(const Request& req) {
   auto boundary = multipartBoundary(sv(req[http::field::content_type]));
-  if (!boundary) return problemResponse(req, http::status::unsupported_media_type, boundary.status().message());
+  if (!boundary)
+    return problemResponse(req,
+                           boundary.status().code() == StatusCode::kParseError ? http::status::bad_request
+                                                                                : http::status::unsupported_media_type,
+                           boundary.status().message());
   auto parts = parseMultipart(req.body(), *boundary);
   if (!parts) return problemResponse(req, parts.status());
   const FormPart* mesh_part = nullptr;
@@ -627,7 +701,7 @@ Response Api::textureOneShot(const Request& req) {
                              "mode: expected affine, similarity, global-affine or global-perspective");
     mode_override = m;
   }
-  auto mesh = readMeshFromMemory(mesh_part->body, mesh_part->filename);
+  auto mesh = readMeshFromMemory(mesh_part->body, mesh_part->filename, sessions_.meshReadOptions());
   if (!mesh) return problemResponse(req, mesh.status());
   if (mesh->numFaces() > mo.max_mesh_faces)
     return problemResponse(

@@ -49,6 +49,10 @@ struct ApiOptions {
   std::string demo_session;  // id answered by GET /v1/demo; empty = 404 (no demo)
 };
 
+/// WebSocket close code for "the session was deleted" (DELETE /v1/sessions/{id} or the
+/// session TTL): application range 4000-4999, 4404 as in HTTP's 404. A client should not reconnect.
+inline constexpr uint16_t kSessionDeletedCloseCode = 4404;
+
 class Api {
  public:
   Api(SessionManager& sessions, ApiOptions options);

@@ -47,7 +47,11 @@ Expected<std::string> multipartBoundary(std::string_view content_type) {
   if (lower(trim(content_type.substr(0, content_type.find(';')))) != "multipart/form-data")
     return invalidArgument("expected Content-Type multipart/form-data, got \"" + std::string(content_type) + "\"");
   std::string b = parameter(content_type, "boundary");
-  if (b.empty() || b.size() > 70) return invalidArgument("multipart/form-data without a valid boundary");
+  // It is multipart, but malformed: a parse error (400), not the wrong media type (415).
+  if (b.empty()) return parseError("multipart/form-data without a boundary parameter");
+  if (b.size() > 70)
+    return parseError("multipart/form-data boundary of " + std::to_string(b.size()) +
+                      " characters; RFC 2046 allows at most 70");
   return b;
 }
 

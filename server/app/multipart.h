@@ -18,8 +18,9 @@ struct FormPart {
   std::string_view body;     // into the request body
 };
 
-/// The boundary parameter of a multipart/form-data Content-Type; kInvalidArgument when the type
-/// is another one or has no boundary.
+/// The boundary parameter of a multipart/form-data Content-Type. kInvalidArgument when the type is
+/// another one (a 415 for HTTP); kParseError when it is multipart/form-data without a boundary or
+/// with one longer than RFC 2046's 70 characters (malformed: a 400).
 Expected<std::string> multipartBoundary(std::string_view content_type);
 
 /// Splits `body` at `boundary`. Errors (kParseError, naming what is wrong): no opening boundary,

@@ -1,8 +1,13 @@
 #include "server/app/session_manager.h"
 
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
 #include <cstdio>
 #include <random>
 
+#include "core/common/json_parse.h"
 #include "core/export/glb_writer.h"
 #include "core/image/image_io.h"
 #include "core/io/mesh_reader.h"
@@ -48,6 +53,7 @@ std::string randomSessionId() {
 SessionManager::SessionManager(std::shared_ptr<SessionStore> store, ManagerOptions options)
     : store_(std::move(store)), options_(std::move(options)) {
   for (int k = 0; k < std::max(1, options_.render_threads); ++k) render_threads_.emplace_back([this] { renderLoop(); });
+  if (options_.session_ttl.count() > 0) sweeper_ = std::thread([this] { sweepLoop(); });
 }
 
 SessionManager::~SessionManager() {
@@ -60,7 +66,9 @@ SessionManager::~SessionManager() {
     stopping_ = true;
   }
   queue_cv_.notify_all();
+  sweep_cv_.notify_all();
   for (std::thread& t : render_threads_) t.join();
+  if (sweeper_.joinable()) sweeper_.join();
 }
 
 size_t SessionManager::liveSessions() const {
@@ -73,15 +81,33 @@ std::vector<double> SessionManager::takeRenderSeconds() {
   return std::exchange(render_seconds_, {});
 }
 
-Expected<SessionManager::StoredImage> SessionManager::putImage(std::string_view bytes, const std::string& name) {
+Expected<SessionManager::StoredImage> SessionManager::putImage(std::string_view bytes, const std::string& name,
+                                                              const std::string& session_id) {
   if (bytes.empty()) return invalidArgument(name + ": empty upload");
   ImageReadOptions ro;
   ro.max_pixels = options_.texturing.max_image_pixels;
   auto image = readImageFromMemory(
       std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()), name, ro);
   if (!image) return image.status();
-  FLEXI_ASSIGN_OR_RETURN(std::string id, store_->putAsset(bytes, "application/octet-stream"));
-  return StoredImage{std::move(id), image->width, image->height};
+  for (int attempt = 0;; ++attempt) {
+    FLEXI_ASSIGN_OR_RETURN(std::string id, store_->putAsset(bytes, "application/octet-stream"));
+    if (session_id.empty()) return StoredImage{std::move(id), image->width, image->height};
+    // Between putAsset and addAssetRefs, deleting the last other session that used the same bytes
+    // takes them away (SessionStore); then they are simply stored again.
+    const Status ref = store_->addAssetRefs(session_id, {id});
+    if (ref.isOk()) return StoredImage{std::move(id), image->width, image->height};
+    if (ref.code() != StatusCode::kNotFound || attempt >= 2 || !store_->loadSession(session_id)) return ref;
+  }
+}
+
+MeshReadOptions SessionManager::meshReadOptions() const {
+  MeshReadOptions ro;
+  ro.max_faces = std::min(ro.max_faces, options_.max_mesh_faces);
+  ro.max_vertices = std::min(ro.max_vertices, 3 * ro.max_faces + 2);  // more cannot all be used by faces
+  // A non-convex polygon costs O(corners²) to triangulate: 1024 corners keep an upload's worst
+  // case to a fraction of a second per MB (the readers' default is 10,000).
+  ro.max_polygon_corners = std::min(ro.max_polygon_corners, 1024);
+  return ro;
 }
 
 bool SessionManager::atSessionLimit() {
@@ -93,7 +119,7 @@ Expected<Mesh> SessionManager::readUpload(std::string_view mesh_bytes, const std
   if (mesh_bytes.empty()) return invalidArgument("the mesh upload is empty");
   if (atSessionLimit())
     return resourceExhausted("this server holds its maximum of " + std::to_string(options_.max_sessions) + " sessions");
-  FLEXI_ASSIGN_OR_RETURN(Mesh mesh, readMeshFromMemory(mesh_bytes, format_hint));
+  FLEXI_ASSIGN_OR_RETURN(Mesh mesh, readMeshFromMemory(mesh_bytes, format_hint, meshReadOptions()));
   if (mesh.numFaces() > options_.max_mesh_faces)
     return resourceExhausted("the mesh has " + std::to_string(mesh.numFaces()) + " faces; this server takes at most " +
                              std::to_string(options_.max_mesh_faces));
@@ -142,13 +168,25 @@ std::optional<SessionManager::BuildStatus> SessionManager::buildStatus(const std
 Expected<std::shared_ptr<LiveSession>> SessionManager::build(Mesh mesh, std::string_view mesh_bytes,
                                                              const std::string& format_hint, const std::string& id,
                                                              TexturingSession::SetupProgress progress) {
-  FLEXI_ASSIGN_OR_RETURN(std::string asset, store_->putAsset(mesh_bytes, "application/octet-stream"));
   std::shared_ptr<LiveSession> s(new LiveSession(this, id));
+  // The engine first: a mesh it cannot work with is not stored at all.
+  auto engine = TexturingSession::create(std::move(mesh), options_.texturing, loaderFor(store_), progress);
+  if (!engine && engine.status().code() == StatusCode::kFailedPrecondition)  // e.g. every face degenerate
+    return invalidArgument("the mesh cannot be textured: " + engine.status().message());
+  FLEXI_ASSIGN_OR_RETURN(s->engine_, std::move(engine));
+  FLEXI_ASSIGN_OR_RETURN(std::string asset, store_->putAsset(mesh_bytes, "application/octet-stream"));
   s->mesh_asset_ = asset;
-  FLEXI_ASSIGN_OR_RETURN(s->engine_,
-                         TexturingSession::create(std::move(mesh), options_.texturing, loaderFor(store_), progress));
   const json meta = {{"mesh", asset}, {"format", format_hint}, {"atlas_size", options_.texturing.atlas_size}};
   FLEXI_RETURN_IF_ERROR(store_->createSession(s->id_, meta.dump()));
+  for (int attempt = 0;; ++attempt) {
+    // A session deleted meanwhile that was the last to use the same mesh bytes takes them with it
+    // (SessionStore::addAssetRefs): store them again.
+    const Status ref = store_->addAssetRefs(s->id_, {asset});
+    if (ref.isOk()) break;
+    if (ref.code() != StatusCode::kNotFound || attempt >= 2) return ref;
+    FLEXI_RETURN_IF_ERROR(store_->putAsset(mesh_bytes, "application/octet-stream").status());
+  }
+  s->referenced_.insert(asset);
   {
     std::lock_guard<std::mutex> lock(mu_);
     live_[s->id_] = s;
@@ -188,11 +226,14 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::get(const std::string& id
 
 Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& id) {
   FLEXI_ASSIGN_OR_RETURN(SessionRecord record, store_->loadSession(id));
-  json meta = json::parse(record.meta_json, nullptr, false);
+  // Stored text is parsed as carefully as a request: a journal written by an older build may hold
+  // what it accepted then.
+  json meta = parseJson(record.meta_json).value_or(json());
   if (!meta.is_object() || !meta.contains("mesh") || !meta["mesh"].is_string())
     return parseError("session " + id + ": stored metadata is unreadable");
   FLEXI_ASSIGN_OR_RETURN(Asset mesh_asset, store_->getAsset(meta["mesh"].get<std::string>()));
-  FLEXI_ASSIGN_OR_RETURN(Mesh mesh, readMeshFromMemory(mesh_asset.bytes, meta.value("format", "")));
+  FLEXI_ASSIGN_OR_RETURN(Mesh mesh,
+                         readMeshFromMemory(mesh_asset.bytes, meta.value("format", ""), meshReadOptions()));
   std::shared_ptr<LiveSession> s(new LiveSession(this, id));
   s->mesh_asset_ = mesh_asset.id;
   TexturingOptions to = options_.texturing;
@@ -200,8 +241,9 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& i
   FLEXI_ASSIGN_OR_RETURN(s->engine_, TexturingSession::create(std::move(mesh), to, loaderFor(store_)));
   // Replay: the same edits on the same states give the same states (session_state.h).
   const MeshSize size = s->engine_->meshSize();
+  std::set<std::string> used = {mesh_asset.id};
   for (const JournalEntry& e : record.journal) {
-    json edit = json::parse(e.edit_json, nullptr, false);
+    json edit = parseJson(e.edit_json).value_or(json());
     std::string request;
     const Status request_ok = takeRequestId(edit, &request);
     bool ok = request_ok.isOk();
@@ -225,6 +267,22 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& i
       return parseError("session " + id + ": journal entry " + std::to_string(e.revision) + " does not replay: " + why);
     ack.revision = e.revision;
     s->rememberRequest(request, ack);
+    for (const StickerSpec& sticker : s->history_.current().stickers)
+      for (const std::string* a : {&sticker.image, &sticker.mask})
+        if (!a->empty()) used.insert(*a);
+  }
+  // Every asset the journal ever used is recorded as this session's (sessions stored before the
+  // store kept references get theirs now; for the others this changes nothing).
+  // Best effort: an asset that is gone (collected meanwhile) is the sticker's problem at paint
+  // time, not a reason to refuse the session.
+  for (int attempt = 0; attempt < 3; ++attempt) {
+    std::vector<std::string> refs;
+    for (const std::string& a : used)
+      if (store_->hasAsset(a)) refs.push_back(a);
+    if (store_->addAssetRefs(id, refs).isOk()) {
+      s->referenced_.insert(refs.begin(), refs.end());
+      break;
+    }
   }
   return s;
 }
@@ -253,6 +311,105 @@ void SessionManager::evictIfNeeded() {
   }
 }
 
+void SessionManager::pin(const std::string& id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  pinned_.insert(id);
+}
+
+Status SessionManager::remove(const std::string& id, const std::string& reason) {
+  if (id.size() != 32 || id.find_first_not_of("0123456789abcdef") != std::string::npos)
+    return notFound("no session " + id);
+  std::shared_ptr<std::mutex> loading;
+  std::shared_ptr<LiveSession> live;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (pinned_.count(id)) return failedPrecondition("session " + id + " is pinned (the demo session) and cannot be deleted");
+    if (auto b = builds_.find(id); b != builds_.end()) {
+      if (!b->second.done) return failedPrecondition("session " + id + " is still being built");
+      if (!b->second.error.isOk()) {  // a failed build left nothing in the store
+        builds_.erase(b);
+        return Status::ok();
+      }
+    }
+    auto& m = loading_[id];
+    if (!m) m = std::make_shared<std::mutex>();
+    loading = m;
+  }
+  // No load of this id runs meanwhile (get() holds the same mutex while loading), and no edit of
+  // the live session is between its checks and its journal append (it holds mu_).
+  std::lock_guard<std::mutex> loading_lock(*loading);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (auto it = live_.find(id); it != live_.end()) live = it->second;
+  }
+  std::unique_lock<std::mutex> edits;
+  if (live) edits = std::unique_lock<std::mutex>(live->mu_);
+  FLEXI_RETURN_IF_ERROR(store_->deleteSession(id));
+  if (live) {
+    live->removed_ = true;
+    edits.unlock();
+  }
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    live_.erase(id);
+    builds_.erase(id);
+    loading_.erase(id);
+  }
+  if (live) {
+    std::lock_guard<std::mutex> subs(live->sub_mu_);
+    for (auto& [token, sub] : live->subscribers_)
+      if (sub.on_removed) sub.on_removed(reason);
+  }
+  return Status::ok();
+}
+
+size_t SessionManager::sweepExpired(int64_t now_ms) {
+  if (options_.session_ttl.count() <= 0) return 0;
+  auto list = store_->listSessions();
+  if (!list) return 0;  // the store is down: try again at the next sweep
+  const int64_t ttl_ms = std::chrono::duration_cast<std::chrono::milliseconds>(options_.session_ttl).count();
+  const int64_t wall_ms =
+      std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
+          .count();
+  const Clock::time_point steady_now = Clock::now();
+  size_t removed = 0;
+  for (const SessionSummary& summary : *list) {
+    int64_t last_ms = summary.last_activity_ms;  // the last edit (the store's clock)
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (pinned_.count(summary.id)) continue;
+      if (auto it = live_.find(summary.id); it != live_.end()) {
+        // In memory: being watched, or used (a GET, a join, a download) since, counts as activity.
+        std::lock_guard<std::mutex> subs(it->second->sub_mu_);
+        if (!it->second->subscribers_.empty()) continue;
+        const Clock::time_point used{Clock::duration(it->second->last_used_.load())};
+        last_ms = std::max(
+            last_ms, wall_ms - std::chrono::duration_cast<std::chrono::milliseconds>(steady_now - used).count());
+      }
+    }
+    if (last_ms > now_ms - ttl_ms) continue;
+    const auto ttl_s = std::to_string(options_.session_ttl.count());
+    if (remove(summary.id, "expired: idle for longer than the session TTL (" + ttl_s + " s)").isOk()) ++removed;
+  }
+  return removed;
+}
+
+void SessionManager::sweepLoop() {
+  const auto interval = std::min<std::chrono::milliseconds>(
+      std::chrono::duration_cast<std::chrono::milliseconds>(options_.session_ttl) / 10, std::chrono::minutes(1));
+  std::unique_lock<std::mutex> lock(queue_mu_);
+  while (!stopping_) {
+    sweep_cv_.wait_for(lock, std::max(interval, std::chrono::milliseconds(100)));
+    if (stopping_) return;
+    lock.unlock();
+    const int64_t now_ms =
+        std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
+            .count();
+    sweepExpired(now_ms);
+    lock.lock();
+  }
+}
+
 void SessionManager::requestRender(const std::shared_ptr<LiveSession>& s, Clock::time_point due) {
   {
     std::lock_guard<std::mutex> lock(queue_mu_);
@@ -269,6 +426,9 @@ void SessionManager::requestRender(const std::shared_ptr<LiveSession>& s, Clock:
 }
 
 void SessionManager::renderLoop() {
+  // Painting is the server's bulk work: below the transport's I/O threads (ServerOptions::worker_nice).
+  if (options_.render_nice > 0)
+    ::setpriority(PRIO_PROCESS, static_cast<id_t>(::syscall(SYS_gettid)), options_.render_nice);
   std::unique_lock<std::mutex> lock(queue_mu_);
   for (;;) {
     if (stopping_) return;
@@ -314,6 +474,7 @@ void LiveSession::rememberRequest(const std::string& request, const EditAck& ack
 
 Expected<LiveSession::EditAck> LiveSession::edit(const json& original) {
   std::lock_guard<std::mutex> lock(mu_);
+  if (removed_) return notFound("session " + id_ + " was deleted");
   touch();
   json edit = original;
   std::string request;
@@ -338,6 +499,9 @@ Expected<LiveSession::EditAck> LiveSession::edit(const json& original) {
   } else {
     FLEXI_ASSIGN_OR_RETURN(EditOutcome out,
                            applyEdit(history_.current(), edit, engine_->meshSize(), manager_->options().limits));
+    // Before the journal: once the edit is acknowledged, deleting another session that uses the
+    // same photo must not take it away.
+    FLEXI_RETURN_IF_ERROR(referenceAssets(out.state));
     // The journal keeps the request id, so that it is remembered after a restart.
     FLEXI_ASSIGN_OR_RETURN(ack.revision, store.append(id_, history_.revision(), original.dump()));
     history_.push(std::move(out.state), out.merge_key);
@@ -348,6 +512,20 @@ Expected<LiveSession::EditAck> LiveSession::edit(const json& original) {
   rememberRequest(request, ack);
   manager_->requestRender(shared_from_this());
   return ack;
+}
+
+Status LiveSession::referenceAssets(const SessionState& state) {
+  std::vector<std::string> fresh;
+  SessionStore& store = manager_->store();
+  for (const StickerSpec& sticker : state.stickers)
+    for (const std::string* a : {&sticker.image, &sticker.mask})
+      if (!a->empty() && !referenced_.count(*a) &&
+          std::find(fresh.begin(), fresh.end(), *a) == fresh.end() && store.hasAsset(*a))
+        fresh.push_back(*a);
+  if (fresh.empty()) return Status::ok();
+  FLEXI_RETURN_IF_ERROR(store.addAssetRefs(id_, fresh));
+  referenced_.insert(fresh.begin(), fresh.end());
+  return Status::ok();
 }
 
 uint64_t LiveSession::revision() const {
@@ -437,11 +615,19 @@ void LiveSession::paintPending() {
       wo.jpeg_quality = manager_->options().preview_jpeg_quality;
       auto bytes = encodeImage(frame->atlas, wo);
       if (bytes) {
-        const FrameEvent event{rev, &*frame,
-                               std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()),
-                               frame->preview};
+        auto event = std::make_shared<FrameEvent>();
+        event->revision = rev;
+        event->width = frame->width;
+        event->height = frame->height;
+        event->preview = frame->preview;
+        event->painted_texels = frame->painted_texels;
+        event->seconds = frame->seconds;
+        event->stickers = frame->stickers;
+        event->encoded.assign(reinterpret_cast<const char*>(bytes->data()), bytes->size());
+        event->jpeg = frame->preview;
         for (auto& [token, s] : subscribers_)
-          if (s.on_frame) s.on_frame(event);
+          if (s.on_frame) s.on_frame(*event);
+        latest_frame_ = std::move(event);
       }
     }
   }
@@ -467,7 +653,15 @@ Expected<std::string> LiveSession::exportObjZip() {
   return engine_->exportObjZip(s);
 }
 
+std::shared_ptr<const FrameEvent> LiveSession::latestFrame() {
+  std::lock_guard<std::mutex> subs(sub_mu_);
+  return latest_frame_;
+}
+
 Expected<std::vector<uint8_t>> LiveSession::meshGlb() {
+  // Every client that joins needs it, and a Draco encode of a large mesh takes tens of ms: once.
+  std::lock_guard<std::mutex> lock(glb_mu_);
+  if (!mesh_glb_.empty()) return mesh_glb_;
   Image8 grey;
   grey.width = grey.height = 1;
   grey.rgba = {128, 128, 128, 255};
@@ -476,7 +670,9 @@ Expected<std::vector<uint8_t>> LiveSession::meshGlb() {
   go.draco = true;
   go.vertex_ids = true;  // the client maps raycast faces and per-vertex data back to the mesh
   const Atlas& atlas = engine_->atlas();
-  return writeTexturedGlb(engine_->mesh(), atlas.uvs, atlas.face_uvs, EncodedImage{std::move(png), "image/png"}, go);
+  FLEXI_ASSIGN_OR_RETURN(mesh_glb_, writeTexturedGlb(engine_->mesh(), atlas.uvs, atlas.face_uvs,
+                                                     EncodedImage{std::move(png), "image/png"}, go));
+  return mesh_glb_;
 }
 
 Expected<json> LiveSession::mappingJson(const std::string& sticker) {

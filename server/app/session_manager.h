@@ -26,11 +26,13 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <set>
 #include <string>
 #include <thread>
 #include <unordered_map>
 #include <vector>
 
+#include "core/io/mesh_reader.h"
 #include "server/app/session_state.h"
 #include "server/app/texturing_session.h"
 #include "server/store/session_store.h"
@@ -45,23 +47,34 @@ struct ManagerOptions {
   int64_t max_mesh_faces = 2'000'000;
   size_t max_sessions = 10000;            // sessions in the store; creating one more is refused (503)
   int render_threads = 1;                 // painters shared by all sessions
+  int render_nice = 5;                    // nice increment of the painters (Linux, per thread; 0 = none)
   std::chrono::milliseconds settle{150};  // after the last drag edit, a full-resolution frame
   int frame_png_compression = 1;          // zlib level of full frames (speed over size)
   int preview_jpeg_quality = 85;          // JPEG quality of preview frames
+  // Retention: a session idle (no edit, nobody watching) for longer than this is deleted like
+  // DELETE /v1/sessions/{id} does, by a sweep every session_ttl / 10 (at most every minute).
+  // 0 keeps sessions forever.
+  std::chrono::seconds session_ttl{0};
 };
 
-/// What a subscriber receives.
+/// What a subscriber receives: one painted frame, encoded once for every subscriber. Immutable once
+/// made; the session keeps its latest one for clients that join later (LiveSession::latestFrame).
 struct FrameEvent {
   uint64_t revision = 0;
-  const AtlasFrame* frame = nullptr;  // valid during the call
-  // The atlas encoded once for every subscriber: PNG (RGBA, coverage in alpha) for full frames,
-  // JPEG (RGB: the composite a viewer shows; 10x faster to encode) for previews during drags.
-  std::string_view encoded;
+  int width = 0, height = 0;
+  bool preview = false;  // half resolution, during a drag
+  int64_t painted_texels = 0;
+  double seconds = 0;                   // sync + paint wall time
+  std::vector<StickerStatus> stickers;  // painted or why not
+  // PNG (RGBA, coverage in alpha) for full frames, JPEG (RGB: the composite a viewer shows; 10x
+  // faster to encode) for previews during drags.
+  std::string encoded;
   bool jpeg = false;
 };
 struct Subscriber {
   std::function<void(const FrameEvent&)> on_frame;
   std::function<void(const nlohmann::json&)> on_event;  // state changes, errors of the painter
+  std::function<void(const std::string& reason)> on_removed;  // the session was deleted
 };
 
 class LiveSession;
@@ -95,12 +108,33 @@ class SessionManager {
     std::string id;
     int width = 0, height = 0;
   };
-  Expected<StoredImage> putImage(std::string_view bytes, const std::string& name_for_errors);
+  /// With `session_id`, the image is recorded as used by that session (SessionStore::addAssetRefs),
+  /// so that deleting another session that uses the same bytes does not remove it.
+  Expected<StoredImage> putImage(std::string_view bytes, const std::string& name_for_errors,
+                                 const std::string& session_id = {});
+
+  /// Deletes a session: its journal and snapshots, and the assets no other session uses
+  /// (SessionStore::deleteSession); then it leaves memory and its subscribers get on_removed with
+  /// `reason`. Edits racing with it either land before (and are deleted with it) or fail with
+  /// kNotFound. kNotFound for an unknown id; kFailedPrecondition while it is being built or when it
+  /// is pinned; store errors.
+  Status remove(const std::string& id, const std::string& reason);
+  /// Keeps a session from remove() and from the session_ttl sweep (the demo session everybody
+  /// opens).
+  void pin(const std::string& id);
+  /// One pass of the session_ttl sweep (the sweeper thread calls it; public for tests): deletes
+  /// the sessions idle for longer than session_ttl at `now_ms` (ms since the Unix epoch); returns
+  /// how many.
+  size_t sweepExpired(int64_t now_ms);
 
   SessionStore& store() { return *store_; }
   /// True when the store holds max_sessions sessions (create() would be refused).
   bool atSessionLimit();
   const ManagerOptions& options() const { return options_; }
+  /// The reader limits every mesh this server reads is held to: max_mesh_faces faces (so a file
+  /// declaring more is refused before anything is allocated for it), 3 vertices per face, polygons
+  /// of at most 1024 corners.
+  MeshReadOptions meshReadOptions() const;
   size_t liveSessions() const;
   uint64_t framesRendered() const { return frames_.load(); }
   /// Seconds each paint took (for /metrics), drained by the caller.
@@ -118,6 +152,7 @@ class SessionManager {
   Expected<std::shared_ptr<LiveSession>> build(Mesh mesh, std::string_view mesh_bytes, const std::string& format_hint,
                                                const std::string& id, TexturingSession::SetupProgress progress);
   void evictIfNeeded();
+  void sweepLoop();
 
   std::shared_ptr<SessionStore> store_;
   ManagerOptions options_;
@@ -137,6 +172,9 @@ class SessionManager {
   int building_ = 0;                           // createAsync threads running (detached; under mu_)
   std::condition_variable built_cv_;           // the destructor waits for building_ == 0
   std::map<std::string, BuildStatus> builds_;  // under mu_
+  std::set<std::string> pinned_;                // under mu_
+  std::thread sweeper_;                         // session_ttl > 0
+  std::condition_variable sweep_cv_;            // under queue_mu_ with stopping_
   std::atomic<uint64_t> frames_{0};
   std::mutex seconds_mu_;
   std::vector<double> render_seconds_;
@@ -180,8 +218,11 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   /// Subscriptions (WebSocket connections); the token unsubscribes.
   uint64_t subscribe(Subscriber s);
   void unsubscribe(uint64_t token);
-  /// Asks for a new frame even without an edit (a client joined).
+  /// Asks for a new frame even without an edit (a client joined and latestFrame() is not current).
   void requestFrame();
+  /// The last frame painted for subscribers, or null. A client that joins at its revision gets
+  /// it alone instead of every subscriber getting a repaint.
+  std::shared_ptr<const FrameEvent> latestFrame();
   /// Sends an event to every subscriber (e.g. the new state after an edit).
   void broadcast(const nlohmann::json& event);
 
@@ -189,6 +230,9 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   friend class SessionManager;
   LiveSession(SessionManager* manager, std::string id) : manager_(manager), id_(std::move(id)) {}
   void paintPending();  // render thread
+  /// Records the assets of `state` this session has not recorded yet (SessionStore::addAssetRefs);
+  /// under mu_.
+  Status referenceAssets(const SessionState& state);
 
   SessionManager* manager_;
   std::string id_;
@@ -202,6 +246,8 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   std::unique_ptr<TexturingSession> engine_;
   // Painting state (under mu_): the revision last painted at full and at preview resolution.
   uint64_t painted_full_ = UINT64_MAX, painted_any_ = UINT64_MAX;
+  std::set<std::string> referenced_;  // assets recorded as used by this session (under mu_)
+  bool removed_ = false;              // SessionManager::remove() deleted it (under mu_)
   bool queued_ = false;
   std::chrono::steady_clock::time_point last_drag_{};
   // Accepted request ids (under mu_), oldest first in request_order_.
@@ -210,6 +256,9 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   std::deque<std::string> request_order_;
   std::mutex sub_mu_;
   std::map<uint64_t, Subscriber> subscribers_;
+  std::shared_ptr<const FrameEvent> latest_frame_;  // under sub_mu_
+  std::mutex glb_mu_;
+  std::vector<uint8_t> mesh_glb_;  // meshGlb(), made once (the mesh and its atlas never change)
   uint64_t next_token_ = 1;
   // steady_clock ticks of the last get() or edit, read by the eviction without the session lock.
   std::atomic<int64_t> last_used_{std::chrono::steady_clock::now().time_since_epoch().count()};

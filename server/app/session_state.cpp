@@ -126,12 +126,14 @@ Expected<EditOutcome> applyEdit(const SessionState& state, const json& edit, con
 
   if (op == "add_sticker") {
     FLEXI_RETURN_IF_ERROR(checkFields(edit, {"image", "name", "mask", "mode", "dbuffer", "local_cull", "cull_cos"}));
-    if (static_cast<int>(s.stickers.size()) >= limits.max_stickers)
-      return resourceExhausted("a session holds at most " + std::to_string(limits.max_stickers) + " stickers");
+    // A malformed edit is refused as such (422) whatever the limits; only a valid one can be one
+    // too many (413).
     StickerSpec sticker;
     FLEXI_ASSIGN_OR_RETURN(sticker.image, stringField(edit, "image"));
     if (sticker.image.empty()) return fieldError("image", "must name an uploaded image");
     FLEXI_RETURN_IF_ERROR(stickerOptions(edit, sticker));
+    if (static_cast<int>(s.stickers.size()) >= limits.max_stickers)
+      return resourceExhausted("a session holds at most " + std::to_string(limits.max_stickers) + " stickers");
     sticker.id = "s" + std::to_string(s.next_id++);
     if (sticker.name.empty()) sticker.name = "Sticker " + std::to_string(s.stickers.size() + 1);
     out.created = sticker.id;
@@ -169,11 +171,11 @@ Expected<EditOutcome> applyEdit(const SessionState& state, const json& edit, con
     }
     if (op == "add_constraint") {
       FLEXI_RETURN_IF_ERROR(checkFields(edit, {"sticker", "mesh", "image"}));
+      ConstraintSpec c;
+      FLEXI_RETURN_IF_ERROR(constraintFields(edit, c.constraint, true, mesh));  // validity before the limit
       if (static_cast<int>(sticker->constraints.size()) >= limits.max_constraints_per_sticker)
         return resourceExhausted("a sticker holds at most " + std::to_string(limits.max_constraints_per_sticker) +
                                  " constraints");
-      ConstraintSpec c;
-      FLEXI_RETURN_IF_ERROR(constraintFields(edit, c.constraint, true, mesh));
       c.id = "c" + std::to_string(s.next_id++);
       out.created = c.id;
       sticker->constraints.push_back(std::move(c));

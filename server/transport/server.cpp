@@ -15,6 +15,10 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <array>
 #include <cctype>
@@ -49,6 +53,9 @@ TransportMetricsSnapshot TransportMetrics::snapshot() const {
   s.rejected_413 = rejected_413.load(std::memory_order_relaxed);
   s.rejected_431 = rejected_431.load(std::memory_order_relaxed);
   s.rejected_503 = rejected_503.load(std::memory_order_relaxed);
+  s.rejected_429 = rejected_429.load(std::memory_order_relaxed);
+  s.budget_closes = budget_closes.load(std::memory_order_relaxed);
+  s.ws_queued_bytes = ws_queued_bytes.load(std::memory_order_relaxed);
   s.handler_errors = handler_errors.load(std::memory_order_relaxed);
   s.ws_too_big_closes = ws_too_big_closes.load(std::memory_order_relaxed);
   s.slow_client_closes = slow_client_closes.load(std::memory_order_relaxed);
@@ -110,6 +117,12 @@ class SessionBase {
   virtual void beginShutdown() = 0;
   /// Posts tearing the socket down to the session's strand.
   virtual void forceClose() = 0;
+  /// Bytes in the outbound WebSocket queue now (0 for HTTP); readable from any thread.
+  virtual std::size_t queuedBytes() const { return 0; }
+  /// Posts closing it as too slow to keep the global outbound budget (WebSockets only). Returns
+  /// false when it is closing already (or is no WebSocket).
+  virtual bool shed() { return false; }
+  virtual bool isShedding() const { return false; }
 };
 
 class Listener;
@@ -130,6 +143,63 @@ struct Server::Impl {
   bool stop_requested = false;  // under mutex: requestStop() / signal / stop()
   std::atomic<bool> stopping_flag{false};
   std::atomic<std::uint64_t> next_id{1};
+
+  // Per-address accounting (max_connections_per_address, max_websockets_per_address).
+  struct AddressCount {
+    std::size_t connections = 0, websockets = 0;
+  };
+  std::mutex address_mutex;
+  std::unordered_map<std::string, AddressCount> per_address;  // key: the address's text
+  std::vector<net::ip::address> trusted_proxies;              // parsed at start()
+
+  bool isTrustedProxy(const net::ip::address& a) const {
+    return std::find(trusted_proxies.begin(), trusted_proxies.end(), a) != trusted_proxies.end();
+  }
+  /// Counts one more connection (websocket = false) or WebSocket from `key`; false (and nothing
+  /// counted) when that would pass `limit` (0 = unlimited).
+  bool acquireAddress(const std::string& key, bool websocket, std::size_t limit) {
+    std::lock_guard lock(address_mutex);
+    AddressCount& c = per_address[key];
+    std::size_t& n = websocket ? c.websockets : c.connections;
+    if (limit != 0 && n >= limit) {
+      if (c.connections == 0 && c.websockets == 0) per_address.erase(key);
+      return false;
+    }
+    ++n;
+    return true;
+  }
+  void releaseAddress(const std::string& key, bool websocket) {
+    std::lock_guard lock(address_mutex);
+    auto it = per_address.find(key);
+    if (it == per_address.end()) return;
+    std::size_t& n = websocket ? it->second.websockets : it->second.connections;
+    if (n > 0) --n;
+    if (it->second.connections == 0 && it->second.websockets == 0) per_address.erase(it);
+  }
+
+  /// The global outbound budget is spent and `self` (queue of `self_bytes` with the new message)
+  /// asks for room: closes the WebSocket with the largest queue unless that is `self`. True when
+  /// `self` is the slowest (the caller closes itself).
+  bool shedSlowest(std::uint64_t self, std::size_t self_bytes) {
+    std::shared_ptr<SessionBase> victim;
+    std::size_t most = self_bytes;
+    {
+      std::lock_guard lock(mutex);
+      for (auto& [id, weak] : sessions) {
+        if (id == self) continue;
+        auto s = weak.lock();
+        if (!s || s->isShedding()) continue;  // closing already: its queue is being dropped
+        const std::size_t q = s->queuedBytes();
+        if (q > most) {
+          most = q;
+          victim = std::move(s);
+        }
+      }
+    }
+    if (!victim) return true;
+    victim->shed();
+    return false;
+  }
 
   std::mutex lifecycle_mutex;  // start() vs stop()
   enum class State { kNew, kRunning, kStopped } state = State::kNew;
@@ -178,18 +248,41 @@ struct Server::Impl {
 
 namespace {
 
-/// Counts one open TCP connection for as long as it lives (moves from HttpSession to WebSocketSession).
+/// Counts one open TCP connection for as long as it lives (moves from HttpSession to
+/// WebSocketSession), in the metrics and, when `address` is not empty, for its client address
+/// (counted by the listener already; released here).
 class ConnectionSlot {
  public:
-  explicit ConnectionSlot(TransportMetrics& m) : metrics_(&m) { metrics_->open_connections.fetch_add(1); }
-  ConnectionSlot(ConnectionSlot&& o) noexcept : metrics_(std::exchange(o.metrics_, nullptr)) {}
+  ConnectionSlot(Server::Impl& s, std::string address) : s_(&s), address_(std::move(address)) {
+    s_->metrics.open_connections.fetch_add(1);
+  }
+  ConnectionSlot(ConnectionSlot&& o) noexcept : s_(std::exchange(o.s_, nullptr)), address_(std::move(o.address_)) {}
   ConnectionSlot& operator=(ConnectionSlot&&) = delete;
   ~ConnectionSlot() {
-    if (metrics_) metrics_->open_connections.fetch_sub(1);
+    if (!s_) return;
+    s_->metrics.open_connections.fetch_sub(1);
+    if (!address_.empty()) s_->releaseAddress(address_, false);
   }
 
  private:
-  TransportMetrics* metrics_;
+  Server::Impl* s_;
+  std::string address_;
+};
+
+/// One WebSocket counted for its client address while it lives.
+class WebSocketAddressSlot {
+ public:
+  WebSocketAddressSlot(Server::Impl& s, std::string address) : s_(&s), address_(std::move(address)) {}
+  WebSocketAddressSlot(WebSocketAddressSlot&& o) noexcept
+      : s_(std::exchange(o.s_, nullptr)), address_(std::move(o.address_)) {}
+  WebSocketAddressSlot& operator=(WebSocketAddressSlot&&) = delete;
+  ~WebSocketAddressSlot() {
+    if (s_) s_->releaseAddress(address_, true);
+  }
+
+ private:
+  Server::Impl* s_;
+  std::string address_;
 };
 
 //------------------------------------------------------------------------------------------------
@@ -224,10 +317,11 @@ class ConnectionHandle final : public Connection {
 
 class WebSocketSession final : public SessionBase, public std::enable_shared_from_this<WebSocketSession> {
  public:
-  WebSocketSession(Server::Impl& server, tcp::socket&& socket, ConnectionSlot slot, Request upgrade,
-                   std::string subprotocol, tcp::endpoint remote)
+  WebSocketSession(Server::Impl& server, tcp::socket&& socket, ConnectionSlot slot, WebSocketAddressSlot address_slot,
+                   Request upgrade, std::string subprotocol, tcp::endpoint remote)
       : s_(server),
         slot_(std::move(slot)),
+        address_slot_(std::move(address_slot)),
         id_(server.next_id.fetch_add(1)),
         ws_(std::move(socket)),
         serial_(net::make_strand(*server.pool)),
@@ -238,7 +332,20 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
 
   ~WebSocketSession() override {
     if (accepted_) s_.metrics.open_websockets.fetch_sub(1);
+    releaseOutbound(queued_bytes_.load(), queue_.size());  // whatever was still queued
     s_.unregisterSession(id_);
+  }
+
+  std::size_t queuedBytes() const override { return queued_bytes_.load(std::memory_order_relaxed); }
+  bool isShedding() const override { return shedding_.load(); }
+  bool shed() override {
+    if (shedding_.exchange(true)) return false;
+    net::post(ws_.get_executor(), [self = shared_from_this()] {
+      if (self->finished_ || self->close_started_) return;
+      bump(self->s_.metrics.budget_closes);
+      self->tooSlow();
+    });
+    return true;
   }
 
   void run() {
@@ -294,9 +401,22 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
   void enqueue(std::string payload, bool binary) {
     if (finished_ || close_started_ || close_after_drain_ || !accepted_) return;
     const ServerOptions& o = s_.options;
-    const std::size_t bytes = queued_bytes_ + payload.size();
-    // A single message is always accepted into an empty queue, whatever its size.
+    const std::size_t size = payload.size();
+    const std::size_t bytes = queued_bytes_ + size;
+    // A single message is always accepted into an empty queue, whatever its size (as far as this
+    // connection's own bounds go).
     if (!queue_.empty() && (queue_.size() + 1 > o.ws_max_queue_messages || bytes > o.ws_max_queue_bytes)) {
+      tooSlow();
+      return;
+    }
+    // The server-wide budget: over it, the slowest reader goes (this one, or the one shed).
+    const std::uint64_t total_bytes = s_.metrics.ws_queued_bytes.fetch_add(size) + size;
+    const std::uint64_t total_messages = s_.metrics.ws_queued_messages.fetch_add(1) + 1;
+    if (((o.ws_total_queue_bytes != 0 && total_bytes > o.ws_total_queue_bytes) ||
+         (o.ws_total_queue_messages != 0 && total_messages > o.ws_total_queue_messages)) &&
+        s_.shedSlowest(id_, bytes)) {
+      releaseOutbound(size, 1);
+      if (!shedding_.exchange(true)) bump(s_.metrics.budget_closes);
       tooSlow();
       return;
     }
@@ -459,6 +579,7 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
   void onWrite(error_code ec, std::size_t) {
     writing_ = false;
     if (ec) {
+      releaseOutbound(queued_bytes_.load(), queue_.size());
       queue_.clear();
       queued_bytes_ = 0;
       teardown();  // the peer is gone or timed out; the read side finishes the session
@@ -467,6 +588,7 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
     if (queue_.empty()) return;  // finished meanwhile
     bump(s_.metrics.ws_messages_out);
     queued_bytes_ -= queue_.front().data.size();
+    releaseOutbound(queue_.front().data.size(), 1);
     queue_.pop_front();
     if (close_started_) return;
     if (!queue_.empty()) {
@@ -481,8 +603,15 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
   void dropQueued() {
     while (queue_.size() > (writing_ ? 1u : 0u)) {
       queued_bytes_ -= queue_.back().data.size();
+      releaseOutbound(queue_.back().data.size(), 1);
       queue_.pop_back();
     }
+  }
+
+  /// Gives bytes and messages that left the queue back to the global budget.
+  void releaseOutbound(std::size_t bytes, std::size_t messages) {
+    s_.metrics.ws_queued_bytes.fetch_sub(bytes);
+    s_.metrics.ws_queued_messages.fetch_sub(messages);
   }
 
   void tooSlow() {
@@ -554,6 +683,7 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
 
   Server::Impl& s_;
   ConnectionSlot slot_;
+  WebSocketAddressSlot address_slot_;
   std::uint64_t id_;
   websocket::stream<beast::tcp_stream> ws_;
   beast::flat_buffer buffer_;
@@ -562,7 +692,8 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
   std::shared_ptr<ConnectionHandle> handle_;
 
   std::deque<Outgoing> queue_;  // front is being written when writing_
-  std::size_t queued_bytes_ = 0;
+  std::atomic<std::size_t> queued_bytes_{0};  // written on the strand, read by shedSlowest
+  std::atomic<bool> shedding_{false};         // closing for the global budget
   bool writing_ = false;
 
   bool accepted_ = false;
@@ -594,13 +725,17 @@ void ConnectionHandle::close(std::uint16_t code, std::string reason) {
 
 class HttpSession final : public SessionBase, public std::enable_shared_from_this<HttpSession> {
  public:
-  HttpSession(Server::Impl& server, tcp::socket&& socket, bool overloaded)
+  /// `address` is the client address counted against max_connections_per_address (empty: not
+  /// counted); `over_address_limit`: counting it would pass that limit (answer 429 at once).
+  HttpSession(Server::Impl& server, tcp::socket&& socket, bool overloaded, std::string address,
+              bool over_address_limit)
       : s_(server),
-        slot_(server.metrics),
+        slot_(server, std::move(address)),
         id_(server.next_id.fetch_add(1)),
         stream_(std::move(socket)),
         read_timer_(stream_.get_executor()),
-        overloaded_(overloaded) {
+        overloaded_(overloaded),
+        over_address_limit_(over_address_limit) {
     error_code ec;
     remote_ = stream_.socket().remote_endpoint(ec);
   }
@@ -608,6 +743,16 @@ class HttpSession final : public SessionBase, public std::enable_shared_from_thi
 
   void run() {
     if (s_.registerSession(id_, weak_from_this())) shutting_down_ = true;
+    if (over_address_limit_) {
+      // Without waiting for its request: the point is not to hold a slot for this address.
+      net::dispatch(stream_.get_executor(), [self = shared_from_this()] {
+        bump(self->s_.metrics.rejected_429);
+        Response res = problem(11, http::status::too_many_requests, "too many connections from this address");
+        res.set(http::field::retry_after, "1");
+        self->sendFinal(std::move(res));
+      });
+      return;
+    }
     net::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpSession::doRead, shared_from_this()));
   }
 
@@ -636,7 +781,8 @@ class HttpSession final : public SessionBase, public std::enable_shared_from_thi
     stream_.expires_never();
     reading_ = true;
     read_timed_out_ = false;
-    armReadTimer(s_.options.header_timeout);
+    armReadTimer(served_ == 0 ? std::min(s_.options.first_header_timeout, s_.options.header_timeout)
+                              : s_.options.header_timeout);
     http::async_read_header(stream_, buffer_, *parser_,
                             beast::bind_front_handler(&HttpSession::onReadHeader, shared_from_this()));
   }
@@ -728,6 +874,7 @@ class HttpSession final : public SessionBase, public std::enable_shared_from_thi
   void onRequest() {
     stopReading();
     bump(s_.metrics.total_requests);
+    ++served_;
     Request req = parser_->release();
     parser_.reset();
     if (s_.ws && websocket::is_upgrade(req)) return onUpgradeRequest(std::move(req));
@@ -735,6 +882,13 @@ class HttpSession final : public SessionBase, public std::enable_shared_from_thi
     const bool head = req.method() == http::verb::head;
     const bool keep_alive = req.keep_alive();
     const unsigned version = req.version();
+    const std::string& live = s_.options.liveness_path;
+    if (!live.empty() && ssv(req.target()) == live && (head || req.method() == http::verb::get)) {
+      // On this strand, whatever the workers are doing (ServerOptions::liveness_path).
+      Response res = makeTextResponse(req, http::status::ok, "ok\n");
+      res.set(http::field::cache_control, "no-store");
+      return onResponse(std::move(res), head, keep_alive);
+    }
     net::post(*s_.pool, [self = shared_from_this(), req = std::move(req), head, keep_alive, version]() mutable {
       HttpResponse res;
       try {
@@ -818,11 +972,42 @@ class HttpSession final : public SessionBase, public std::enable_shared_from_thi
         return sendFinal(problem(req.version(), http::status::internal_server_error, "internal server error"));
       }
     }
+    // The global outbound budget nearly spent: no new subscribers until the readers catch up.
+    const std::size_t budget = s_.options.ws_total_queue_bytes;
+    if (budget != 0 && s_.metrics.ws_queued_bytes.load() > budget / 4 * 3) {
+      bump(s_.metrics.rejected_503);
+      Response res = problem(req.version(), http::status::service_unavailable,
+                             "the server's outbound WebSocket buffers are nearly full; try again shortly");
+      res.set(http::field::retry_after, "5");
+      return sendFinal(std::move(res));
+    }
+    const std::string client = clientAddress(req);
+    if (!s_.acquireAddress(client, true, s_.options.max_websockets_per_address)) {
+      bump(s_.metrics.rejected_429);
+      Response res = problem(req.version(), http::status::too_many_requests, "too many WebSockets from this address");
+      res.set(http::field::retry_after, "5");
+      return sendFinal(std::move(res));
+    }
+    WebSocketAddressSlot address_slot(s_, client);
     read_timer_.cancel();
     // The WebSocket session takes the socket (and the connection slot); this session ends here.
-    std::make_shared<WebSocketSession>(s_, stream_.release_socket(), std::move(slot_), std::move(req),
-                                       std::move(decision.subprotocol), remote_)
+    std::make_shared<WebSocketSession>(s_, stream_.release_socket(), std::move(slot_), std::move(address_slot),
+                                       std::move(req), std::move(decision.subprotocol), remote_)
         ->run();
+  }
+
+  /// The client's address: the peer's, or for a trusted proxy the last X-Forwarded-For entry it
+  /// added (the one address in that header the proxy vouches for).
+  std::string clientAddress(const Request& req) const {
+    const std::string peer = remote_.address().to_string();
+    if (!s_.isTrustedProxy(remote_.address())) return peer;
+    std::string_view xff = ssv(req["X-Forwarded-For"]);
+    if (const size_t comma = xff.rfind(','); comma != std::string_view::npos) xff = xff.substr(comma + 1);
+    while (!xff.empty() && xff.front() == ' ') xff.remove_prefix(1);
+    while (!xff.empty() && xff.back() == ' ') xff.remove_suffix(1);
+    error_code ec;
+    const net::ip::address a = net::ip::make_address(std::string(xff), ec);
+    return ec ? peer : a.to_string();
   }
 
   /// Writes a last response, then closes gracefully.
@@ -887,6 +1072,8 @@ class HttpSession final : public SessionBase, public std::enable_shared_from_thi
   std::array<char, 4096> linger_buffer_{};
   tcp::endpoint remote_;
   bool overloaded_;
+  bool over_address_limit_;
+  std::uint64_t served_ = 0;  // requests read on this connection
   bool reading_ = false;
   bool read_timed_out_ = false;
   bool shutting_down_ = false;
@@ -952,7 +1139,19 @@ class Listener : public std::enable_shared_from_this<Listener> {
     socket.set_option(tcp::no_delay(true), nodelay_ec);
     const std::size_t limit = s_.options.max_connections;
     const bool overloaded = limit != 0 && s_.metrics.open_connections.load() >= limit;
-    std::make_shared<HttpSession>(s_, std::move(socket), overloaded)->run();
+    // Per client address (the balancer's own connections are many clients: not counted).
+    error_code remote_ec;
+    const tcp::endpoint remote = socket.remote_endpoint(remote_ec);
+    std::string address;
+    bool over_address_limit = false;
+    if (!remote_ec && !s_.isTrustedProxy(remote.address())) {
+      address = remote.address().to_string();
+      if (!s_.acquireAddress(address, false, s_.options.max_connections_per_address)) {
+        over_address_limit = true;
+        address.clear();  // not counted, so not released
+      }
+    }
+    std::make_shared<HttpSession>(s_, std::move(socket), overloaded, std::move(address), over_address_limit)->run();
     doAccept();
   }
 
@@ -987,11 +1186,39 @@ Status Server::Impl::start() {
     ep = results.begin()->endpoint();
   }
 
+  trusted_proxies.clear();
+  for (const std::string& t : options.trusted_proxies) {
+    error_code pec;
+    const net::ip::address a = net::ip::make_address(t, pec);
+    if (pec) return invalidArgument("trusted proxy '" + t + "' is not an IP address");
+    trusted_proxies.push_back(a);
+  }
+
   listener = std::make_shared<Listener>(*this);
   FLEXI_RETURN_IF_ERROR(listener->open(ep, where));
   endpoint = listener->localEndpoint();
 
   pool = std::make_unique<net::thread_pool>(static_cast<std::size_t>(options.worker_threads));
+  if (options.worker_nice > 0) {
+    // One task per worker, each held until all have started, so that every thread gets one. The
+    // tasks share the state (start() may return while the last ones are still waking up).
+    struct Barrier {
+      std::mutex m;
+      std::condition_variable cv;
+      int started = 0;
+    };
+    auto barrier = std::make_shared<Barrier>();
+    const int n = options.worker_threads, nice = options.worker_nice;
+    for (int i = 0; i < n; ++i)
+      net::post(*pool, [barrier, n, nice] {
+        ::setpriority(PRIO_PROCESS, static_cast<id_t>(::syscall(SYS_gettid)), nice);
+        std::unique_lock lock(barrier->m);
+        if (++barrier->started == n) barrier->cv.notify_all();
+        barrier->cv.wait(lock, [&] { return barrier->started == n; });
+      });
+    std::unique_lock lock(barrier->m);
+    barrier->cv.wait(lock, [&] { return barrier->started == n; });
+  }
   work.emplace(net::make_work_guard(ioc));
   listener->run();
   for (int i = 0; i < options.io_threads; ++i) io_threads.emplace_back([this] { ioc.run(); });

@@ -40,9 +40,23 @@ struct ServerOptions {
   int io_threads = 1;
   /// Threads running the application's handlers (HTTP, WebSocket). >= 1.
   int worker_threads = 4;
+  /// Nice increment of the worker threads (Linux: per thread; raising it needs no privilege): the
+  /// I/O threads' short work (accepting, parsing, writing, /healthz) then runs before the
+  /// handlers' long work whenever both want a core. 0 leaves them as they are.
+  int worker_nice = 5;
   /// Open TCP connections (HTTP and WebSocket together) beyond which a new connection gets one
   /// 503 Service Unavailable answer and is closed. 0 = unlimited.
   std::size_t max_connections = 1024;
+  /// Open TCP connections from one client address beyond which a new one from it gets one 429 Too
+  /// Many Requests answer at once (its request is not waited for) and is closed, so that one
+  /// client (a slowloris, a runaway script) cannot take the slots others need. 0 = unlimited.
+  /// Connections from trusted_proxies are not counted.
+  std::size_t max_connections_per_address = 256;
+  /// Load balancers / reverse proxies in front of the server (IP literals, e.g. "127.0.0.1",
+  /// "::1"). Their connections are exempt from the per-address connection limit (they carry many
+  /// clients), and for the per-address WebSocket limit the client is the last address of their
+  /// X-Forwarded-For header. Empty: every peer is a client.
+  std::vector<std::string> trusted_proxies;
 
   // --- HTTP ---
   /// Largest request line + header block, bytes; beyond it: 431 and close.
@@ -53,6 +67,10 @@ struct ServerOptions {
   /// waiting for it (so also the keep-alive idle time between requests). A client that sent part
   /// of a header by then gets 408 and is dropped (slowloris); an idle one is closed silently.
   std::chrono::milliseconds header_timeout{10'000};
+  /// The same for the first request of a new connection, shorter: a client that connects and then
+  /// dawdles over its first request line holds a slot without ever having been served. (The
+  /// smaller of the two applies.)
+  std::chrono::milliseconds first_header_timeout{3'000};
   /// Time allowed to receive the body once the header is in; beyond it: 408 and close.
   std::chrono::milliseconds body_timeout{60'000};
   /// Time allowed to write one response (or one WebSocket handshake answer); beyond it: drop.
@@ -81,6 +99,16 @@ struct ServerOptions {
   double ws_messages_per_second = 0;
   double ws_message_burst = 0;
   RateLimitAction ws_rate_limit_action = RateLimitAction::kDrop;
+  /// WebSockets open from one client address (see trusted_proxies) beyond which an upgrade gets
+  /// 429 Too Many Requests. 0 = unlimited.
+  std::size_t max_websockets_per_address = 128;
+  /// Server-wide bound on what all WebSocket outbound queues hold together, bytes and messages: the
+  /// memory clients that do not read can take from everyone. When a message would exceed it, the
+  /// connection with the largest queue is closed 1008 "client is too slow" (the sender itself when
+  /// it is that one), so the budget sheds the slowest readers first. Past three quarters of it, new
+  /// upgrades are refused with 503 (Retry-After). 0 = unlimited.
+  std::size_t ws_total_queue_bytes = 256 * 1024 * 1024;
+  std::size_t ws_total_queue_messages = 65'536;
   /// Opening/closing handshake limit (Beast timeout::handshake_timeout).
   std::chrono::milliseconds ws_handshake_timeout{30'000};
   /// With no data from the client for half of this, the server pings; with none for all of it the
@@ -90,6 +118,12 @@ struct ServerOptions {
   /// torn down if the queue has not drained and the close handshake completed within this (e.g.
   /// a client that never reads).
   std::chrono::milliseconds ws_close_timeout{5'000};
+
+  // --- Liveness ---
+  /// A GET/HEAD of exactly this path is answered "ok" by the transport itself on its I/O thread,
+  /// never queued behind application handlers: liveness means the process and its event loop are
+  /// alive, and it must stay answerable when every worker is busy. Empty: the application gets it.
+  std::string liveness_path = "/healthz";
 
   // --- Shutdown ---
   /// stop(): time allowed for in-flight responses and queued WebSocket messages to be written and
@@ -110,11 +144,14 @@ struct TransportMetricsSnapshot {
   std::uint64_t rejected_403 = 0;             ///< upgrades refused for their Origin
   std::uint64_t rejected_408 = 0;             ///< requests too slow to arrive
   std::uint64_t rejected_413 = 0;             ///< bodies over max_body_bytes
+  std::uint64_t rejected_429 = 0;             ///< connections / upgrades over a per-address limit
   std::uint64_t rejected_431 = 0;             ///< headers over max_header_bytes
   std::uint64_t rejected_503 = 0;             ///< connections over max_connections (or during stop)
   std::uint64_t handler_errors = 0;           ///< handlers that threw (500 / close 1011)
   std::uint64_t ws_too_big_closes = 0;        ///< closes 1009 for an oversize message
-  std::uint64_t slow_client_closes = 0;       ///< closes 1008 "client is too slow"
+  std::uint64_t slow_client_closes = 0;       ///< closes 1008 "client is too slow" (budget closes included)
+  std::uint64_t budget_closes = 0;            ///< of those, closes to keep ws_total_queue_bytes / _messages
+  std::uint64_t ws_queued_bytes = 0;          ///< bytes queued on all WebSockets now (gauge)
   std::uint64_t rate_limited_messages = 0;    ///< messages over the per-connection rate
   std::uint64_t ws_queue_depth_max = 0;       ///< deepest outbound queue seen (messages)
 };
@@ -123,8 +160,10 @@ struct TransportMetricsSnapshot {
 struct TransportMetrics {
   std::atomic<std::uint64_t> open_connections{0}, open_websockets{0}, total_connections{0}, total_requests{0},
       total_websockets{0}, ws_messages_in{0}, ws_messages_out{0}, rejected_400{0}, rejected_403{0}, rejected_408{0},
-      rejected_413{0}, rejected_431{0}, rejected_503{0}, handler_errors{0}, ws_too_big_closes{0},
-      slow_client_closes{0}, rate_limited_messages{0}, ws_queue_depth_max{0};
+      rejected_413{0}, rejected_429{0}, rejected_431{0}, rejected_503{0}, handler_errors{0}, ws_too_big_closes{0},
+      slow_client_closes{0}, budget_closes{0}, rate_limited_messages{0}, ws_queue_depth_max{0};
+  /// Bytes and messages in all WebSocket outbound queues now (the global budget's accounts).
+  std::atomic<std::uint64_t> ws_queued_bytes{0}, ws_queued_messages{0};
 
   TransportMetricsSnapshot snapshot() const;
   /// ws_queue_depth_max = max(ws_queue_depth_max, depth).

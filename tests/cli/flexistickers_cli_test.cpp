@@ -108,4 +108,28 @@ TEST_F(CliTest, BadInputGivesOneLineOnStderrAndNonZeroExit) {
   EXPECT_NE(run("frobnicate").exit_code, 0);
 }
 
+TEST_F(CliTest, ConstraintFilesAreParsedWithDepthAndDuplicateLimits) {
+  ASSERT_EQ(run("demo --out " + dir_.string()).exit_code, 0);
+  std::string deep = R"({"constraints": [], "x": )";
+  for (int k = 0; k < 100000; ++k) deep += "[";
+  deep += std::string(100000, ']') + "}";
+  write("deep.json", deep);
+  write("dup.json", R"({"constraints": [], "constraints": []})");
+  const std::string mesh = path("model.obj"), out = path("o.json");
+  for (const auto& [file, expected] : {std::pair{"deep.json", "nested deeper than 64"},
+                                       {"dup.json", "duplicate key \"constraints\""}}) {
+    const CliRun r = run("map --mesh " + mesh + " --constraints " + path(file) + " --out " + out);
+    EXPECT_EQ(r.exit_code, 1) << file << "\n" << r.stderr_text;
+    EXPECT_NE(r.stderr_text.find(expected), std::string::npos) << r.stderr_text;
+  }
+}
+
+TEST_F(CliTest, ServeRefusesABadSessionTtl) {
+  for (const char* ttl : {"5w", "-1", "1.5h", "h", "9999999999999d"}) {
+    const CliRun r = run(std::string("serve --port 0 --no-demo --data ") + path("data") + " --session-ttl=" + ttl);
+    EXPECT_EQ(r.exit_code, 1) << ttl;
+    EXPECT_NE(r.stderr_text.find("--session-ttl"), std::string::npos) << ttl << ": " << r.stderr_text;
+  }
+}
+
 }  // namespace

@@ -489,6 +489,18 @@ try {
     const second = d1.selectedSticker;
     const find = async () => (await state(page)).stickers.find((x) => x.id === second);
     assert.equal((await find()).name, 'second photo.png');
+    // A hostile name is stored exactly as given and shown as text, never as markup.
+    const hostile = '<img src=x onerror="window.__pwned=1"><script>window.__pwned=2</script>\u0000<b>end</b>';
+    page.once('dialog', (dialog) => dialog.accept(hostile));
+    await page.locator(`#sticker-list li[data-sticker="${second}"] button[title="Rename"]`).click();
+    await until('the hostile name', async () => (await find())?.name === hostile);
+    const shown = await page.evaluate((id) => {
+      const li = document.querySelector(`#sticker-list li[data-sticker="${id}"]`);
+      return {text: li.textContent, markup: li.querySelectorAll('img, script, b').length, pwned: window.__pwned ?? null};
+    }, second);
+    assert.ok(shown.text.includes('<img src=x onerror="window.__pwned=1"><script>'), `shown as: ${shown.text}`);
+    assert.equal(shown.markup, 0, 'the name became elements');
+    assert.equal(shown.pwned, null, 'the name ran as script');
     // Rename (a prompt), reorder (the list's top is painted last), mode, D-Buffer.
     page.once('dialog', (dialog) => dialog.accept('Back label'));
     await page.locator(`#sticker-list li[data-sticker="${second}"] button[title="Rename"]`).click();

@@ -10,7 +10,7 @@ import {fileURLToPath} from 'node:url';
 import {
   SUBPROTOCOL, OPCODE_ATLAS, OPCODE_MESH, FORMAT_PNG, FORMAT_JPEG, FORMAT_GLB_DRACO, FRAME_HEADER_BYTES,
   EDIT_OPS, parseFrame, makeFrameHeader, FrameGate, RevisionGate, checkEdit, facePoint, edits,
-  parseServerMessage, SessionConnection, sessionSocketUrl,
+  parseServerMessage, SessionConnection, sessionSocketUrl, CLOSE_SESSION_DELETED,
 } from '../../web_client/src/protocol.js';
 
 const examples = join(dirname(fileURLToPath(import.meta.url)), '..', '..', 'protocol', 'examples');
@@ -568,6 +568,20 @@ describe('SessionConnection', () => {
     for (const seq of [2, 3, 4]) second.deliver({op: 'ack', revision: 4 + seq, seq});
     assert.deepEqual([(await inflight1).revision, (await inflight2).revision, (await later).revision], [6, 7, 8]);
     c.close();
+  });
+
+  test('a deleted session (close 4404) rejects what is pending and does not reconnect', async () => {
+    const {c, ws, of} = connection();
+    ws().deliver(HELLO);
+    const inflight = c.request(edits.undo());
+    ws().drop(CLOSE_SESSION_DELETED, 'the session was deleted');
+    await assert.rejects(inflight, (e) => e.status === 404 && /deleted/.test(e.message));
+    const last = of('status').at(-1);
+    assert.equal(last.state, 'deleted');
+    assert.equal(last.reason, 'the session was deleted');
+    await new Promise((r) => setTimeout(r, 20));
+    assert.equal(FakeWebSocket.instances.length, 1, 'no reconnect');
+    assert.equal(c.connected, false);
   });
 
   test('keeps retrying while the server is away', async () => {

@@ -148,6 +148,10 @@ class App {
       }
     } else if (s.state === 'connecting') {
       this.setStatus('connecting', 'connecting…');
+    } else if (s.state === 'deleted') {
+      this.hideProgress();
+      this.setStatus('closed', 'session deleted');
+      this.banner(`This session was deleted${s.reason ? ` (${s.reason})` : ''}. Upload a model (New model…) or open the demo.`);
     }
   }
 

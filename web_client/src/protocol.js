@@ -11,6 +11,8 @@ export const FORMAT_PNG = 1;
 export const FORMAT_JPEG = 2;
 export const FORMAT_GLB_DRACO = 3;
 export const FRAME_HEADER_BYTES = 16;
+/// WebSocket close code of a deleted session (DELETE /v1/sessions/{id}, --session-ttl): no reconnect.
+export const CLOSE_SESSION_DELETED = 4404;
 
 export const MODES = ['affine', 'similarity', 'global-affine', 'global-perspective'];
 export const MAX_NAME_BYTES = 200;
@@ -384,6 +386,19 @@ export class SessionConnection {
       const inflight = [...this.pending.keys()].filter((s) => !this.outbox.includes(s));
       this.outbox = [...inflight.sort((a, b) => a - b), ...this.outbox];
       if (this.stopped) return;
+      if (ev.code === CLOSE_SESSION_DELETED) {
+        // The session is gone for good: reconnecting would only be refused.
+        this.stopped = true;
+        for (const p of this.pending.values()) {
+          const e = new Error(ev.reason || 'the session was deleted');
+          e.status = 404;
+          p.reject(e);
+        }
+        this.pending.clear();
+        this.outbox = [];
+        this.emit('status', {state: 'deleted', reason: ev.reason, code: ev.code, attempt: this.attempt});
+        return;
+      }
       this.scheduleReconnect(ev.reason || `closed (${ev.code})`, ev.code);
     };
     ws.onerror = () => {};

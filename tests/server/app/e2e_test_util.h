@@ -144,6 +144,9 @@ struct FixtureOptions {
   std::uint64_t max_body_bytes = 4ull * 1024 * 1024;
   std::chrono::milliseconds body_timeout{1000};
   std::string demo_session;  // ApiOptions::demo_session
+  // Last word on the options (limits of the hardening tests), applied after the defaults above.
+  std::function<void(ServerOptions&)> server;
+  std::function<void(ManagerOptions&)> manager;
 };
 
 /// SessionManager on a SQLite store in a fresh temp dir, the Api and the transport on
@@ -157,6 +160,7 @@ class ServerFixture {
     ManagerOptions mo;
     mo.texturing.atlas_size = 256;
     mo.texturing.renderer.kind = render::RendererKind::kCpu;
+    if (fo.manager) fo.manager(mo);
     manager_ = std::make_unique<SessionManager>(store_, mo);
     ApiOptions ao;
     ao.bearer_token = fo.bearer_token;
@@ -173,6 +177,7 @@ class ServerFixture {
     so.linger_timeout = 500ms;
     so.drain_timeout = 3000ms;
     so.ws_close_timeout = 2000ms;
+    if (fo.server) fo.server(so);
     Api* api = api_.get();
     server_ = std::make_unique<Server>(
         so, [api](Request r) { return api->handle(std::move(r)); }, api_->webSocketHandler());

@@ -111,6 +111,34 @@ TEST(SessionState, BadEditsNameTheProblemAndChangeNothing) {
   EXPECT_EQ(toJson(s), before);
 }
 
+TEST(SessionState, AnInvalidEditIsRefusedAsSuchEvenAtALimit) {
+  // At its limits a session still says what is wrong with a bad edit (422) rather than "too many"
+  // (413): the limit only refuses edits that would otherwise be applied.
+  SessionState full = applyOk({}, {{"op", "add_sticker"}, {"image", "a"}});
+  full = applyOk(full, {{"op", "add_sticker"}, {"image", "b"}});
+  for (int k = 0; k < 3; ++k)
+    full = applyOk(full, {{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", k}}}, {"image", {1, 2}}});
+  auto far = applyEdit(full, {{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", 100}}}, {"image", {1, 2}}},
+                       kMesh, {2, 3});
+  ASSERT_FALSE(far);
+  EXPECT_EQ(far.status().code(), StatusCode::kInvalidArgument) << far.status().toString();
+  EXPECT_NE(far.status().message().find("vertex 100 does not exist"), std::string::npos);
+  auto bad_mode = applyEdit(full, {{"op", "add_sticker"}, {"image", "c"}, {"mode", "cubist"}}, kMesh, {2, 3});
+  ASSERT_FALSE(bad_mode);
+  EXPECT_EQ(bad_mode.status().code(), StatusCode::kInvalidArgument);
+  auto no_image = applyEdit(full, {{"op", "add_sticker"}}, kMesh, {2, 3});
+  ASSERT_FALSE(no_image);
+  EXPECT_EQ(no_image.status().code(), StatusCode::kInvalidArgument);
+  // Valid ones at the limit are the 413s.
+  auto more = applyEdit(full, {{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", 9}}}, {"image", {1, 2}}},
+                        kMesh, {2, 3});
+  ASSERT_FALSE(more);
+  EXPECT_EQ(more.status().code(), StatusCode::kResourceExhausted);
+  auto third = applyEdit(full, {{"op", "add_sticker"}, {"image", "c"}}, kMesh, {2, 3});
+  ASSERT_FALSE(third);
+  EXPECT_EQ(third.status().code(), StatusCode::kResourceExhausted);
+}
+
 TEST(SessionState, JsonRoundTripAndReplayAreExact) {
   const std::vector<json> edits = {
       {{"op", "add_sticker"}, {"image", "p1"}, {"local_cull", false}},

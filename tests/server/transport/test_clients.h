@@ -14,6 +14,8 @@
 #include <functional>
 #include <string>
 #include <thread>
+#include <utility>
+#include <vector>
 
 namespace flexi::server::test {
 
@@ -133,9 +135,10 @@ class WsClient {
     tcp_layer.expires_after(deadline_);
     error_code ec = runOp(ioc, [&](auto h) { tcp_layer.async_connect(loopback(port), h); });
     if (ec) return ec;
-    ws.set_option(websocket::stream_base::decorator([subprotocols, origin](websocket::request_type& req) {
+    ws.set_option(websocket::stream_base::decorator([subprotocols, origin, extra = headers](websocket::request_type& req) {
       if (!subprotocols.empty()) req.set(http::field::sec_websocket_protocol, subprotocols);
       if (!origin.empty()) req.set(http::field::origin, origin);
+      for (const auto& [k, v] : extra) req.set(k, v);
     }));
     ws.read_message_max(0);  // unlimited: the tests check the server's limits, not the client's
     tcp_layer.expires_after(deadline_);
@@ -185,6 +188,7 @@ class WsClient {
   net::io_context ioc;
   websocket::stream<beast::tcp_stream> ws{ioc};
   websocket::response_type handshake_response;
+  std::vector<std::pair<std::string, std::string>> headers;  // extra upgrade request headers
   error_code last_error;  // what ended readUntilClosed when it returned 0
 
  private:
