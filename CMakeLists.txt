@@ -45,6 +45,11 @@ message(STATUS "FlexiStickers: EGL render backend ${FLEXI_WITH_EGL}")
 add_library(flexi_warnings INTERFACE)
 target_compile_options(flexi_warnings INTERFACE -Wall -Wextra -Wno-unused-parameter)
 
+include(GNUInstallDirs)
+# Where `cmake --install` puts the data files; `flexistickers serve` finds them relative to its own
+# executable (<prefix>/bin/../share/flexistickers), so an install works wherever its prefix is.
+set(FLEXI_INSTALL_DATADIR ${CMAKE_INSTALL_DATADIR}/flexistickers)
+
 add_subdirectory(core)
 add_subdirectory(protocol)
 add_subdirectory(server)
@@ -57,3 +62,31 @@ endif()
 if(FLEXI_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
+
+# ---- Installing and packaging ------------------------------------------------------------------
+# The executable (cli/), the protocol's schemas, examples and OpenAPI (protocol/), and the browser
+# editor's built files: web_client/dist, made by `npm run --prefix web_client build` before the
+# build (tools/build.sh's callers do it); skipped with a message when it has not been built.
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/web_client/dist/ DESTINATION ${FLEXI_INSTALL_DATADIR}/web OPTIONAL)
+install(CODE "if(NOT EXISTS \"${PROJECT_SOURCE_DIR}/web_client/dist/index.html\")
+  message(WARNING \"web_client/dist is not built (npm run --prefix web_client build): the install has no browser editor\")
+endif()")
+
+# A Debian package: `cpack --config build/CPackConfig.cmake -G DEB` (tools/package.sh). Its runtime
+# dependencies come from the shared libraries the executable links (dpkg-shlibdeps).
+set(CPACK_PACKAGE_NAME flexistickers)
+set(CPACK_PACKAGE_VENDOR "FlexiStickers")
+set(CPACK_PACKAGE_CONTACT "FlexiStickers developers <flexistickers@localhost>")
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "Texturing 3D models from casual photographs (server, CLI and browser editor)")
+set(CPACK_PACKAGE_HOMEPAGE_URL "https://github.com/flexistickers/flexistickers")
+set(CPACK_PACKAGE_VERSION ${PROJECT_VERSION})
+set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+set(CPACK_GENERATOR DEB)
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+set(CPACK_DEBIAN_PACKAGE_SECTION graphics)
+set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
+# The EGL backend loads Mesa's driver at run time (no link dependency); without it `auto` paints on
+# the CPU backend.
+set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "libegl-mesa0, libgl1-mesa-dri")
+set(CPACK_STRIP_FILES ON)
+include(CPack)

@@ -11,6 +11,25 @@
 
 namespace flexi::cli {
 
+namespace {
+
+// <prefix>/share/flexistickers when this executable runs from an install (<prefix>/bin), else empty:
+// an installed server serves its own web client and OpenAPI document, wherever the prefix is.
+std::filesystem::path installedDataDir() {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::path prefix = fs::read_symlink("/proc/self/exe", ec).parent_path();
+  if (ec) return {};
+  for (const auto& part : fs::path(FLEXI_INSTALL_BINDIR_RELATIVE)) {
+    (void)part;
+    prefix = prefix.parent_path();
+  }
+  const fs::path data = prefix / FLEXI_INSTALL_DATADIR_RELATIVE;
+  return fs::is_directory(data, ec) ? data : fs::path();
+}
+
+}  // namespace
+
 std::optional<long long> parseDurationSeconds(const std::string& text) {
   if (text.empty() || text.size() > 12) return std::nullopt;
   long long unit = 1;
@@ -54,8 +73,14 @@ int runServe(const ServeArgs& a) {
   server::ApiOptions ao;
   ao.bearer_token = a.token;
   ao.web_root = a.web;
+  // Without --web: the installed web client, else the build tree's (a developer's build).
+  const std::filesystem::path installed = installedDataDir();
+  if (ao.web_root.empty() && !installed.empty() && std::filesystem::exists(installed / "web" / "index.html"))
+    ao.web_root = (installed / "web").string();
   if (ao.web_root.empty() && std::filesystem::is_directory(FLEXI_WEB_CLIENT_DIR)) ao.web_root = FLEXI_WEB_CLIENT_DIR;
-  ao.openapi_path = std::string(FLEXI_PROTOCOL_DIR) + "/openapi.json";
+  ao.openapi_path = !installed.empty() && std::filesystem::exists(installed / "protocol" / "openapi.json")
+                        ? (installed / "protocol" / "openapi.json").string()
+                        : std::string(FLEXI_PROTOCOL_DIR) + "/openapi.json";
 
   std::string demo;
   if (!a.no_demo) {
@@ -92,8 +117,8 @@ int runServe(const ServeArgs& a) {
   srv.stopOnSignals();
   const std::string base = "http://" + (a.host.find(':') != std::string::npos ? "[" + a.host + "]" : a.host) + ":" +
                            std::to_string(srv.port());
-  std::fprintf(stderr, "flexistickers: serving on %s (store %s, renderer %s)\n", base.c_str(), a.data.c_str(),
-               a.renderer.c_str());
+  std::fprintf(stderr, "flexistickers: serving on %s (store %s, renderer %s, web %s)\n", base.c_str(),
+               a.data.c_str(), a.renderer.c_str(), ao.web_root.empty() ? "none" : ao.web_root.c_str());
   if (!demo.empty())
     std::fprintf(stderr, "demo session: %s/?session=%s  (REST: %s/v1/sessions/%s)\n", base.c_str(), demo.c_str(),
                  base.c_str(), demo.c_str());

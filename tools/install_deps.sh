@@ -25,7 +25,8 @@ missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
-# Node and npm may come from elsewhere than Debian (e.g. a preinstalled Node 20); accept any working one.
+# Node and npm may come from elsewhere than Debian (e.g. a preinstalled Node 20); accept any working
+# one here (node20.sh below makes sure a new enough node is there).
 if command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1; then
   missing=("${missing[@]/nodejs}"); missing=("${missing[@]/npm}")
 fi
@@ -37,3 +38,9 @@ if [ ${#todo[@]} -gt 0 ]; then
   apt-get update -q
   apt-get install -y -q --no-install-recommends "${todo[@]}"
 fi
+
+# Node.js 20 or newer for the browser tests (playwright-core needs it). Debian 12's own nodejs is
+# 18: then the official Node 20 binaries come from the npm registry (the node-linux-* packages)
+# into tools/.node, which CMake's find_program (tests/CMakeLists.txt) prefers to the system one.
+# The system npm keeps installing packages; only running them needs the newer node.
+bash "$(dirname "$0")/node20.sh"
