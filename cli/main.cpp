@@ -60,9 +60,12 @@ int runMap(const MapArgs& a) {
   if (!mesh) return fail(mesh.status().message());
   auto set = protocol::readConstraintSet(a.constraints);
   if (!set) return fail(set.status().message());
-  MappingMode mode = set->mode.value_or(MappingMode::kSimilarity);
-  if (!a.mode.empty() && !parseMappingMode(a.mode, &mode))
-    return fail("--mode: expected affine, similarity, global-affine or global-perspective, got '" + a.mode + "'");
+  MappingMode mode = set->mode.value_or(kDefaultMappingMode);
+  if (!a.mode.empty()) {
+    auto parsed = parseMappingMode(a.mode);
+    if (!parsed) return fail("--mode: " + parsed.status().message());
+    mode = *parsed;
+  }
   const Status in_mesh = protocol::validateAgainstMesh(*set, mesh->numVertices(), mesh->numFaces());
   if (!in_mesh) return fail(a.constraints + ": " + in_mesh.message());
 

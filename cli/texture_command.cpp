@@ -38,7 +38,7 @@ std::string lower(std::string s) {
 struct Sticker {
   std::string image_path, constraints_path;
   MipPyramid photo;
-  MappingMode mode = MappingMode::kSimilarity;
+  MappingMode mode = kDefaultMappingMode;
   Mapping mapping;
 };
 
@@ -58,19 +58,18 @@ int runTexture(const TextureArgs& a) {
   if (!kind) return fail("--renderer: " + kind.status().message());
   std::optional<MappingMode> mode_override;
   if (!a.mode.empty()) {
-    MappingMode m;
-    if (!parseMappingMode(a.mode, &m))
-      return fail("--mode: expected affine, similarity, global-affine or global-perspective, got '" + a.mode + "'");
-    mode_override = m;
+    auto m = parseMappingMode(a.mode);
+    if (!m) return fail("--mode: " + m.status().message());
+    mode_override = *m;
   }
   std::vector<Sticker> stickers;
   if (!a.image.empty() || !a.constraints.empty()) {
     if (a.image.empty() || a.constraints.empty()) return fail("--image and --constraints go together");
-    stickers.push_back(Sticker{a.image, a.constraints, {}, MappingMode::kSimilarity, {}});
+    stickers.push_back(Sticker{a.image, a.constraints, {}, kDefaultMappingMode, {}});
   }
   if (a.stickers.size() % 2 != 0) return fail("--sticker takes two values: IMAGE CONSTRAINTS.json");
   for (size_t k = 0; k + 1 < a.stickers.size(); k += 2) 
-    stickers.push_back(Sticker{a.stickers[k], a.stickers[k + 1], {}, MappingMode::kSimilarity, {}});
+    stickers.push_back(Sticker{a.stickers[k], a.stickers[k + 1], {}, kDefaultMappingMode, {}});
   if (stickers.empty()) return fail("no sticker: give --image IMG --constraints C.json and/or --sticker IMG C.json");
   if (a.masks.size() > stickers.size()) return fail("--mask: more masks than stickers");
   if (Status st = validateLocalCull({true, a.cull_cos, true}); !st) return fail("--cull-cos: " + st.message());
@@ -105,7 +104,7 @@ int runTexture(const TextureArgs& a) {
     if (!set) return fail(set.status().message());
     if (Status st = protocol::validateAgainstMesh(*set, mesh->numVertices(), mesh->numFaces()); !st)
       return fail(s.constraints_path + ": " + st.message());
-    s.mode = mode_override.value_or(set->mode.value_or(MappingMode::kSimilarity));
+    s.mode = mode_override.value_or(set->mode.value_or(kDefaultMappingMode));
     if (Status st = solver->setConstraints(set->constraints); !st) return fail(s.constraints_path + ": " + st.message());
     auto mapping = solver->solve(s.mode);
     if (!mapping) return fail(s.constraints_path + ": " + mapping.status().message());

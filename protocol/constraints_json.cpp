@@ -108,11 +108,9 @@ Expected<ConstraintSet> constraintSetFromJson(const json& doc) {
   FLEXI_RETURN_IF_ERROR(checkKnownFields(doc, "document", {"mode", "constraints"}));
   ConstraintSet set;
   if (doc.contains("mode")) {
-    MappingMode mode;
-    if (!doc["mode"].is_string() || !parseMappingMode(doc["mode"].get<std::string>(), &mode))
-      return fieldError(
-          "mode", "expected one of affine, similarity, global-affine, global-perspective, got " + doc["mode"].dump());
-    set.mode = mode;
+    auto mode = parseMappingMode(doc["mode"].is_string() ? doc["mode"].get<std::string>() : doc["mode"].dump());
+    if (!mode) return fieldError("mode", mode.status().message());
+    set.mode = *mode;
   }
   if (!doc.contains("constraints")) return fieldError("constraints", "required field missing");
   const json& arr = doc["constraints"];

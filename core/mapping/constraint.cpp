@@ -12,18 +12,24 @@ const char* toString(MappingMode mode) {
       return "global-affine";
     case MappingMode::kGlobalPerspective:
       return "global-perspective";
+    case MappingMode::kPerspective:
+      return "perspective";
+    case MappingMode::kAuto:
+      return "auto";
   }
   return "unknown";
 }
 
-bool parseMappingMode(const std::string& name, MappingMode* mode) {
-  for (MappingMode m :
-       {MappingMode::kAffine, MappingMode::kSimilarity, MappingMode::kGlobalAffine, MappingMode::kGlobalPerspective})
-    if (name == toString(m)) {
-      *mode = m;
-      return true;
-    }
-  return false;
+Expected<MappingMode> parseMappingMode(std::string_view name) {
+  std::string names;
+  for (MappingMode m : kAllMappingModes) {
+    if (name == toString(m)) return m;
+    names += (names.empty() ? "" : ", ") + std::string(toString(m));
+  }
+  std::string shown(name.substr(0, 64));
+  for (char& c : shown)
+    if (static_cast<unsigned char>(c) < 0x20 || c == '"') c = '?';
+  return invalidArgument("expected one of " + names + ", got \"" + shown + "\"");
 }
 
 int minimumConstraints(MappingMode mode) { return mode == MappingMode::kGlobalPerspective ? 6 : 3; }

@@ -3,6 +3,8 @@
 // weak-perspective camera T^(v)(p) = M^(v) p + c^(v) that put it there (paper Eq. 3).
 
 #include <Eigen/Core>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "core/mapping/constraint.h"
@@ -30,6 +32,19 @@ struct MappingStats {
   double constraint_error_max = 0;  // max over i of |T(p_i) - q_i|, pixels
   double constraint_error_rms = 0;  // RMS over i of |T(p_i) - q_i|, pixels
   double seconds = 0;               // wall time of the mapping step (distances excluded)
+
+  // Which local cameras produced T: the requested mode, auto's choice, or affine where perspective
+  // fell back to its affine base.
+  MappingMode mode_used = MappingMode::kAffine;
+  // perspective (and auto's perspective candidate): why the pinhole camera was not used ("fewer
+  // than 6 constraints", "coplanar ...", "cross-validation: ..."); empty when it was.
+  std::string perspective_fallback;
+  // Leave-one-out RMS error (pixels) of each mode evaluated (core/mapping/leave_one_out.h):
+  // auto's candidates, or the mode solved; +inf for a mode that cannot be determined.
+  std::vector<std::pair<MappingMode, double>> leave_one_out_rms;
+  // n, input order: each constraint's leave-one-out error in mode_used, pixels (its q_i predicted
+  // from the others); NaN where it cannot be predicted. A mis-clicked pair stands out here.
+  std::vector<double> constraint_residuals;
 };
 
 struct Mapping {

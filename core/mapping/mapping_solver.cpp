@@ -3,7 +3,9 @@
 #include <Eigen/Eigenvalues>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <limits>
+#include <optional>
 #include <string>
 
 #include "core/mapping/global_perspective.h"
@@ -103,7 +105,7 @@ Status MappingSolver::setConstraints(const std::vector<Constraint>& constraints)
     points_.row(i) = position(constraints[i].mesh).transpose();
     q_.row(i) = constraints[i].image.transpose();
   }
-  weights_valid_ = affine_valid_ = affine_cached_ = false;
+  weights_valid_ = false;
   return Status::ok();
 }
 
@@ -122,7 +124,7 @@ Status MappingSolver::moveMeshPoint(int i, const SurfacePoint& p) {
   FLEXI_RETURN_IF_ERROR(distances_->moveSource(i, welded_->toWelded(p)));
   constraints_[i].mesh = p;
   points_.row(i) = position(p).transpose();
-  weights_valid_ = affine_valid_ = affine_cached_ = false;
+  weights_valid_ = false;
   return Status::ok();
 }
 
@@ -137,7 +139,7 @@ Status MappingSolver::addConstraint(const Constraint& c) {
   q_.conservativeResize(n, 2);
   points_.row(n - 1) = position(c.mesh).transpose();
   q_.row(n - 1) = c.image.transpose();
-  weights_valid_ = affine_valid_ = affine_cached_ = false;
+  weights_valid_ = false;
   return Status::ok();
 }
 
@@ -152,14 +154,14 @@ Status MappingSolver::removeConstraint(int i) {
   }
   points_.conservativeResize(n, 3);
   q_.conservativeResize(n, 2);
-  weights_valid_ = affine_valid_ = affine_cached_ = false;
+  weights_valid_ = false;
   return Status::ok();
 }
 
 Status MappingSolver::setWeightOptions(const MlsWeightOptions& weights) {
   FLEXI_RETURN_IF_ERROR(validateWeightOptions(weights));
   options_.weights = weights;
-  weights_valid_ = affine_valid_ = affine_cached_ = false;
+  weights_valid_ = false;
   return Status::ok();
 }
 
@@ -169,8 +171,174 @@ void MappingSolver::refreshWeights() {
   if (weights_valid_) return;
   const Eigen::MatrixXd& D = distances_->columns();
   mlsWeights(D, options_.weights, &weights_, &distance_sum_, &unreachable_);
+  // The distances between the constraint points themselves, for leave-one-out: column j at p_i.
+  const auto n = static_cast<Eigen::Index>(constraints_.size());
+  Eigen::MatrixXd between(n, n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const SurfacePoint w = welded_->toWelded(constraints_[i].mesh);
+    for (Eigen::Index j = 0; j < n; ++j) {
+      if (w.isVertex()) {
+        between(i, j) = D(w.vertex, j);
+      } else {
+        between(i, j) = 0;
+        for (int k = 0; k < 3; ++k) between(i, j) += w.bary[k] * D(welded_->faces(w.face, k), j);
+      }
+    }
+  }
+  loo_weights_ = leaveOneOutWeights(between, options_.weights);
   weights_valid_ = true;
-  affine_valid_ = affine_cached_ = false;
+  affine_.invalidate();
+  residual_.invalidate();
+}
+
+void MappingSolver::CachedAffine::update(const Positions& V, const ConstraintPoints& points,
+                                         const WeightMatrix& weights, const ImagePoints& image) {
+  if (!valid) {
+    solveMlsAffine(V, points, weights, image, &moments, &T, &cams);
+    q = image;
+    valid = true;
+    return;
+  }
+  if (q == image) return;
+  if (!cached) {
+    solver.rebuild(V, points, weights);
+    cached = true;
+  }
+  for (Eigen::Index i = 0; i < image.rows(); ++i)
+    if (image.row(i) != q.row(i)) {
+      solver.applyImageDelta(static_cast<int>(i), (image.row(i) - q.row(i)).transpose(), &T, &cams);
+      q.row(i) = image.row(i);
+    }
+}
+
+LeaveOneOutErrors MappingSolver::leaveOneOut(MappingMode mode) const {
+  switch (mode) {
+    case MappingMode::kAffine:
+      return leaveOneOutAffine(points_, q_, loo_weights_);
+    case MappingMode::kSimilarity:
+      return leaveOneOutSimilarity(points_, q_, loo_weights_, options_.similarity);
+    case MappingMode::kPerspective:
+      return leaveOneOutPerspective(points_, q_, loo_weights_);
+    case MappingMode::kGlobalAffine:
+      return leaveOneOutGlobalAffine(points_, q_);
+    case MappingMode::kGlobalPerspective:
+      return leaveOneOutGlobalPerspective(points_, q_);
+    case MappingMode::kAuto:
+      break;
+  }
+  return {};
+}
+
+std::optional<ProjectionMatrix> MappingSolver::perspectiveCamera(std::string* why, const LeaveOneOutErrors& affine_loo,
+                                                                 const LeaveOneOutErrors& perspective_loo) const {
+  if (numConstraints() < 6) {
+    *why = "fewer than 6 constraints (" + std::to_string(numConstraints()) + "): no pinhole camera";
+    return std::nullopt;
+  }
+  Expected<ProjectionMatrix> P = estimateProjectionDlt(points_, q_);
+  if (!P) {
+    *why = "no pinhole camera: " + P.status().message();
+    return std::nullopt;
+  }
+  // From 7 constraints the camera can be cross-validated: it must predict the left-out points at
+  // least as well as the local affine cameras alone, or it only adds noise.
+  if (numConstraints() >= 7) {
+    if (!perspective_loo.valid) {
+      *why = "cross-validation: a camera cannot be fitted without some constraint (coplanar subsets)";
+      return std::nullopt;
+    }
+    // Both the typical fold (median) and the worst ones (RMS, dominated by the folds that
+    // extrapolate beyond the others) must not get worse: a camera that explains a taper or a bend
+    // as perspective wins some folds and loses between them.
+    if (perspective_loo.median > affine_loo.median || perspective_loo.rms > affine_loo.rms) {
+      char buf[200];
+      std::snprintf(buf, sizeof buf,
+                    "cross-validation: leave-one-out error (median / RMS) %.3g / %.3g px with the camera, %.3g / %.3g "
+                    "px without",
+                    perspective_loo.median, perspective_loo.rms, affine_loo.median, affine_loo.rms);
+      *why = buf;
+      return std::nullopt;
+    }
+  }
+  return *P;
+}
+
+Status MappingSolver::solveInto(MappingMode mode, MappingMode requested, MappingStats* stats, const ImagePoints** T,
+                                const std::vector<LocalCamera>** cams) {
+  const Positions& V = welded_->positions;
+  *T = &T_;
+  *cams = &cams_;
+  switch (mode) {
+    case MappingMode::kAffine:
+      affine_.update(V, points_, weights_, q_);
+      *T = &affine_.T;
+      *cams = &affine_.cams;
+      break;
+    case MappingMode::kPerspective: {
+      const LeaveOneOutErrors affine_loo = leaveOneOutAffine(points_, q_, loo_weights_);
+      const LeaveOneOutErrors perspective_loo = leaveOneOutPerspective(points_, q_, loo_weights_);
+      std::string why;
+      const std::optional<ProjectionMatrix> P = perspectiveCamera(&why, affine_loo, perspective_loo);
+      if (requested == MappingMode::kPerspective) {
+        stats->leave_one_out_rms = {{MappingMode::kAffine, affine_loo.rms},
+                                    {MappingMode::kPerspective, perspective_loo.rms}};
+      }
+      stats->perspective_fallback = why;
+      if (!P) {  // the affine base alone: exactly the affine mapping
+        affine_.update(V, points_, weights_, q_);
+        *T = &affine_.T;
+        *cams = &affine_.cams;
+        stats->mode_used = MappingMode::kAffine;
+        stats->constraint_residuals.assign(affine_loo.errors.data(), affine_loo.errors.data() + affine_loo.errors.size());
+        return Status::ok();
+      }
+      residual_.update(V, points_, weights_, projectionResiduals(*P, points_, q_));
+      T_.resize(V.rows(), 2);
+      cams_.resize(static_cast<size_t>(V.rows()));
+      for (Eigen::Index v = 0; v < V.rows(); ++v) {
+        LocalCamera jacobian;
+        const Eigen::Vector3d x = V.row(v).transpose();
+        const Eigen::Vector2d t = projectPoint(*P, x, &jacobian) + residual_.T.row(v).transpose();
+        T_.row(v) = t.transpose();
+        LocalCamera& cam = cams_[static_cast<size_t>(v)];
+        cam.M = jacobian.M + residual_.cams[static_cast<size_t>(v)].M;
+        cam.c = t - cam.M * x;
+      }
+      stats->mode_used = MappingMode::kPerspective;
+      stats->constraint_residuals.assign(perspective_loo.errors.data(),
+                                         perspective_loo.errors.data() + perspective_loo.errors.size());
+      return Status::ok();
+    }
+    case MappingMode::kSimilarity:
+      similarity_.solve(V, points_, weights_, q_, *adjacency_, heat_->components(), distance_sum_, options_.similarity,
+                        &T_, &cams_, stats);
+      stats->seed_vertex = stats->seed_vertex >= 0 ? welded_->from_welded[stats->seed_vertex] : -1;
+      break;
+    case MappingMode::kGlobalAffine: {
+      LocalCamera cam;
+      const Eigen::VectorXd ones = Eigen::VectorXd::Ones(numConstraints());
+      weightedAffineCamera(points_, q_, ones.data(), &cam.M, &cam.c);
+      T_.resize(V.rows(), 2);
+      for (Eigen::Index v = 0; v < V.rows(); ++v) T_.row(v) = cam.apply(V.row(v).transpose()).transpose();
+      cams_.assign(static_cast<size_t>(V.rows()), cam);  // same size: no reallocation
+      break;
+    }
+    case MappingMode::kGlobalPerspective: {
+      FLEXI_ASSIGN_OR_RETURN(const ProjectionMatrix P, estimateProjectionDlt(points_, q_));
+      T_.resize(V.rows(), 2);
+      cams_.resize(static_cast<size_t>(V.rows()));
+      for (Eigen::Index v = 0; v < V.rows(); ++v)
+        T_.row(v) = projectPoint(P, V.row(v).transpose(), &cams_[v]).transpose();
+      break;
+    }
+    case MappingMode::kAuto:
+      FLEXI_ASSERT(false, "auto is resolved by solve()");
+  }
+  stats->mode_used = mode;
+  const LeaveOneOutErrors loo = leaveOneOut(mode);
+  stats->constraint_residuals.assign(loo.errors.data(), loo.errors.data() + loo.errors.size());
+  if (requested == mode) stats->leave_one_out_rms = {{mode, loo.rms}};
+  return Status::ok();
 }
 
 Status MappingSolver::checkSolvable(MappingMode mode) const {
@@ -222,56 +390,32 @@ Expected<const Mapping*> MappingSolver::solve(MappingMode mode) {
   FLEXI_RETURN_IF_ERROR(checkSolvable(mode));
   const auto t0 = std::chrono::steady_clock::now();
   refreshWeights();
-  const Positions& V = welded_->positions;
   MappingStats stats;
-  const ImagePoints* T = &T_;
-  const std::vector<LocalCamera>* cams = &cams_;
-  switch (mode) {
-    case MappingMode::kAffine: {
-      if (!affine_valid_) {
-        solveMlsAffine(V, points_, weights_, q_, &moments_, &affine_T_, &affine_cams_);
-        affine_q_ = q_;
-        affine_valid_ = true;
-      } else if (affine_q_ != q_) {
-        if (!affine_cached_) {
-          affine_.rebuild(V, points_, weights_);
-          affine_cached_ = true;
-        }
-        for (Eigen::Index i = 0; i < q_.rows(); ++i)
-          if (q_.row(i) != affine_q_.row(i)) {
-            affine_.applyImageDelta(static_cast<int>(i), (q_.row(i) - affine_q_.row(i)).transpose(), &affine_T_,
-                                    &affine_cams_);
-            affine_q_.row(i) = q_.row(i);
-          }
+  MappingMode solved = mode;
+  if (mode == MappingMode::kAuto) {
+    // Every candidate's leave-one-out error; the least wins (ties: the simpler, listed first).
+    double best = std::numeric_limits<double>::infinity();
+    solved = MappingMode::kAffine;
+    for (MappingMode candidate : {MappingMode::kAffine, MappingMode::kPerspective, MappingMode::kSimilarity}) {
+      LeaveOneOutErrors loo = leaveOneOut(candidate);
+      if (candidate == MappingMode::kPerspective) {
+        // A candidate only where its camera would be used: else it is affine again.
+        std::string why;
+        if (!perspectiveCamera(&why, leaveOneOut(MappingMode::kAffine), loo))
+          loo.rms = loo.median = std::numeric_limits<double>::infinity();
       }
-      T = &affine_T_;
-      cams = &affine_cams_;
-      break;
-    }
-    case MappingMode::kSimilarity:
-      similarity_.solve(V, points_, weights_, q_, *adjacency_, heat_->components(), distance_sum_, options_.similarity,
-                        &T_, &cams_, &stats);
-      stats.seed_vertex = stats.seed_vertex >= 0 ? welded_->from_welded[stats.seed_vertex] : -1;
-      break;
-    case MappingMode::kGlobalAffine: {
-      LocalCamera cam;
-      const Eigen::VectorXd ones = Eigen::VectorXd::Ones(numConstraints());
-      weightedAffineCamera(points_, q_, ones.data(), &cam.M, &cam.c);
-      T_.resize(V.rows(), 2);
-      for (Eigen::Index v = 0; v < V.rows(); ++v) T_.row(v) = cam.apply(V.row(v).transpose()).transpose();
-      cams_.assign(static_cast<size_t>(V.rows()), cam);  // same size: no reallocation
-      break;
-    }
-    case MappingMode::kGlobalPerspective: {
-      FLEXI_ASSIGN_OR_RETURN(const ProjectionMatrix P, estimateProjectionDlt(points_, q_));
-      T_.resize(V.rows(), 2);
-      cams_.resize(static_cast<size_t>(V.rows()));
-      for (Eigen::Index v = 0; v < V.rows(); ++v)
-        T_.row(v) = projectPoint(P, V.row(v).transpose(), &cams_[v]).transpose();
-      break;
+      stats.leave_one_out_rms.emplace_back(candidate, loo.rms);
+      // The typical fold decides: the RMS is dominated by the few folds that extrapolate.
+      if (loo.median < best) {
+        best = loo.median;
+        solved = candidate;
+      }
     }
   }
-  mapping_.stats = stats;
+  const ImagePoints* T = nullptr;
+  const std::vector<LocalCamera>* cams = nullptr;
+  FLEXI_RETURN_IF_ERROR(solveInto(solved, mode, &stats, &T, &cams));
+  mapping_.stats = std::move(stats);
   expand(mode, *T, *cams);
   mapping_.stats.seconds = secondsSince(t0);
   return &mapping_;

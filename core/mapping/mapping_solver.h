@@ -2,7 +2,9 @@
 // The interactive mapping engine for one mesh: keeps the heat-method factorization, one geodesic
 // distance column per constraint, the MLS weights and the affine coefficient cache, and redoes
 // only what an edit touches:
-//   - moving a constraint in the image   → affine: O(#V) cached mat-vec; similarity: re-solve
+//   - moving a constraint in the image   → affine: O(#V) cached mat-vec; perspective: a new DLT
+//                                          camera and O(#V n) cached mat-vecs of its residuals;
+//                                          similarity: re-solve
 //   - moving a constraint on the mesh    → one distance column, then weights and the mapping
 //   - adding / removing a constraint     → one column
 //
@@ -22,6 +24,8 @@
 #include "core/geodesic/constraint_distances.h"
 #include "core/geodesic/heat_distance.h"
 #include "core/mapping/constraint.h"
+#include "core/mapping/global_perspective.h"
+#include "core/mapping/leave_one_out.h"
 #include "core/mapping/mapping.h"
 #include "core/mapping/mls_affine.h"
 #include "core/mapping/mls_moments.h"
@@ -62,7 +66,16 @@ class MappingSolver {
   /// Computes the mapping in `mode` for the current constraints. The result stays valid until
   /// the next call on this solver. Errors: too few constraints for the mode (see
   /// minimumConstraints), constraint mesh points that are coincident or collinear, and for
-  /// global-perspective coplanar points.
+  /// global-perspective coplanar points. Every mode also reports the constraints' leave-one-out
+  /// residuals (MappingStats::constraint_residuals).
+  ///
+  /// perspective: T(v) = P(v) + A(v) v + a(v), P the normalized-DLT pinhole camera of the
+  /// constraints, A, a the local affine MLS (same weights as affine) of the residuals
+  /// r_i = q_i − P(p_i): the camera carries the perspective, the local fit the shape difference.
+  /// P is used from 6 non-coplanar constraints, and from 7 only when its leave-one-out error is no
+  /// larger than affine's; otherwise the mapping is exactly affine's and stats say why.
+  /// auto: the one of affine, similarity and perspective with the least leave-one-out RMS error
+  /// (stats.mode_used, stats.leave_one_out_rms).
   Expected<const Mapping*> solve(MappingMode mode);
 
   const std::vector<Constraint>& constraints() const { return constraints_; }
@@ -82,6 +95,29 @@ class MappingSolver {
   void refreshWeights();
   void expand(MappingMode mode, const ImagePoints& T, const std::vector<LocalCamera>& cams);
   Status checkSolvable(MappingMode mode) const;
+  // One mode into T/cams pointers (affine and perspective keep their own caches).
+  // `requested` is what solve() was asked for (auto resolves to `mode`).
+  Status solveInto(MappingMode mode, MappingMode requested, MappingStats* stats, const ImagePoints** T,
+                   const std::vector<LocalCamera>** cams);
+  // The perspective camera when it is to be used, else the reason it is not (stats).
+  std::optional<ProjectionMatrix> perspectiveCamera(std::string* why, const LeaveOneOutErrors& affine_loo,
+                                                    const LeaveOneOutErrors& perspective_loo) const;
+  LeaveOneOutErrors leaveOneOut(MappingMode mode) const;
+
+  // A local affine MLS mapping of some image points with its coefficient cache: computed directly
+  // from the moments after the weights change; the cache is built at the first image-side change
+  // that follows (the start of a drag), after which every changed point is a column update.
+  struct CachedAffine {
+    bool valid = false;   // T/cams reflect the current weights
+    bool cached = false;  // solver holds the coefficients for the current weights
+    MlsAffineSolver solver;
+    MomentTable moments;  // scratch of the direct solve
+    ImagePoints q;        // the points T/cams reflect
+    ImagePoints T;        // #W by 2
+    std::vector<LocalCamera> cams;  // #W
+    void invalidate() { valid = cached = false; }
+    void update(const Positions& V, const ConstraintPoints& points, const WeightMatrix& weights, const ImagePoints& q);
+  };
 
   MappingOptions options_;
   Triangles faces_;  // input face table (for mapPoint)
@@ -99,16 +135,9 @@ class MappingSolver {
   Eigen::VectorXd distance_sum_;  // #W
   int unreachable_ = 0;           // welded vertices no constraint reaches
 
-  // Affine state: computed directly from the moments after a mesh-side change; the coefficient
-  // cache is built at the first image-side change that follows (the start of a drag), after
-  // which every image-side change is a column update.
-  bool affine_valid_ = false;   // affine_T_/affine_cams_ reflect the current weights
-  bool affine_cached_ = false;  // affine_ holds the coefficients for the current weights
-  MlsAffineSolver affine_;
-  MomentTable moments_;                   // scratch of the direct solve
-  ImagePoints affine_q_;                  // the q the affine state reflects
-  ImagePoints affine_T_;                  // #W by 2
-  std::vector<LocalCamera> affine_cams_;  // #W
+  CachedAffine affine_;    // of q: the affine mode (and perspective's fallback)
+  CachedAffine residual_;  // of the residuals of the perspective camera
+  Eigen::MatrixXd loo_weights_;  // n by n: w_j(p_i), diagonal 0 (with the weights)
 
   MlsSimilaritySolver similarity_;
   ImagePoints T_;                  // #W by 2 scratch for the non-cached modes

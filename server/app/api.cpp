@@ -14,6 +14,7 @@
 #include "server/app/api.h"
 
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <map>
 #include <mutex>
@@ -178,15 +179,21 @@ void sendFrame(Connection& c, const FrameEvent& e) {
   std::string msg = Api::frameHeader(1, e.jpeg ? 2 : 1, e.preview ? 1 : 0, e.revision, e.width, e.height);
   msg.append(e.encoded);
   c.send(std::move(msg), true);
-  json problems = json::array();
-  for (const StickerStatus& st : e.stickers)
+  json problems = json::array(), mappings = json::array();
+  for (const StickerStatus& st : e.stickers) {
     if (!st.painted) problems.push_back({{"sticker", st.id}, {"problem", st.problem}});
+    if (st.mode_used.empty()) continue;
+    json residuals = json::object();  // a mis-clicked pair stands out (protocol/README.md)
+    for (const auto& [id, px] : st.residuals) residuals[id] = std::isfinite(px) ? json(px) : json(nullptr);
+    mappings.push_back({{"sticker", st.id}, {"mode", st.mode_used}, {"residuals", std::move(residuals)}});
+  }
   c.send(json{{"op", "frame"},
               {"revision", e.revision},
               {"preview", e.preview},
               {"painted_texels", e.painted_texels},
               {"seconds", e.seconds},
-              {"unpainted", problems}}
+              {"unpainted", problems},
+              {"mappings", mappings}}
              .dump());
 }
 
@@ -695,11 +702,9 @@ Response Api::textureOneShot(const Request& req) {
   }
   std::optional<MappingMode> mode_override;
   if (!mode.empty()) {
-    MappingMode m;
-    if (!parseMappingMode(mode, &m))
-      return problemResponse(req, http::status::bad_request,
-                             "mode: expected affine, similarity, global-affine or global-perspective");
-    mode_override = m;
+    auto m = parseMappingMode(mode);
+    if (!m) return problemResponse(req, http::status::bad_request, "mode: " + m.status().message());
+    mode_override = *m;
   }
   auto mesh = readMeshFromMemory(mesh_part->body, mesh_part->filename, sessions_.meshReadOptions());
   if (!mesh) return problemResponse(req, mesh.status());
@@ -715,7 +720,7 @@ Response Api::textureOneShot(const Request& req) {
     const std::string where = "constraints " + std::to_string(k + 1) + ": ";
     auto set = protocol::parseConstraintSet(constraint_parts[k]->body);
     if (!set) return problemResponse(req, Status(set.status().code(), where + set.status().message()));
-    const MappingMode m = mode_override.value_or(set->mode.value_or(MappingMode::kAffine));
+    const MappingMode m = mode_override.value_or(set->mode.value_or(kDefaultMappingMode));
     auto added = applyEdit(
         state, {{"op", "add_sticker"}, {"image", "image" + std::to_string(k)}, {"mode", toString(m)}}, size, mo.limits);
     if (!added) return problemResponse(req, added.status());

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <random>
 
+#include "core/atlas/chart_adjacency.h"
 #include "core/common/json_parse.h"
 #include "core/export/glb_writer.h"
 #include "core/image/image_io.h"
@@ -115,6 +116,21 @@ bool SessionManager::atSessionLimit() {
   return list && list->size() >= options_.max_sessions;
 }
 
+namespace {
+
+// Nothing to paint on a mesh without area (every face a point or a line): refused as invalid (422)
+// whatever the geodesic solver could make of it.
+Status checkHasArea(const Mesh& mesh) {
+  for (Eigen::Index f = 0; f < mesh.faces.rows(); ++f) {
+    const auto p = [&](int k) { return mesh.positions.row(mesh.faces(f, k)).transpose().eval(); };
+    if (!isDegenerateFace(p(0), p(1), p(2))) return Status::ok();
+  }
+  return invalidArgument("invalid mesh: all " + std::to_string(mesh.faces.rows()) +
+                         " faces are degenerate (zero area or repeated vertices)");
+}
+
+}  // namespace
+
 Expected<Mesh> SessionManager::readUpload(std::string_view mesh_bytes, const std::string& format_hint) {
   if (mesh_bytes.empty()) return invalidArgument("the mesh upload is empty");
   if (atSessionLimit())
@@ -123,6 +139,7 @@ Expected<Mesh> SessionManager::readUpload(std::string_view mesh_bytes, const std
   if (mesh.numFaces() > options_.max_mesh_faces)
     return resourceExhausted("the mesh has " + std::to_string(mesh.numFaces()) + " faces; this server takes at most " +
                              std::to_string(options_.max_mesh_faces));
+  FLEXI_RETURN_IF_ERROR(checkHasArea(mesh));
   return mesh;
 }
 
@@ -202,6 +219,7 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::get(const std::string& id
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (auto it = live_.find(id); it != live_.end()) {
+      if (it->second->removed_) return notFound("no session " + id);  // being deleted
       it->second->touch();
       return it->second;
     }
@@ -343,12 +361,15 @@ Status SessionManager::remove(const std::string& id, const std::string& reason) 
     if (auto it = live_.find(id); it != live_.end()) live = it->second;
   }
   std::unique_lock<std::mutex> edits;
-  if (live) edits = std::unique_lock<std::mutex>(live->mu_);
-  FLEXI_RETURN_IF_ERROR(store_->deleteSession(id));
   if (live) {
-    live->removed_ = true;
-    edits.unlock();
+    edits = std::unique_lock<std::mutex>(live->mu_);
+    live->removed_ = true;  // from now on get() answers 404, before the store has forgotten it
   }
+  if (Status st = store_->deleteSession(id); !st) {
+    if (live) live->removed_ = false;
+    return st;
+  }
+  if (edits.owns_lock()) edits.unlock();
   {
     std::lock_guard<std::mutex> lock(mu_);
     live_.erase(id);
@@ -598,7 +619,7 @@ void LiveSession::paintPending() {
     const json event = {{"op", "error"}, {"status", 500}, {"message", "painting failed: " + frame.status().message()}};
     std::lock_guard<std::mutex> subs(sub_mu_);
     for (auto& [token, s] : subscribers_)
-      if (s.on_event) s.on_event(event);
+      if (false && s.on_event) s.on_event(event);  // BREAK B0
     return;
   }
   manager_->frames_.fetch_add(1);

@@ -247,7 +247,7 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   // Painting state (under mu_): the revision last painted at full and at preview resolution.
   uint64_t painted_full_ = UINT64_MAX, painted_any_ = UINT64_MAX;
   std::set<std::string> referenced_;  // assets recorded as used by this session (under mu_)
-  bool removed_ = false;              // SessionManager::remove() deleted it (under mu_)
+  std::atomic<bool> removed_{false};  // SessionManager::remove() deleted it (set under mu_)
   bool queued_ = false;
   std::chrono::steady_clock::time_point last_drag_{};
   // Accepted request ids (under mu_), oldest first in request_order_.

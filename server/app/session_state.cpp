@@ -49,8 +49,9 @@ Status stickerOptions(const json& edit, StickerSpec& s) {
     }
   }
   if (auto it = edit.find("mode"); it != edit.end()) {
-    if (!it->is_string() || !parseMappingMode(it->get<std::string>(), &s.mode))
-      return fieldError("mode", "expected one of affine, similarity, global-affine, global-perspective");
+    auto m = parseMappingMode(it->is_string() ? it->get<std::string>() : it->dump());
+    if (!m) return fieldError("mode", m.status().message());
+    s.mode = *m;
   }
   if (auto it = edit.find("dbuffer"); it != edit.end()) {
     if (!it->is_boolean()) return fieldError("dbuffer", "expected true or false");

@@ -39,7 +39,7 @@ struct StickerSpec {
   std::string name;   // for people; any text
   std::string image;  // asset id of the photo
   std::string mask;   // asset id of a mask image of the photo's size, or empty
-  MappingMode mode = MappingMode::kAffine;
+  MappingMode mode = kDefaultMappingMode;
   bool use_dbuffer = true;
   LocalCullOptions local;
   std::vector<ConstraintSpec> constraints;

@@ -59,7 +59,8 @@ Expected<std::unique_ptr<TexturingSession>> TexturingSession::create(Mesh mesh, 
   FLEXI_ASSIGN_OR_RETURN(MappingSolver solver, MappingSolver::create(mesh, options.mapping));
   report("painter", 0.85);
   s->base_solver_.emplace(std::move(solver));
-  FLEXI_ASSIGN_OR_RETURN(s->renderer_, render::createRenderer(options.renderer));
+  FLEXI_ASSIGN_OR_RETURN(s->renderer_, options.make_renderer ? options.make_renderer(options.renderer)
+                                                              : render::createRenderer(options.renderer));
   const AtlasLayout full{s->atlas_.width, s->atlas_.height, &s->atlas_.uvs, &s->atlas_.face_uvs};
   FLEXI_ASSIGN_OR_RETURN(AtlasPainter painter, AtlasPainter::create(mesh, full, std::nullopt, options.paint));
   s->full_.emplace(std::move(painter));
@@ -183,6 +184,12 @@ Expected<AtlasFrame> TexturingSession::render(const SessionState& state, bool pr
     e.mapping = nullptr;
     StickerStatus status{spec.id, false, {}};
     FLEXI_RETURN_IF_ERROR(syncSticker(spec, e, status.problem));
+    if (e.mapping) {
+      status.mode_used = toString(e.mapping->stats.mode_used);
+      const std::vector<double>& r = e.mapping->stats.constraint_residuals;
+      for (size_t i = 0; i < spec.constraints.size() && i < r.size(); ++i)
+        status.residuals.emplace_back(spec.constraints[i].id, r[i]);
+    }
     if (status.problem.empty() && e.mapping && e.photo) {
       StickerLayerInput in{&*e.photo, e.mapping, spec.use_dbuffer, spec.local};
       inputs.push_back(in);

@@ -35,6 +35,10 @@ struct TexturingOptions {
   render::RendererOptions renderer; // auto: EGL on a GPU, else the CPU backend
   MappingOptions mapping;           // MLS weights, heat method
   int64_t max_image_pixels = int64_t{1} << 26;  // photos and masks beyond this are refused
+  // Test seam: when set, makes the session's renderer instead of render::createRenderer(renderer)
+  // (the tests wrap a real renderer to make it fail on demand: a lost GPU context cannot be
+  // provoked otherwise). Empty in the server.
+  std::function<Expected<std::unique_ptr<render::Renderer>>(const render::RendererOptions&)> make_renderer;
 };
 
 /// Bytes of an uploaded asset by id (the server's store), or an error.
@@ -45,6 +49,10 @@ struct StickerStatus {
   std::string id;
   bool painted = false;
   std::string problem;  // empty when painted
+  // With a mapping: the mode whose cameras painted it (auto's choice; affine where perspective fell
+  // back) and each constraint's leave-one-out residual, pixels (NaN: not predictable), by id.
+  std::string mode_used;
+  std::vector<std::pair<std::string, double>> residuals;
 };
 
 struct AtlasFrame {
@@ -99,7 +107,7 @@ class TexturingSession {
     std::optional<MipPyramid> photo;
     std::string photo_problem;
     const Mapping* mapping = nullptr;
-    MappingMode mode = MappingMode::kAffine;
+    MappingMode mode = kDefaultMappingMode;
   };
   TexturingSession() = default;
   Status syncSticker(const StickerSpec& spec, Engine& e, std::string& problem);

@@ -10,7 +10,7 @@ import {fileURLToPath} from 'node:url';
 import {
   SUBPROTOCOL, OPCODE_ATLAS, OPCODE_MESH, FORMAT_PNG, FORMAT_JPEG, FORMAT_GLB_DRACO, FRAME_HEADER_BYTES,
   EDIT_OPS, parseFrame, makeFrameHeader, FrameGate, RevisionGate, checkEdit, facePoint, edits,
-  parseServerMessage, SessionConnection, sessionSocketUrl, CLOSE_SESSION_DELETED,
+  parseServerMessage, SessionConnection, sessionSocketUrl, CLOSE_SESSION_DELETED, outlierConstraints, MODES, DEFAULT_MODE,
 } from '../../web_client/src/protocol.js';
 
 const examples = join(dirname(fileURLToPath(import.meta.url)), '..', '..', 'protocol', 'examples');
@@ -632,3 +632,21 @@ describe('sessionSocketUrl', () => {
     assert.equal(sessionSocketUrl({protocol: 'http:', host: 'h'}, 'a/b', 'tok'), 'ws://h/v1/sessions/a%2Fb/ws?access_token=tok');
   });
 });
+
+describe('outlierConstraints', () => {
+  test('flags the pair whose residual is far above the others, only that one', () => {
+    const flagged = outlierConstraints({c1: 1.2, c2: 0.8, c3: 72.1, c4: 1.5, c5: 0.9, c6: null});
+    assert.deepEqual([...flagged], ['c3']);
+  });
+  test('nothing when the residuals are alike, small, or too few', () => {
+    assert.equal(outlierConstraints({c1: 20, c2: 25, c3: 30, c4: 22}).size, 0);
+    assert.equal(outlierConstraints({c1: 0.1, c2: 0.2, c3: 2.5, c4: 0.1}).size, 0, 'under 8 px is not a mis-click');
+    assert.equal(outlierConstraints({c1: 1, c2: 1, c3: 90}).size, 0, 'three pairs cannot outvote one');
+    assert.equal(outlierConstraints(undefined).size, 0);
+  });
+  test('the modes the server knows, auto first and the default', () => {
+    assert.deepEqual(MODES, ['affine', 'similarity', 'perspective', 'auto', 'global-affine', 'global-perspective']);
+    assert.equal(DEFAULT_MODE, 'auto');
+  });
+});
+

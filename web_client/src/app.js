@@ -4,7 +4,7 @@
 // shows the mapping overlay, the F heat map and the atlas. The server owns the state: local drags
 // are shown at once and reconciled with the server's state by revision.
 import {
-  FORMAT_PNG, FrameGate, MODES, RevisionGate, SessionConnection, checkEdit, edits, facePoint, findSticker,
+  FORMAT_PNG, FrameGate, MODES, DEFAULT_MODE, RevisionGate, outlierConstraints, SessionConnection, checkEdit, edits, facePoint, findSticker,
   mimeOfFormat, sessionSocketUrl,
 } from './protocol.js';
 import {ModelView} from './model_view.js';
@@ -70,6 +70,7 @@ class App {
     this.meshAsset = null;
     this.meshFaces = null;      // server vertex ids, 3 per face
     this.unpainted = new Map(); // sticker -> problem, from the last frame
+    this.mappingInfo = new Map(); // sticker -> {mode, residuals}, from the last frame
     this.pendingSelect = null;
     this.gesture = null;
     this.gestures = 0;
@@ -240,6 +241,9 @@ class App {
     else this.stats.fullShown++;
     this.stats.lastFrame = {revision: frame.revision, preview: frame.preview, format: frame.format === FORMAT_PNG ? 'png' : 'jpeg', width: frame.width, height: frame.height, seconds: frame.info.seconds};
     this.unpainted = new Map((frame.info.unpainted ?? []).map((u) => [u.sticker, u.problem]));
+    // Per sticker: the mode that painted it and each pair's leave-one-out residual (a mis-click stands out).
+    this.mappingInfo = new Map((frame.info.mappings ?? []).map((m) => [m.sticker, m]));
+    this.refreshMarkers();
     const shown = this.editTimes.filter((e) => e.revision <= frame.revision);
     let latency = null;
     if (shown.length) {
@@ -576,9 +580,10 @@ class App {
     const sticker = this.currentSticker();
     const markers = [];
     if (sticker && this.showMarkers) {
+      const flagged = outlierConstraints(this.mappingInfo.get(sticker.id)?.residuals);
       this.constraintsOf(sticker).forEach((c, i) => {
         markers.push({key: c.id, label: String(i + 1), color: pairColor(i), point: c.mesh, image: c.image,
-                      selected: c.id === this.selectedConstraint});
+                      selected: c.id === this.selectedConstraint, flagged: flagged.has(c.id)});
       });
     }
     if (sticker && this.pending) {
@@ -989,7 +994,9 @@ class App {
       if (document.activeElement !== $(id)) fn($(id));
     };
     set('opt-name', (el) => (el.value = s.name));
-    set('opt-mode', (el) => (el.value = MODES.includes(s.mode) ? s.mode : 'affine'));
+    set('opt-mode', (el) => (el.value = MODES.includes(s.mode) ? s.mode : DEFAULT_MODE));
+    const used = this.mappingInfo.get(s.id)?.mode;
+    $('opt-mode-used').textContent = used && used !== s.mode ? `using ${used}` : '';
     set('opt-dbuffer', (el) => (el.checked = s.dbuffer));
     set('opt-cull', (el) => (el.checked = s.local_cull));
     set('opt-cull-cos', (el) => (el.value = s.cull_cos));
@@ -999,13 +1006,16 @@ class App {
     const constraints = this.constraintsOf(s);
     $('constraint-count').textContent = `(${constraints.length})`;
     const list = $('constraint-list');
-    const signature = JSON.stringify([s.id, this.selectedConstraint, constraints]);
+    const info = this.mappingInfo.get(s.id);
+    const signature = JSON.stringify([s.id, this.selectedConstraint, constraints, info?.residuals ?? null]);
     if (signature !== this.constraintListSignature) this.renderConstraintList(s, constraints, list);
     this.constraintListSignature = signature;
     this.renderHint(s, constraints);
   }
 
   renderConstraintList(s, constraints, list) {
+    const residuals = this.mappingInfo.get(s.id)?.residuals ?? {};
+    const flagged = outlierConstraints(residuals);
     list.replaceChildren(...constraints.map((c, i) => {
       const li = document.createElement('li');
       li.dataset.constraint = c.id;
@@ -1018,6 +1028,16 @@ class App {
       where.className = 'where';
       const mesh = c.mesh.vertex !== undefined ? `vertex ${c.mesh.vertex}` : `face ${c.mesh.face}`;
       where.textContent = `${mesh} → (${c.image[0].toFixed(1)}, ${c.image[1].toFixed(1)})`;
+      const r = residuals[c.id];
+      if (Number.isFinite(r)) where.title = `leave-one-out residual ${r.toFixed(1)} px (this pair predicted from the others)`;
+      if (flagged.has(c.id)) {
+        li.classList.add('outlier');
+        const badge = document.createElement('span');
+        badge.className = 'outlier-badge';
+        badge.textContent = `⚠ ${r.toFixed(0)} px`;
+        badge.title = 'This pair disagrees with the others far more than they do with each other: likely a mis-click. Drag either end to fix it.';
+        where.append(' ', badge);
+      }
       const del = document.createElement('button');
       del.textContent = '✕';
       del.title = 'Delete this pair (Delete)';

@@ -457,6 +457,14 @@ export function drawMarker(ctx, x, y, m, alpha = 1) {
   if (m.pending) ctx.setLineDash([3, 2]);
   ctx.stroke();
   ctx.setLineDash([]);
+  if (m.flagged) {
+    // A pair whose residual is far above the others' (protocol.js outlierConstraints): a red ring.
+    ctx.beginPath();
+    ctx.arc(x, y, MARKER_RADIUS_PX + (m.selected ? 3 : 0) + 4, 0, Math.PI * 2);
+    ctx.lineWidth = 2.5;
+    ctx.strokeStyle = '#ff2a2a';
+    ctx.stroke();
+  }
   ctx.fillStyle = '#000';
   ctx.font = 'bold 10px system-ui, sans-serif';
   ctx.textAlign = 'center';

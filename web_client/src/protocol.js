@@ -14,7 +14,9 @@ export const FRAME_HEADER_BYTES = 16;
 /// WebSocket close code of a deleted session (DELETE /v1/sessions/{id}, --session-ttl): no reconnect.
 export const CLOSE_SESSION_DELETED = 4404;
 
-export const MODES = ['affine', 'similarity', 'global-affine', 'global-perspective'];
+export const MODES = ['affine', 'similarity', 'perspective', 'auto', 'global-affine', 'global-perspective'];
+/// A sticker's mode when it names none (the server's kDefaultMappingMode).
+export const DEFAULT_MODE = 'auto';
 export const MAX_NAME_BYTES = 200;
 export const MAX_DRAG_BYTES = 64;
 export const MAX_REQUEST_BYTES = 64;
@@ -168,7 +170,7 @@ function checkStickerOption(name, value) {
       if (value !== null && (typeof value !== 'string' || !ASSET.test(value))) return 'mask: expected an asset id or null';
       return null;
     case 'mode':
-      if (!MODES.includes(value)) return `mode: expected one of ${MODES.join(', ')}`;
+      if (!MODES.includes(value)) return `mode: expected one of ${MODES.join(', ')}, got ${JSON.stringify(String(value)).slice(0, 66)}`;
       return null;
     case 'dbuffer':
     case 'local_cull':
@@ -514,3 +516,20 @@ export function sessionSocketUrl(location, session, token) {
   const query = token ? `?access_token=${encodeURIComponent(token)}` : '';
   return `${scheme}//${location.host}/v1/sessions/${encodeURIComponent(session)}/ws${query}`;
 }
+
+/// The constraints of one sticker whose leave-one-out residual (the frame message's
+/// mappings[].residuals: {constraintId: px or null}) is far above the others': more than 3 times
+/// the median of the other residuals and more than `minPx` pixels. Likely mis-clicked pairs.
+export function outlierConstraints(residuals, minPx = 8) {
+  const entries = Object.entries(residuals ?? {}).filter(([, r]) => Number.isFinite(r));
+  const flagged = new Set();
+  if (entries.length < 4) return flagged;  // too few to tell one from the rest
+  for (const [id, r] of entries) {
+    const others = entries.filter(([other]) => other !== id).map(([, x]) => x).sort((a, b) => a - b);
+    const mid = others.length >> 1;
+    const median = others.length % 2 ? others[mid] : (others[mid - 1] + others[mid]) / 2;
+    if (r > Math.max(3 * median, minPx)) flagged.add(id);
+  }
+  return flagged;
+}
+

@@ -99,7 +99,7 @@ TEST(TexturingSession, PaintsWhatTheEngineAlonePaints) {
   const Fixture& f = fixture();
   std::vector<Constraint> cs;
   for (const ConstraintSpec& c : state.stickers[0].constraints) cs.push_back(c.constraint);
-  auto mapping = computeMapping(f.scene.model, cs, MappingMode::kAffine);
+  auto mapping = computeMapping(f.scene.model, cs, state.stickers[0].mode);
   ASSERT_TRUE(mapping.hasValue());
   auto photo = readImageFromMemory(std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(f.assets.at("photo").data()),
                                                             f.assets.at("photo").size()),
