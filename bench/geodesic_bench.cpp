@@ -7,7 +7,10 @@
 //   ./build-bench/bench/geodesic_bench --benchmark_filter=1M   # run alone: peak RSS is per process
 //
 // Targets (single-threaded): at 24K faces factorization <= 100 ms, 19 columns <= 40 ms; at 1M
-// faces factorization + 19 columns <= 15 s with peak memory <= 3 GB. OpenBLAS and OpenMP are set
+// faces factorization + 19 columns <= 15 s with peak memory <= 3 GB. "Factorization" is all of
+// HeatDistanceSolver::create: the intrinsic Delaunay triangulation (its flips and time are the
+// idt_flips / idt_ms counters), both operators and both CHOLMOD factorizations; the columns
+// include the bounds (straight line, edge-graph relaxation). OpenBLAS and OpenMP are set
 // to one thread before the first CHOLMOD call. Google Benchmark's "CPU" column is this process's
 // CPU time, which stays meaningful when other jobs load the machine; "Time" is wall clock.
 
@@ -15,6 +18,7 @@
 #include <sys/resource.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -69,6 +73,12 @@ std::vector<SurfacePoint> sources(const WeldedMesh& m, int n) {
   return s;
 }
 
+void setIntrinsicCounters(benchmark::State& state, const HeatDistanceSolver& solver) {
+  const IntrinsicTriangulationStats& st = solver.operators().intrinsicStats();
+  state.counters["idt_flips"] = static_cast<double>(st.flips);
+  state.counters["idt_ms"] = 1e3 * st.seconds;
+}
+
 void setCounters(benchmark::State& state, const WeldedMesh& m) {
   state.counters["faces"] = m.numFaces();
   state.counters["vertices"] = m.numVertices();
@@ -82,11 +92,18 @@ void setCounters(benchmark::State& state, const WeldedMesh& m) {
 
 void BM_Create(benchmark::State& state, const WeldedMesh& (*mesh)()) {
   const WeldedMesh& m = mesh();
+  double idt_ms = 0.0;
   for (auto _ : state) {
     auto solver = HeatDistanceSolver::create(m.positions, m.faces);
-    if (!solver) state.SkipWithError(solver.status().toString().c_str());
+    if (!solver) {
+      state.SkipWithError(solver.status().toString().c_str());
+      break;
+    }
+    idt_ms += 1e3 * solver->operators().intrinsicStats().seconds;
+    setIntrinsicCounters(state, *solver);
     benchmark::DoNotOptimize(solver);
   }
+  state.counters["idt_ms"] = idt_ms / static_cast<double>(std::max<int64_t>(state.iterations(), 1));
   setCounters(state, m);
 }
 
@@ -140,6 +157,7 @@ void BM_CreateAndDistances19(benchmark::State& state, const WeldedMesh& (*mesh)(
       break;
     }
     const double w1 = wallSeconds(), c1 = cpuSeconds();
+    setIntrinsicCounters(state, *solver);
     Eigen::MatrixXd D = solver->distances(src);
     benchmark::DoNotOptimize(D.data());
     create_wall += w1 - w0;

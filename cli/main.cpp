@@ -83,6 +83,25 @@ int runMap(const MapArgs& a) {
   protocol::MappingJsonOptions jo;
   jo.cameras = a.cameras;
   jo.distance_seconds = distance_seconds;
+  // How far the heat method was from the straight-line and edge-graph bounds before they were
+  // enforced (core/geodesic/heat_distance.h): one more solve of the columns, outside the timings.
+  std::vector<SurfacePoint> sources;
+  for (const Constraint& c : solver->constraints()) sources.push_back(solver->welded().toWelded(c.mesh));
+  std::vector<DistanceBoundReport> reports;
+  solver->geodesics().distances(sources, &reports);
+  DistanceBoundReport bounds;
+  for (const DistanceBoundReport& r : reports) bounds += r;
+  jo.geodesic_bound_violations = bounds.violationFraction();
+  jo.geodesic_gross_violations = bounds.grossFraction();
+  if (bounds.unreliable()) {
+    char line[320];
+    std::snprintf(line, sizeof line,
+                  "geodesic distances are unreliable on this mesh: at %.1f%% of vertex/constraint pairs the heat "
+                  "method was off by more than 10%% from a bound (straight line or edge graph) and was set to it",
+                  100.0 * bounds.grossFraction());
+    jo.geodesic_warning = line;
+    std::fprintf(stderr, "flexistickers: warning: %s: %s\n", a.mesh.c_str(), line);
+  }
   if (Status s = writeText(a.out, protocol::toJson(**mapping, jo).dump() + "\n"); !s) return fail(s.message());
   if (!a.quiet) {
     const MappingStats& st = (*mapping)->stats;

@@ -25,7 +25,9 @@ Status ConstraintDistances::checkIndex(int i) const {
 
 Status ConstraintDistances::setSources(std::vector<SurfacePoint> sources) {
   for (size_t i = 0; i < sources.size(); ++i) FLEXI_RETURN_IF_ERROR(check(sources[i], i));
-  columns_ = solver_.distances(sources);
+  std::vector<DistanceBoundReport> reports;
+  columns_ = solver_.distances(sources, &reports);
+  reports_ = std::move(reports);
   sources_ = std::move(sources);
   return Status::ok();
 }
@@ -33,16 +35,20 @@ Status ConstraintDistances::setSources(std::vector<SurfacePoint> sources) {
 Status ConstraintDistances::moveSource(int i, const SurfacePoint& source) {
   FLEXI_RETURN_IF_ERROR(checkIndex(i));
   FLEXI_RETURN_IF_ERROR(check(source, static_cast<size_t>(i)));
-  columns_.col(i) = solver_.distance(source);
+  std::vector<DistanceBoundReport> report;
+  columns_.col(i) = solver_.distances({source}, &report).col(0);
+  reports_[static_cast<size_t>(i)] = report[0];
   sources_[static_cast<size_t>(i)] = source;
   return Status::ok();
 }
 
 Status ConstraintDistances::addSource(const SurfacePoint& source) {
   FLEXI_RETURN_IF_ERROR(check(source, sources_.size()));
-  const Eigen::VectorXd d = solver_.distance(source);
+  std::vector<DistanceBoundReport> report;
+  const Eigen::MatrixXd d = solver_.distances({source}, &report);
   columns_.conservativeResize(Eigen::NoChange, columns_.cols() + 1);
-  columns_.col(columns_.cols() - 1) = d;
+  columns_.col(columns_.cols() - 1) = d.col(0);
+  reports_.push_back(report[0]);
   sources_.push_back(source);
   return Status::ok();
 }
@@ -54,7 +60,14 @@ Status ConstraintDistances::removeSource(int i) {
   if (i + 1 < n) columns_.middleCols(i, n - i - 1) = columns_.rightCols(n - i - 1).eval();
   columns_.conservativeResize(Eigen::NoChange, n - 1);
   sources_.erase(sources_.begin() + i);
+  reports_.erase(reports_.begin() + i);
   return Status::ok();
+}
+
+DistanceBoundReport ConstraintDistances::boundReport() const {
+  DistanceBoundReport sum;
+  for (const DistanceBoundReport& r : reports_) sum += r;
+  return sum;
 }
 
 Eigen::VectorXd ConstraintDistances::distanceSum() const {

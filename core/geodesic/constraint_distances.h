@@ -11,7 +11,9 @@
 //
 // Sources are SurfacePoints on the welded mesh the solver was built on. Distances have the
 // solver's units (divided by the bounding-box diagonal by default) and are +infinity at vertices
-// in components a source does not reach (see core/geodesic/heat_distance.h).
+// in components a source does not reach (see core/geodesic/heat_distance.h). Each column keeps
+// its DistanceBoundReport (how far the raw heat-method values were from the straight-line and
+// edge-graph bounds), so boundReport() tells whether the mesh gave trustworthy geodesics.
 //
 // Thread-safety: not thread-safe; one instance per editing session, used from one thread at a
 // time. Several instances may share one solver concurrently.
@@ -45,6 +47,10 @@ class ConstraintDistances {
   const std::vector<SurfacePoint>& sources() const { return sources_; }
   /// #V by numSources(): column i is the distance from source i to every vertex.
   const Eigen::MatrixXd& columns() const { return columns_; }
+  /// Column i's report (see HeatDistanceSolver::distances).
+  const DistanceBoundReport& columnReport(int i) const { return reports_[static_cast<size_t>(i)]; }
+  /// The sum of the column reports.
+  DistanceBoundReport boundReport() const;
   /// #V: F(v) = Σ_i D(v, p_i) over the sources that reach v (finite D); +infinity where no source
   /// reaches v, and everywhere when there are no sources.
   Eigen::VectorXd distanceSum() const;
@@ -57,6 +63,7 @@ class ConstraintDistances {
   HeatDistanceSolver solver_;
   std::vector<SurfacePoint> sources_;
   Eigen::MatrixXd columns_;
+  std::vector<DistanceBoundReport> reports_;  // one per column
 };
 
 }  // namespace flexi

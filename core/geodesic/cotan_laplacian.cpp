@@ -28,7 +28,22 @@ Status validateInput(const Positions& V, const Triangles& F) {
 
 }  // namespace
 
+const char* toString(CotanTriangulation triangulation) {
+  switch (triangulation) {
+    case CotanTriangulation::kInput:
+      return "input";
+    case CotanTriangulation::kIntrinsicDelaunay:
+      return "intrinsic-delaunay";
+  }
+  return "unknown";
+}
+
 Expected<CotanOperators> CotanOperators::create(const Positions& V, const Triangles& F, const CotanOptions& options) {
+  if (options.triangulation == CotanTriangulation::kIntrinsicDelaunay) {
+    FLEXI_ASSIGN_OR_RETURN(IntrinsicTriangulation T, IntrinsicTriangulation::create(V, F, options.intrinsic));
+    return create(T);
+  }
+  if (options.triangulation != CotanTriangulation::kInput) return invalidArgument("unknown triangulation");
   FLEXI_RETURN_IF_ERROR(validateInput(V, F));
   if (!(options.degenerate_area_ratio >= 0.0) || !std::isfinite(options.degenerate_area_ratio))
     return invalidArgument("degenerate_area_ratio must be finite and >= 0");
@@ -98,21 +113,93 @@ Expected<CotanOperators> CotanOperators::create(const Positions& V, const Triang
     return failedPrecondition("all " + std::to_string(nf) + " faces are degenerate (zero area or repeated indices)");
   op.mean_edge_ = live_edge_sum / (3.0 * static_cast<double>(op.face_data_.size()));
 
+  // Cotangents per corner, from the stiffness K_ij = A ∇φ_i·∇φ_j = −½ cot of the corner
+  // opposite edge ij (i ≠ j), scaled per face when a needle exceeds max_cotangent.
+  std::vector<double> cot(3 * op.face_data_.size());
+  for (size_t i = 0; i < op.face_data_.size(); ++i) {
+    const FaceData& fd = op.face_data_[i];
+    const Eigen::Vector3d g0(fd.grad0[0], fd.grad0[1], fd.grad0[2]), g1(fd.grad1[0], fd.grad1[1], fd.grad1[2]);
+    const Eigen::Vector3d g2 = -(g0 + g1);
+    double* c = &cot[3 * i];
+    c[0] = -2.0 * fd.area * g1.dot(g2);
+    c[1] = -2.0 * fd.area * g2.dot(g0);
+    c[2] = -2.0 * fd.area * g0.dot(g1);
+    const double max_abs = std::max({std::abs(c[0]), std::abs(c[1]), std::abs(c[2])});
+    if (max_abs > options.max_cotangent) {
+      const double s = options.max_cotangent / max_abs;
+      for (int k = 0; k < 3; ++k) c[k] *= s;
+      ++op.num_clamped_;
+    }
+  }
+  op.assemble(cot);
+  return op;
+}
+
+CotanOperators CotanOperators::create(const IntrinsicTriangulation& T) {
+  CotanOperators op;
+  const int32_t nv = T.numVertices(), nf = T.numFaces();
+  op.num_vertices_ = nv;
+  op.num_faces_ = nf;
+  op.triangulation_ = CotanTriangulation::kIntrinsicDelaunay;
+  op.intrinsic_stats_ = T.stats();
+  op.degenerate_.assign(static_cast<size_t>(nf), 0);
+  op.live_.assign(static_cast<size_t>(nv), 0);
+  op.mass_ = Eigen::VectorXd::Zero(nv);
+  op.mean_edge_ = T.meanInputEdgeLength();
+  op.face_data_.resize(static_cast<size_t>(nf));
+  std::vector<double> cot(3 * static_cast<size_t>(nf));
+  for (int32_t f = 0; f < nf; ++f) {
+    const int32_t h = 3 * f;
+    // l[k]: length of the edge opposite corner k (halfedge h + k runs from corner k to k + 1).
+    const double l[3] = {T.length(h + 1), T.length(h + 2), T.length(h)};
+    const double area = T.area(f);
+    FLEXI_ASSERT(area > 0.0, "intrinsic triangulation: face " + std::to_string(f) + " has no area");
+    const double share = T.isTufted(f) ? 0.5 : 1.0;
+    // Layout: corner 0 at the origin, corner 1 at (l2, 0), corner 2 above the x axis.
+    const double x2 = (l[2] * l[2] + l[1] * l[1] - l[0] * l[0]) / (2.0 * l[2]), y2 = 2.0 * area / l[2];
+    const Eigen::Vector2d p0(0.0, 0.0), p1(l[2], 0.0), p2(x2, y2);
+    // ∇φ_k = rot90(e_k) / (2A), e_k the edge opposite corner k, counter-clockwise.
+    const Eigen::Vector2d e0 = p2 - p1, e1 = p0 - p2;
+    FaceData& fd = op.face_data_[static_cast<size_t>(f)];
+    for (int k = 0; k < 3; ++k) fd.v[k] = T.vertex(h + k);
+    fd.face = f;
+    fd.area = share * area;
+    fd.grad0[0] = -e0.y() / (2.0 * area);
+    fd.grad0[1] = e0.x() / (2.0 * area);
+    fd.grad1[0] = -e1.y() / (2.0 * area);
+    fd.grad1[1] = e1.x() / (2.0 * area);
+    fd.grad0[2] = fd.grad1[2] = 0.0;
+    // The cotangents straight from the lengths — the very numbers the Delaunay test used, so the
+    // edge weights keep the sign the flips gave them.
+    for (int k = 0; k < 3; ++k) {
+      const double a = l[(k + 1) % 3], b = l[(k + 2) % 3];
+      cot[3 * static_cast<size_t>(f) + k] = share * (a * a + b * b - l[k] * l[k]) / (4.0 * area);
+    }
+    for (int k = 0; k < 3; ++k) {
+      op.mass_[fd.v[k]] += fd.area / 3.0;
+      op.live_[static_cast<size_t>(fd.v[k])] = 1;
+    }
+    op.total_area_ += fd.area;
+  }
+  op.assemble(cot);
+  return op;
+}
+
+void CotanOperators::assemble(const std::vector<double>& cot) {
   // Compressed-column assembly, straight into the matrix's arrays, on the pattern
-  // {diagonal} ∪ {edges of non-degenerate faces}. Building the pattern from the adjacency and
+  // {diagonal} ∪ {edges of the live faces}. Building the pattern from the adjacency and
   // scattering into it avoids a triplet list of 12 entries per face (a quarter of a gigabyte at a
   // million faces).
+  const int32_t nv = num_vertices_;
   VertexAdjacency adj;
-  if (op.face_data_.size() == static_cast<size_t>(nf)) {
-    adj = vertexAdjacency(nv, F);
-  } else {
-    Triangles live_faces(static_cast<Eigen::Index>(op.face_data_.size()), 3);
-    for (size_t i = 0; i < op.face_data_.size(); ++i)
-      for (int k = 0; k < 3; ++k) live_faces(static_cast<Eigen::Index>(i), k) = op.face_data_[i].v[k];
+  {
+    Triangles live_faces(static_cast<Eigen::Index>(face_data_.size()), 3);
+    for (size_t i = 0; i < face_data_.size(); ++i)
+      for (int k = 0; k < 3; ++k) live_faces(static_cast<Eigen::Index>(i), k) = face_data_[i].v[k];
     adj = vertexAdjacency(nv, live_faces);
   }
   const Eigen::Index nnz = static_cast<Eigen::Index>(adj.neighbors.size()) + nv;
-  Eigen::SparseMatrix<double>& L = op.laplacian_;
+  Eigen::SparseMatrix<double>& L = laplacian_;
   L.resize(nv, nv);
   L.makeCompressed();
   L.resizeNonZeros(nnz);
@@ -148,33 +235,26 @@ Expected<CotanOperators> CotanOperators::create(const Positions& V, const Triang
     FLEXI_ASSERT(it != e && *it == row, "Laplacian pattern misses an edge of a live face");
     return values[it - inner];
   };
-  for (const FaceData& fd : op.face_data_) {
-    // Stiffness K_ij = A ∇φ_i·∇φ_j = −½ cot of the corner opposite edge ij (i ≠ j).
-    const Eigen::Vector3d g0(fd.grad0[0], fd.grad0[1], fd.grad0[2]), g1(fd.grad1[0], fd.grad1[1], fd.grad1[2]);
-    const Eigen::Vector3d g2 = -(g0 + g1);
-    double cot[3] = {-2.0 * fd.area * g1.dot(g2), -2.0 * fd.area * g2.dot(g0), -2.0 * fd.area * g0.dot(g1)};
-    const double max_abs = std::max({std::abs(cot[0]), std::abs(cot[1]), std::abs(cot[2])});
-    if (max_abs > options.max_cotangent) {
-      const double s = options.max_cotangent / max_abs;
-      for (double& c : cot) c *= s;
-      ++op.num_clamped_;
-    }
+  for (size_t i = 0; i < face_data_.size(); ++i) {
+    const FaceData& fd = face_data_[i];
     for (int k = 0; k < 3; ++k) {
       const int32_t j = fd.v[(k + 1) % 3], l = fd.v[(k + 2) % 3];
-      const double w = 0.5 * cot[k];
+      if (j == l) continue;  // a loop of an intrinsic triangulation: u_j − u_j = 0
+      const double w = 0.5 * cot[3 * i + k];
       at(j, l) -= w;
       at(l, j) -= w;
       values[diag[j]] += w;
       values[diag[l]] += w;
     }
   }
-  return op;
 }
 
 CotanOperators& CotanOperators::operator=(CotanOperators&& other) noexcept {
   if (this == &other) return *this;
   num_vertices_ = other.num_vertices_;
   num_faces_ = other.num_faces_;
+  triangulation_ = other.triangulation_;
+  intrinsic_stats_ = other.intrinsic_stats_;
   laplacian_.swap(other.laplacian_);
   mass_ = std::move(other.mass_);
   face_data_ = std::move(other.face_data_);

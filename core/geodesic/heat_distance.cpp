@@ -2,11 +2,7 @@
 
 #include <cholmod.h>
 
-#include "core/common/cholmod_common.h"
-#include "core/common/huge_pages.h"
-#if defined(__linux__)
-#endif
-
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -16,6 +12,9 @@
 #include <queue>
 #include <string>
 #include <utility>
+
+#include "core/common/cholmod_common.h"
+#include "core/common/huge_pages.h"
 
 namespace flexi {
 
@@ -122,11 +121,13 @@ struct HeatDistanceSolver::Impl {
   Triangles faces;
   CotanOperators ops;
   Components components;                  // welded face graph, degenerate faces included
-  std::vector<int32_t> heat_label;        // component of the non-degenerate face graph; -1: not live
+  std::vector<int32_t> heat_label;        // component of the operators' face graph; -1: not live
   std::vector<uint8_t> needs_relaxation;  // per component: holds a vertex the heat cannot reach
-  VertexAdjacency adjacency;              // all faces, for the Dijkstra relaxation; empty without degenerate faces
+  VertexAdjacency adjacency;              // input edge graph (all faces): anchors, relaxation
+  std::vector<double> edge_length;        // per adjacency entry: |v − w| · out_scale
   std::vector<uint8_t> zero_rhs;          // Poisson rows whose right-hand side is forced to 0 (pinned, not live)
   double mean_edge = 0.0;
+  double time_length = 0.0;
   double time = 0.0;
   double diagonal = 0.0;
   double out_scale = 1.0;   // 1/diagonal when normalizing
@@ -144,11 +145,13 @@ struct HeatDistanceSolver::Impl {
     if (poisson_factor) cholmod_free_factor(&poisson_factor, &common.c);
   }
 
-  Eigen::MatrixXd solveColumns(const std::vector<SurfacePoint>& sources) const;
-  void finishColumn(const SurfacePoint& source, const std::vector<int32_t>& underflow,
-                    Eigen::Ref<Eigen::VectorXd> phi) const;
-  template <typename Fn>
-  void forEachNeighbor(int32_t v, Fn&& fn) const;
+  Eigen::MatrixXd solveColumns(const std::vector<SurfacePoint>& sources,
+                               std::vector<DistanceBoundReport>* reports) const;
+  void finishColumn(const SurfacePoint& source, const std::vector<int32_t>& underflow, Eigen::Ref<Eigen::VectorXd> phi,
+                    DistanceBoundReport* report) const;
+  // Dijkstra relaxation d(w) ← min(d(w), d(v) + |vw|) along the input edges, from every vertex
+  // that improves a neighbour; vertices with `frozen` set keep their value (may be null).
+  void relax(Eigen::Ref<Eigen::VectorXd> d, const std::vector<uint8_t>* frozen) const;
 };
 
 namespace {
@@ -180,12 +183,36 @@ int seedsOf(const SurfacePoint& p, const Positions& V, const Triangles& F, Seed 
   return 3;
 }
 
+// Σ_f A_f h_f / Σ_f A_f over the faces of the input (h_f: the mean of the face's three edge
+// lengths): the edge length seen from a random point of the surface. Falls back to the plain
+// mean edge length when no face has area.
+double areaWeightedEdge(const Positions& V, const Triangles& F) {
+  double num = 0.0, den = 0.0, plain = 0.0;
+  int64_t count = 0;
+  for (Eigen::Index f = 0; f < F.rows(); ++f) {
+    const Eigen::Vector3d p0 = V.row(F(f, 0)).transpose(), p1 = V.row(F(f, 1)).transpose(),
+                          p2 = V.row(F(f, 2)).transpose();
+    const double hf = ((p1 - p0).norm() + (p2 - p1).norm() + (p0 - p2).norm()) / 3.0;
+    const double area = 0.5 * (p1 - p0).cross(p2 - p0).norm();
+    num += area * hf;
+    den += area;
+    if (F(f, 0) != F(f, 1) && F(f, 1) != F(f, 2) && F(f, 2) != F(f, 0)) {
+      plain += hf;
+      ++count;
+    }
+  }
+  if (den > 0.0 && num > 0.0) return num / den;
+  return count > 0 ? plain / static_cast<double>(count) : 1.0;
+}
+
 }  // namespace
 
 Expected<HeatDistanceSolver> HeatDistanceSolver::create(const Positions& V, const Triangles& F,
                                                         const HeatDistanceOptions& options) {
   if (!(options.time_scale > 0.0) || !std::isfinite(options.time_scale))
     return invalidArgument("time_scale must be finite and > 0");
+  if (options.time_step != HeatTimeStep::kAreaWeightedEdge && options.time_step != HeatTimeStep::kMeanEdge)
+    return invalidArgument("unknown time_step");
   FLEXI_ASSIGN_OR_RETURN(CotanOperators ops, CotanOperators::create(V, F, options.cotan));
 
   auto impl = std::make_shared<Impl>();
@@ -193,8 +220,9 @@ Expected<HeatDistanceSolver> HeatDistanceSolver::create(const Positions& V, cons
   impl->positions = V;
   impl->faces = F;
   const int32_t nv = ops.numVertices();
-  // Components of the non-degenerate part, read off the pattern of L (its edge graph plus the
-  // diagonal): these are the blocks the linear systems decouple into.
+  // Components of the operators' faces, read off the pattern of L (its edge graph plus the
+  // diagonal): these are the blocks the linear systems decouple into. The intrinsic
+  // triangulation's faces connect what the input's faces without repeated indices connect.
   const Eigen::SparseMatrix<double>& L = ops.laplacian();
   Components heat_components;
   {
@@ -203,33 +231,39 @@ Expected<HeatDistanceSolver> HeatDistanceSolver::create(const Positions& V, cons
     pattern.neighbors.assign(L.innerIndexPtr(), L.innerIndexPtr() + L.nonZeros());  // self loops are harmless
     heat_components = connectedComponents(pattern);
   }
-  const bool any_degenerate = ops.faceData().size() != static_cast<size_t>(ops.numFaces());
   impl->heat_label.assign(static_cast<size_t>(nv), -1);
   for (int32_t v = 0; v < nv; ++v)
     if (ops.isLive(v)) impl->heat_label[v] = heat_components.label[v];
-  if (!any_degenerate) {
-    // Same graph: the only vertices outside a live face are unreferenced ones, which are
-    // components of their own, so nothing ever needs the Dijkstra relaxation.
-    impl->components = std::move(heat_components);
+  // Components of the input's edge graph, all faces included; a component holding a vertex
+  // outside every operator face, or two operator components, needs the relaxation.
+  impl->adjacency = vertexAdjacency(nv, F);
+  impl->components = connectedComponents(impl->adjacency);
+  {
+    std::vector<int32_t> first_heat(static_cast<size_t>(impl->components.count), -2);
     impl->needs_relaxation.assign(static_cast<size_t>(impl->components.count), 0);
-  } else {
-    impl->adjacency = vertexAdjacency(nv, F);
-    impl->components = connectedComponents(impl->adjacency);
-    std::vector<int32_t> first_heat(static_cast<size_t>(impl->components.count), -1);
-    impl->needs_relaxation.assign(static_cast<size_t>(impl->components.count), 0);
+    std::vector<uint8_t> referenced(static_cast<size_t>(nv), 0);
+    for (Eigen::Index f = 0; f < F.rows(); ++f)
+      for (int k = 0; k < 3; ++k) referenced[static_cast<size_t>(F(f, k))] = 1;
     for (int32_t v = 0; v < nv; ++v) {
+      if (!referenced[static_cast<size_t>(v)]) continue;  // a component of its own, at +inf
       const int32_t c = impl->components.label[v];
       const int32_t h = impl->heat_label[v];
-      if (h < 0 || (first_heat[c] >= 0 && first_heat[c] != h)) impl->needs_relaxation[c] = 1;
-      if (first_heat[c] < 0) first_heat[c] = h;
+      if (h < 0 || (first_heat[c] != -2 && first_heat[c] != h)) impl->needs_relaxation[c] = 1;
+      if (first_heat[c] == -2) first_heat[c] = h;
     }
   }
 
   impl->mean_edge = ops.meanEdgeLength();
-  impl->time = options.time_scale * impl->mean_edge * impl->mean_edge;
+  impl->time_length = options.time_step == HeatTimeStep::kMeanEdge ? impl->mean_edge : areaWeightedEdge(V, F);
+  impl->time = options.time_scale * impl->time_length * impl->time_length;
   impl->diagonal = boundingBoxDiagonal(V, F);
   impl->out_scale = options.normalize ? 1.0 / impl->diagonal : 1.0;
   impl->heat_scale = kHeatPeak * std::min(impl->time, 1.0);
+  impl->edge_length.resize(impl->adjacency.neighbors.size());
+  for (int32_t v = 0; v < nv; ++v)
+    for (int32_t i = impl->adjacency.offsets[v]; i < impl->adjacency.offsets[v + 1]; ++i)
+      impl->edge_length[static_cast<size_t>(i)] =
+          (V.row(v) - V.row(impl->adjacency.neighbors[static_cast<size_t>(i)])).norm() * impl->out_scale;
 
   // Both matrices on the pattern of L. Vertices outside every non-degenerate face have an empty
   // row: give them a unit-scale diagonal (their right-hand sides are always 0).
@@ -319,7 +353,8 @@ Expected<HeatDistanceSolver> HeatDistanceSolver::create(const Positions& V, cons
   return HeatDistanceSolver(std::move(impl));
 }
 
-Eigen::MatrixXd HeatDistanceSolver::Impl::solveColumns(const std::vector<SurfacePoint>& sources) const {
+Eigen::MatrixXd HeatDistanceSolver::Impl::solveColumns(const std::vector<SurfacePoint>& sources,
+                                                       std::vector<DistanceBoundReport>* reports) const {
   const int32_t nv = ops.numVertices();
   const Eigen::Index n = static_cast<Eigen::Index>(sources.size());
   Eigen::MatrixXd B(nv, n);
@@ -371,29 +406,63 @@ Eigen::MatrixXd HeatDistanceSolver::Impl::solveColumns(const std::vector<Surface
   }
   // φ overwrites u, which is no longer needed.
   solve(poisson_factor, B, U);
+  if (reports) reports->assign(static_cast<size_t>(n), DistanceBoundReport());
   for (Eigen::Index c = 0; c < n; ++c)
-    finishColumn(sources[static_cast<size_t>(c)], underflow[static_cast<size_t>(c)], U.col(c));
+    finishColumn(sources[static_cast<size_t>(c)], underflow[static_cast<size_t>(c)], U.col(c),
+                 reports ? &(*reports)[static_cast<size_t>(c)] : nullptr);
   return U;
 }
 
-template <typename Fn>
-void HeatDistanceSolver::Impl::forEachNeighbor(int32_t v, Fn&& fn) const {
-  if (!adjacency.offsets.empty()) {
-    for (int32_t i = adjacency.offsets[v]; i < adjacency.offsets[v + 1]; ++i) fn(adjacency.neighbors[i]);
-    return;
+void HeatDistanceSolver::Impl::relax(Eigen::Ref<Eigen::VectorXd> d, const std::vector<uint8_t>* frozen) const {
+  const int32_t nv = static_cast<int32_t>(d.size());
+  const int32_t* offsets = adjacency.offsets.data();
+  const int32_t* neighbors = adjacency.neighbors.data();
+  const double* len = edge_length.data();
+  auto isFrozen = [&](int32_t w) { return frozen && (*frozen)[static_cast<size_t>(w)] != 0; };
+  // Seeds: the vertices that improve some neighbour (one pass over the edges). With enforce_bounds
+  // that is ~10% of the vertices on a typical column (the raw field grows slightly faster than 1
+  // along some edge chains), so the queue stays far smaller than a full Dijkstra's.
+  using Item = std::pair<double, int32_t>;
+  std::vector<Item> seeds;
+  for (int32_t v = 0; v < nv; ++v) {
+    const double dv = d[v];
+    if (!std::isfinite(dv)) continue;
+    for (int32_t i = offsets[v]; i < offsets[v + 1]; ++i) {
+      const int32_t w = neighbors[i];
+      if (dv + len[i] < d[w] && !isFrozen(w)) {
+        seeds.emplace_back(dv, v);
+        break;
+      }
+    }
   }
-  // Without degenerate faces the edge graph is the off-diagonal pattern of L.
-  const Eigen::SparseMatrix<double>& L = ops.laplacian();
-  for (int p = L.outerIndexPtr()[v]; p < L.outerIndexPtr()[v + 1]; ++p)
-    if (L.innerIndexPtr()[p] != v) fn(L.innerIndexPtr()[p]);
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue(std::greater<Item>(), std::move(seeds));
+  while (!queue.empty()) {
+    const auto [dv, v] = queue.top();
+    queue.pop();
+    if (dv > d[v]) continue;
+    for (int32_t i = offsets[v]; i < offsets[v + 1]; ++i) {
+      const int32_t w = neighbors[i];
+      const double nd = dv + len[i];
+      if (nd < d[w] && !isFrozen(w)) {
+        d[w] = nd;
+        queue.emplace(nd, w);
+      }
+    }
+  }
 }
 
 void HeatDistanceSolver::Impl::finishColumn(const SurfacePoint& source, const std::vector<int32_t>& underflow,
-                                            Eigen::Ref<Eigen::VectorXd> phi) const {
+                                            Eigen::Ref<Eigen::VectorXd> phi, DistanceBoundReport* report) const {
   const int32_t nv = ops.numVertices();
   Seed seeds[3];
   const int ns = seedsOf(source, positions, faces, seeds);
   const int32_t comp = components.label[static_cast<size_t>(seeds[0].vertex)];
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();  // the source point, for the straight-line bound
+  if (source.isVertex()) {
+    p = positions.row(source.vertex).transpose();
+  } else {
+    for (int k = 0; k < ns; ++k) p += seeds[k].weight * positions.row(seeds[k].vertex).transpose();
+  }
 
   // Which heat components the source put heat into (one, unless the source face is degenerate
   // and straddles components).
@@ -407,9 +476,9 @@ void HeatDistanceSolver::Impl::finishColumn(const SurfacePoint& source, const st
     if (r == nr) reached[nr++] = h;
   }
   // Anchors: vertices whose exact polyhedral distance r to the source is known — the corners of a
-  // source face (r = |v_k − p|, a segment inside the face) and the one-ring of a source vertex
-  // (r = the edge length). No path between two points is shorter than the straight segment, and
-  // here the segment lies on the surface, so r is exact.
+  // source face (r = |v_k − p|, a segment inside the face) and the input one-ring of a source
+  // vertex (r = the edge length). No path between two points is shorter than the straight
+  // segment, and here the segment lies on the surface, so r is exact.
   struct Anchor {
     int32_t vertex;
     double r;
@@ -419,13 +488,11 @@ void HeatDistanceSolver::Impl::finishColumn(const SurfacePoint& source, const st
   const Anchor* anchor_end = anchors;
   std::vector<Anchor> ring;
   if (source.isVertex()) {
-    // The one-ring through non-degenerate faces: the off-diagonal pattern of column s of L.
     const int32_t s = source.vertex;
-    const Eigen::SparseMatrix<double>& L = ops.laplacian();
-    ring.reserve(static_cast<size_t>(L.outerIndexPtr()[s + 1] - L.outerIndexPtr()[s]));
-    for (int p = L.outerIndexPtr()[s]; p < L.outerIndexPtr()[s + 1]; ++p) {
-      const int32_t j = L.innerIndexPtr()[p];
-      if (j != s) ring.push_back({j, (positions.row(j) - positions.row(s)).norm()});
+    ring.reserve(static_cast<size_t>(adjacency.offsets[s + 1] - adjacency.offsets[s]));
+    for (int32_t i = adjacency.offsets[s]; i < adjacency.offsets[s + 1]; ++i) {
+      const int32_t j = adjacency.neighbors[static_cast<size_t>(i)];
+      ring.push_back({j, (positions.row(j) - positions.row(s)).norm()});
     }
     anchor_begin = ring.data();
     anchor_end = ring.data() + ring.size();
@@ -471,16 +538,16 @@ void HeatDistanceSolver::Impl::finishColumn(const SurfacePoint& source, const st
       underflowed = true;
       break;
     }
-  std::vector<uint8_t> fixed;
-  const bool relax = needs_relaxation[static_cast<size_t>(comp)] != 0 || underflowed;
-  if (relax) fixed.assign(static_cast<size_t>(nv), 0);
+  // fixed: the heat method gave the vertex a value (the relaxation without enforce_bounds only
+  // fills the others).
+  std::vector<uint8_t> fixed(static_cast<size_t>(nv), 0);
   for (int32_t v = 0; v < nv; ++v) {
     double d = kInf;
     if (components.label[static_cast<size_t>(v)] == comp) {
       const int r = reachedIndex(v);
       if (r >= 0) {
         d = std::max(phi[v] - shift[r], 0.0) * out_scale;
-        if (relax) fixed[static_cast<size_t>(v)] = 1;
+        fixed[static_cast<size_t>(v)] = 1;
       }
     }
     phi[v] = d;
@@ -493,36 +560,51 @@ void HeatDistanceSolver::Impl::finishColumn(const SurfacePoint& source, const st
   // The anchors and a source vertex take their exact distances.
   for (const Anchor* a = anchor_begin; a != anchor_end; ++a)
     if (reachedIndex(a->vertex) >= 0) phi[a->vertex] = a->r * out_scale;
-  if (source.isVertex()) phi[source.vertex] = 0.0;
-  if (!relax) return;
-
-  // Dijkstra relaxation into the vertices of the source's component that the heat did not reach
-  // (or reached only below kHeatFloor), along mesh edges from the solved ones.
+  if (source.isVertex()) {
+    phi[source.vertex] = 0.0;
+    fixed[static_cast<size_t>(source.vertex)] = 1;
+  }
+  // Seeds the heat did not reach (a dead source vertex or face corner) start at their exact
+  // in-face distance.
   for (int k = 0; k < ns; ++k) {
     const int32_t v = seeds[k].vertex;
     if (!fixed[static_cast<size_t>(v)]) phi[v] = std::min(phi[v], seeds[k].offset * out_scale);
   }
-  using Item = std::pair<double, int32_t>;
-  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue;
+
+  const bool relax_needed = needs_relaxation[static_cast<size_t>(comp)] != 0 || underflowed;
+  if (!options.enforce_bounds && !report) {
+    if (relax_needed) relax(phi, &fixed);
+    return;
+  }
+  // (a) then (b) (see Bounds in the header) on `bounded`: phi itself with enforce_bounds, a
+  // scratch copy when only the report wants it. (b) also fills the vertices the heat did not
+  // reach. The report compares the raw values with both.
+  Eigen::VectorXd raw, scratch;
+  if (report) raw = phi;
+  if (!options.enforce_bounds) scratch = phi;
+  Eigen::Ref<Eigen::VectorXd> bounded = options.enforce_bounds ? phi : Eigen::Ref<Eigen::VectorXd>(scratch);
+  const int32_t skip = source.isVertex() ? source.vertex : -1;
+  std::vector<uint8_t> gross;  // per vertex, when reporting
+  if (report) gross.assign(static_cast<size_t>(nv), 0);
   for (int32_t v = 0; v < nv; ++v) {
-    if (!std::isfinite(phi[v])) continue;
-    bool frontier = !fixed[static_cast<size_t>(v)];
-    if (!frontier) forEachNeighbor(v, [&](int32_t w) { frontier = frontier || !fixed[static_cast<size_t>(w)]; });
-    if (frontier) queue.emplace(phi[v], v);
+    if (!std::isfinite(bounded[v])) continue;
+    const double line = (positions.row(v).transpose() - p).norm() * out_scale;
+    if (report && fixed[static_cast<size_t>(v)] && v != skip) {
+      ++report->vertices;
+      if (bounded[v] < (1.0 - DistanceBoundReport::kStraightLineTolerance) * line) ++report->below_straight_line;
+      if (bounded[v] < (1.0 - DistanceBoundReport::kGrossTolerance) * line) gross[static_cast<size_t>(v)] = 1;
+    }
+    bounded[v] = std::max(bounded[v], line);
   }
-  while (!queue.empty()) {
-    const auto [d, v] = queue.top();
-    queue.pop();
-    if (d > phi[v]) continue;
-    forEachNeighbor(v, [&, d = d, v = v](int32_t w) {
-      if (fixed[static_cast<size_t>(w)]) return;
-      const double nd = d + (positions.row(v) - positions.row(w)).norm() * out_scale;
-      if (nd < phi[w]) {
-        phi[w] = nd;
-        queue.emplace(nd, w);
-      }
-    });
-  }
+  relax(bounded, nullptr);
+  if (report)
+    for (int32_t v = 0; v < nv; ++v) {
+      if (!fixed[static_cast<size_t>(v)] || v == skip || !std::isfinite(raw[v])) continue;
+      if (raw[v] > (1.0 + DistanceBoundReport::kEdgeGraphTolerance) * bounded[v]) ++report->above_edge_graph;
+      if (gross[static_cast<size_t>(v)] || raw[v] > (1.0 + DistanceBoundReport::kGrossTolerance) * bounded[v])
+        ++report->gross_violations;
+    }
+  if (!options.enforce_bounds && relax_needed) relax(phi, &fixed);
 }
 
 Status HeatDistanceSolver::validate(const SurfacePoint& p) const {
@@ -549,18 +631,20 @@ Status HeatDistanceSolver::validate(const SurfacePoint& p) const {
 
 Eigen::VectorXd HeatDistanceSolver::distance(const SurfacePoint& source) const { return distances({source}).col(0); }
 
-Eigen::MatrixXd HeatDistanceSolver::distances(const std::vector<SurfacePoint>& sources) const {
+Eigen::MatrixXd HeatDistanceSolver::distances(const std::vector<SurfacePoint>& sources,
+                                              std::vector<DistanceBoundReport>* reports) const {
   for (size_t i = 0; i < sources.size(); ++i) {
     const Status s = validate(sources[i]);
     FLEXI_ASSERT(s.isOk(), "invalid heat-distance source " + std::to_string(i) + ": " + s.message());
   }
-  return impl_->solveColumns(sources);
+  return impl_->solveColumns(sources, reports);
 }
 
 int32_t HeatDistanceSolver::numVertices() const { return impl_->ops.numVertices(); }
 int32_t HeatDistanceSolver::numFaces() const { return impl_->ops.numFaces(); }
 double HeatDistanceSolver::diagonal() const { return impl_->diagonal; }
 double HeatDistanceSolver::timeStep() const { return impl_->time; }
+double HeatDistanceSolver::timeStepLength() const { return impl_->time_length; }
 double HeatDistanceSolver::meanEdgeLength() const { return impl_->mean_edge; }
 const Components& HeatDistanceSolver::components() const { return impl_->components; }
 const HeatDistanceOptions& HeatDistanceSolver::options() const { return impl_->options; }

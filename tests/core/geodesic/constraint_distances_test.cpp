@@ -111,6 +111,42 @@ TEST_F(ConstraintDistancesTest, InvalidSourcesAreNamedAndChangeNothing) {
   EXPECT_EQ(d.columns(), before);
 }
 
+// Each column keeps the bound report it was solved with, through moves, additions and removals.
+TEST_F(ConstraintDistancesTest, BoundReportsFollowTheColumns) {
+  ConstraintDistances d(solver);
+  EXPECT_EQ(d.boundReport().vertices, 0);
+  ASSERT_TRUE(d.setSources(sources).isOk());
+  auto expectReports = [&](const std::vector<SurfacePoint>& expected) {
+    std::vector<DistanceBoundReport> r;
+    solver.distances(expected, &r);
+    DistanceBoundReport sum;
+    for (int i = 0; i < d.numSources(); ++i) {
+      EXPECT_EQ(d.columnReport(i).vertices, r[static_cast<size_t>(i)].vertices) << i;
+      EXPECT_EQ(d.columnReport(i).below_straight_line, r[static_cast<size_t>(i)].below_straight_line) << i;
+      EXPECT_EQ(d.columnReport(i).above_edge_graph, r[static_cast<size_t>(i)].above_edge_graph) << i;
+      sum += r[static_cast<size_t>(i)];
+    }
+    EXPECT_EQ(d.boundReport().vertices, sum.vertices);
+    EXPECT_EQ(d.boundReport().violations(), sum.violations());
+  };
+  expectReports(sources);
+  // A vertex source checks the other #V − 1 vertices, a face source all #V.
+  EXPECT_EQ(d.columnReport(0).vertices, mesh.numVertices() - 1);
+  EXPECT_EQ(d.columnReport(1).vertices, mesh.numVertices());
+  std::vector<SurfacePoint> now = sources;
+  ASSERT_TRUE(d.moveSource(3, SurfacePoint::atVertex(7)).isOk());
+  now[3] = SurfacePoint::atVertex(7);
+  expectReports(now);
+  ASSERT_TRUE(d.addSource(SurfacePoint::inFace(99, Eigen::Vector3d(0.5, 0.5, 0.0))).isOk());
+  now.push_back(SurfacePoint::inFace(99, Eigen::Vector3d(0.5, 0.5, 0.0)));
+  expectReports(now);
+  ASSERT_TRUE(d.removeSource(1).isOk());
+  now.erase(now.begin() + 1);
+  expectReports(now);
+  // On this regular sphere the heat method needs almost no correction.
+  EXPECT_EQ(d.boundReport().gross_violations, 0);
+}
+
 TEST(ConstraintDistances, DistanceSumSkipsUnreachableSources) {
   const Mesh a = makeIcosphere(1.0, 2);
   const int na = a.numVertices();

@@ -183,6 +183,43 @@ TEST(CotanLaplacian, NeedleCotangentsAreScaledToTheBound) {
   EXPECT_GT(ev[1], 0.0);
 }
 
+// The same operator properties on the intrinsic Delaunay triangulation, where the faces are those
+// of the triangulation and vectors live in each face's layout frame.
+TEST(CotanLaplacian, IntrinsicDelaunayOperatorsKeepTheProperties) {
+  CotanOptions intrinsic;
+  intrinsic.triangulation = CotanTriangulation::kIntrinsicDelaunay;
+  for (const Mesh& m : {makeIcosphere(1.0, 2), jitteredGrid(10, 0.4, 3)}) {
+    auto op = CotanOperators::create(m.positions, m.faces, intrinsic);
+    ASSERT_TRUE(op.hasValue()) << op.status().toString();
+    EXPECT_EQ(op->triangulation(), CotanTriangulation::kIntrinsicDelaunay);
+    const Eigen::SparseMatrix<double>& L = op->laplacian();
+    const Eigen::SparseMatrix<double> Lt = L.transpose();
+    EXPECT_EQ((L - Lt).cwiseAbs().sum(), 0.0);
+    const Eigen::VectorXd ones = Eigen::VectorXd::Ones(m.numVertices());
+    EXPECT_LT((L * ones).cwiseAbs().maxCoeff(), 1e-13 * maxAbs(L));
+    const Eigen::VectorXd ev = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(Eigen::MatrixXd(L)).eigenvalues();
+    EXPECT_GT(ev[0], -1e-10 * ev.maxCoeff());
+    EXPECT_GT(ev[1], 1e-4 * ev.maxCoeff());
+    // The same surface, so the same area (the jittered grid's doubled cover counts half per sheet).
+    auto input = CotanOperators::create(m.positions, m.faces);
+    ASSERT_TRUE(input.hasValue());
+    EXPECT_NEAR(op->mass().sum(), input->totalArea(), 1e-12 * input->totalArea());
+    // divergence ∘ gradient = −L on the intrinsic faces (no clamping there).
+    std::mt19937 rng(9);
+    std::normal_distribution<double> n01;
+    Eigen::VectorXd u(m.numVertices());
+    for (int v = 0; v < m.numVertices(); ++v) u[v] = n01(rng);
+    const FaceVectors g = op->gradient(u);
+    EXPECT_EQ(g.rows(), op->numFaces());
+    EXPECT_EQ(g.col(2).cwiseAbs().maxCoeff(), 0.0) << "layout frames are planar";
+    const Eigen::VectorXd a = op->divergence(g);
+    const Eigen::VectorXd b = -(L * u);
+    EXPECT_LT((a - b).cwiseAbs().maxCoeff(), 1e-11 * b.cwiseAbs().maxCoeff());
+  }
+  EXPECT_STREQ(toString(CotanTriangulation::kInput), "input");
+  EXPECT_STREQ(toString(CotanTriangulation::kIntrinsicDelaunay), "intrinsic-delaunay");
+}
+
 TEST(CotanLaplacian, RejectsBadInput) {
   const Mesh m = makeIcosphere(1.0, 1);
   EXPECT_EQ(CotanOperators::create(Positions(0, 3), m.faces).status().code(), StatusCode::kInvalidArgument);
@@ -197,6 +234,10 @@ TEST(CotanLaplacian, RejectsBadInput) {
   Triangles one(1, 3);
   one << 0, 1, 2;
   EXPECT_EQ(CotanOperators::create(flat, one).status().code(), StatusCode::kFailedPrecondition);
+  CotanOptions intrinsic;
+  intrinsic.triangulation = CotanTriangulation::kIntrinsicDelaunay;
+  EXPECT_EQ(CotanOperators::create(flat, one, intrinsic).status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ(CotanOperators::create(nan, m.faces, intrinsic).status().code(), StatusCode::kInvalidArgument);
 }
 
 }  // namespace

@@ -4,11 +4,17 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
+#include <functional>
 #include <numbers>
+#include <queue>
 #include <thread>
 
+#include "core/io/mesh_reader.h"
 #include "core/mesh/primitives.h"
+#include "core/mesh/topology.h"
 #include "core/mesh/weld.h"
+#include "tests/core/geodesic/bad_triangulations.h"
 
 namespace flexi {
 namespace {
@@ -19,12 +25,16 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // vertices within 3h of the source, where the heat method's O(h) rounding of the distance cone
 // dominates the relative error (a 0.1h error at distance h is 10%).
 //
-// Measured with the default t = h² (time_scale 1) on this code (mean relative error, far field):
+// Measured with the defaults (intrinsic Delaunay operator, t = h² with the area-weighted h, which
+// on these uniform meshes is the mean edge length within 1%, bounds enforced; mean relative error,
+// far field):
 //   icosphere(1, 6), 81,920 faces, h = 0.0189: vertex sources 0.20% / 0.43% / 0.46%,
-//     max 1.9%; face sources 0.39–0.41%.
-//   cylinder R = 1, height 2, 128 × 64, uncapped, welded: 1.15% / 1.33% / 1.41%, max 12.7% (a
-//     source two stacks from the open boundary, where the Neumann condition bends the level sets).
-// Time-step / refinement study (worst of the three sources above, mean relative error):
+//     max 1.9%; face sources 0.39–0.40%.
+//   cylinder R = 1, height 2, 128 × 64, uncapped, welded: 1.10% / 0.95% / 1.29%, max 8.8% (a
+//     source two stacks from the open boundary, where the Neumann condition bends the level sets;
+//     12.7% before the bounds, which straighten the axial lines next to the boundary).
+// Time-step / refinement study (the input operator and t = h² with the mean edge length, raw
+// values; worst of the three sources above, mean relative error):
 //   time_scale            0.5     1      2      4      8
 //   sphere  20K faces    0.80%  0.39%  0.18%  0.10%  0.12%
 //   sphere  82K faces    0.90%  0.46%  0.22%  0.10%  0.05%
@@ -78,7 +88,9 @@ TEST(HeatDistance, SphereVertexSourcesWithinTwoPercent) {
   const HeatDistanceSolver& s = fx.solver;
   ASSERT_EQ(fx.mesh.numFaces(), 81920);
   const double h = s.meanEdgeLength();
-  EXPECT_DOUBLE_EQ(s.timeStep(), h * h);
+  EXPECT_DOUBLE_EQ(s.timeStep(), s.timeStepLength() * s.timeStepLength());
+  // On a uniform mesh the area-weighted edge length is the mean edge length (within 1%).
+  EXPECT_NEAR(s.timeStepLength(), h, 0.01 * h);
   const std::vector<int> src = {0, 17, 1234};
   std::vector<SurfacePoint> points;
   for (int v : src) points.push_back(SurfacePoint::atVertex(v));
@@ -293,15 +305,15 @@ TEST(HeatDistance, OtherComponentsAreAtInfinity) {
               1e-12);
 }
 
-TEST(HeatDistance, DegenerateFacesAndUnreferencedVerticesStayFinite) {
+// A sphere with a zero-area face (a T-junction vertex n on the chord ab), a face with a repeated
+// index (spike vertex n+1) and an unreferenced vertex n+2.
+Mesh sphereWithDegenerateFaces(Mesh* clean, int* a_out, int* b_out) {
   const Mesh s = makeIcosphere(1.0, 3);
   const int n = s.numVertices();
   Mesh m;
   m.positions.resize(n + 3, 3);
   m.positions.topRows(n) = s.positions;
   const int a = s.faces(0, 0), b = s.faces(0, 1);
-  // n: on the segment ab, attached only by a zero-area face; n+1: a spike vertex attached only
-  // by a face with a repeated index; n+2: unreferenced.
   m.positions.row(n) = 0.25 * s.positions.row(a) + 0.75 * s.positions.row(b);
   m.positions.row(n + 1) = 1.5 * s.positions.row(a);
   m.positions.row(n + 2) << 9, 9, 9;
@@ -309,7 +321,20 @@ TEST(HeatDistance, DegenerateFacesAndUnreferencedVerticesStayFinite) {
   m.faces.topRows(s.numFaces()) = s.faces;
   m.faces.row(s.numFaces()) << a, n, b;
   m.faces.row(s.numFaces() + 1) << a, n + 1, a;
-  auto solver = HeatDistanceSolver::create(m.positions, m.faces);
+  *clean = s;
+  *a_out = a;
+  *b_out = b;
+  return m;
+}
+
+TEST(HeatDistance, InputOperatorIgnoresDegenerateFaces) {
+  Mesh s;
+  int a, b;
+  const Mesh m = sphereWithDegenerateFaces(&s, &a, &b);
+  const int n = s.numVertices();
+  HeatDistanceOptions input;
+  input.cotan.triangulation = CotanTriangulation::kInput;
+  auto solver = HeatDistanceSolver::create(m.positions, m.faces, input);
   ASSERT_TRUE(solver.hasValue()) << solver.status().toString();
   EXPECT_TRUE(solver->operators().isDegenerate(s.numFaces()));
   EXPECT_TRUE(solver->operators().isDegenerate(s.numFaces() + 1));
@@ -322,7 +347,7 @@ TEST(HeatDistance, DegenerateFacesAndUnreferencedVerticesStayFinite) {
   EXPECT_NEAR(d[n], std::min(d[a] + len(a, n), d[b] + len(b, n)), 1e-12);
   EXPECT_NEAR(d[n + 1], d[a] + len(a, n + 1), 1e-12);
   // The rest equals the clean sphere's distances: degenerate faces do not touch the systems.
-  auto clean = HeatDistanceSolver::create(s.positions, s.faces);
+  auto clean = HeatDistanceSolver::create(s.positions, s.faces, input);
   ASSERT_TRUE(clean.hasValue());
   const Eigen::VectorXd dc = clean->distance(SurfacePoint::atVertex(40));
   // The diagonals differ (the spike sticks out of the sphere), so compare in mesh units.
@@ -332,6 +357,49 @@ TEST(HeatDistance, DegenerateFacesAndUnreferencedVerticesStayFinite) {
   const Eigen::VectorXd from_dead = solver->distance(SurfacePoint::atVertex(n));
   EXPECT_EQ(from_dead[n], 0.0);
   EXPECT_NEAR(from_dead[b], len(b, n), 1e-12);
+  for (int v = 0; v < n + 2; ++v) EXPECT_TRUE(std::isfinite(from_dead[v]));
+  const Eigen::VectorXd from_lonely = solver->distance(SurfacePoint::atVertex(n + 2));
+  EXPECT_EQ(from_lonely[n + 2], 0.0);
+  for (int v = 0; v < n + 2; ++v) EXPECT_EQ(from_lonely[v], kInf);
+}
+
+TEST(HeatDistance, DegenerateFacesAndUnreferencedVerticesStayFinite) {
+  // The intrinsic operators mollify the zero-area face (its T-junction vertex joins the heat
+  // flow, and its edge ab gets a third face: the sphere becomes a tufted cover) and drop the face
+  // with a repeated index (its spike vertex is reached by the relaxation).
+  Mesh s;
+  int a, b;
+  const Mesh m = sphereWithDegenerateFaces(&s, &a, &b);
+  const int n = s.numVertices();
+  auto solver = HeatDistanceSolver::create(m.positions, m.faces);
+  ASSERT_TRUE(solver.hasValue()) << solver.status().toString();
+  const IntrinsicTriangulationStats& st = solver->operators().intrinsicStats();
+  EXPECT_EQ(st.dropped_faces, 1);
+  EXPECT_GT(st.mollify_delta, 0.0);
+  EXPECT_EQ(st.nonmanifold_edges, 1);
+  EXPECT_EQ(st.tufted_components, 1);
+  EXPECT_TRUE(solver->operators().isLive(n));
+  EXPECT_FALSE(solver->operators().isLive(n + 1));
+  const Eigen::VectorXd d = solver->distance(SurfacePoint::atVertex(40));
+  for (int v = 0; v < n + 2; ++v) EXPECT_TRUE(std::isfinite(d[v])) << v;
+  EXPECT_EQ(d[n + 2], kInf);
+  const double diag = solver->diagonal();
+  auto len = [&](int i, int j) { return (m.positions.row(i) - m.positions.row(j)).norm() / diag; };
+  auto line = [&](int v) { return len(v, 40); };
+  EXPECT_NEAR(d[n + 1], d[a] + len(a, n + 1), 1e-12);
+  EXPECT_GE(d[n], line(n));
+  EXPECT_LE(d[n], std::min(d[a] + len(a, n), d[b] + len(b, n)) + 1e-15);
+  // The sphere's distances barely notice the extra face: its tufted cover is two copies of the
+  // sphere joined through it. Measured: 4e-4 of the diagonal at most.
+  auto clean = HeatDistanceSolver::create(s.positions, s.faces);
+  ASSERT_TRUE(clean.hasValue());
+  EXPECT_EQ(clean->operators().intrinsicStats().tufted_components, 0);
+  const Eigen::VectorXd dc = clean->distance(SurfacePoint::atVertex(40));
+  EXPECT_LT((d.head(n) * diag - dc * clean->diagonal()).cwiseAbs().maxCoeff(), 2e-3);
+
+  const Eigen::VectorXd from_dead = solver->distance(SurfacePoint::atVertex(n + 1));
+  EXPECT_EQ(from_dead[n + 1], 0.0);
+  EXPECT_NEAR(from_dead[a], len(a, n + 1), 1e-12);
   for (int v = 0; v < n + 2; ++v) EXPECT_TRUE(std::isfinite(from_dead[v]));
   const Eigen::VectorXd from_lonely = solver->distance(SurfacePoint::atVertex(n + 2));
   EXPECT_EQ(from_lonely[n + 2], 0.0);
@@ -352,14 +420,44 @@ TEST(HeatDistance, PartsJoinedOnlyByADegenerateFaceAreReachedByRelaxation) {
   two.positions.row(mid) = 0.5 * (two.positions.row(ia) + two.positions.row(ib));
   two.faces.conservativeResize(two.faces.rows() + 1, 3);
   two.faces.row(two.faces.rows() - 1) << static_cast<int>(ia), mid, static_cast<int>(ib);
-  auto s = HeatDistanceSolver::create(two.positions, two.faces);
-  ASSERT_TRUE(s.hasValue());
-  EXPECT_EQ(s->components().count, 1);
-  const Eigen::VectorXd d = s->distance(SurfacePoint::atVertex(3));
-  ASSERT_TRUE(d.allFinite());
-  const double gap = (two.positions.row(ia) - two.positions.row(ib)).norm() / s->diagonal();
-  EXPECT_NEAR(d[ib], d[ia] + gap, 1e-12);
-  for (int v = na; v < 2 * na; ++v) EXPECT_GE(d[v], d[ib] - 1e-12);
+  for (const CotanTriangulation tri : {CotanTriangulation::kInput, CotanTriangulation::kIntrinsicDelaunay}) {
+    SCOPED_TRACE(toString(tri));
+    HeatDistanceOptions o;
+    o.cotan.triangulation = tri;
+    auto s = HeatDistanceSolver::create(two.positions, two.faces, o);
+    ASSERT_TRUE(s.hasValue());
+    EXPECT_EQ(s->components().count, 1);
+    const Eigen::VectorXd d = s->distance(SurfacePoint::atVertex(3));
+    ASSERT_TRUE(d.allFinite());
+    const double gap = (two.positions.row(ia) - two.positions.row(ib)).norm() / s->diagonal();
+    // kInput drops the bridge, so B is reached by the relaxation alone: exactly through ia.
+    // The intrinsic operators keep it as a mollified sliver through which almost no heat flows
+    // (its conductance is ~1e-3 of an ordinary edge's); the bounds put ib within [line, d(ia) + gap].
+    std::printf("%s: d(ib) = %.6f, d(ia) + gap = %.6f\n", toString(tri), d[ib], d[ia] + gap);
+    if (tri == CotanTriangulation::kInput) {
+      EXPECT_NEAR(d[ib], d[ia] + gap, 1e-12);
+      for (int v = na; v < 2 * na; ++v) EXPECT_GE(d[v], d[ib] - 1e-12);
+    } else {
+      EXPECT_LE(d[ib], d[ia] + gap + 1e-12);
+      EXPECT_GT(d[ib], 0.9 * (d[ia] + gap));
+      // Beyond the bridge: d(ib) + the distance on B alone from ib.
+      Mesh b;
+      b.positions = two.positions.middleRows(na, na);
+      b.faces = two.faces.middleRows(two.faces.rows() / 2, (two.faces.rows() - 1) / 2).array() - na;
+      HeatDistanceOptions raw;
+      raw.normalize = false;
+      auto sb = HeatDistanceSolver::create(b.positions, b.faces, raw);
+      ASSERT_TRUE(sb.hasValue());
+      const Eigen::VectorXd db = sb->distance(SurfacePoint::atVertex(static_cast<int32_t>(ib - na)));
+      double worst = 0.0;
+      for (int v = na; v < 2 * na; ++v) {
+        const double expect = d[ib] + db[v - na] / s->diagonal();
+        worst = std::max(worst, std::abs(d[v] - expect) / expect);
+      }
+      std::printf("  sphere B beyond the bridge: max relative deviation %.3f%%\n", 100 * worst);
+      EXPECT_LT(worst, 0.02);  // measured 0.66%
+    }
+  }
 }
 
 TEST(HeatDistance, MultiColumnSolveEqualsSingleSolves) {
@@ -424,6 +522,408 @@ TEST(HeatDistance, ReportsBadInput) {
   EXPECT_FALSE(s->validate(SurfacePoint::inFace(0, Eigen::Vector3d(std::nan(""), 0.5, 0.5))).isOk());
   EXPECT_TRUE(s->validate(SurfacePoint::inFace(0, Eigen::Vector3d(1.0 + 1e-7, -1e-10, 0.0))).isOk());
   EXPECT_THROW(s->distance(SurfacePoint::atVertex(-5 + m.numVertices() * 2)), InvariantError);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Bad triangulations and real meshes: the two bounds every geodesic distance obeys.
+
+// Exact edge-graph distance (Dijkstra along mesh edges, Euclidean lengths) from a surface point:
+// a vertex, or the corners of a face at their straight-line distance from the point.
+Eigen::VectorXd edgeGraphDistance(const Positions& V, const VertexAdjacency& adj, const Triangles& F,
+                                  const SurfacePoint& p, const Eigen::Vector3d& x) {
+  Eigen::VectorXd d = Eigen::VectorXd::Constant(V.rows(), kInf);
+  using Item = std::pair<double, int>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> q;
+  if (p.isVertex()) {
+    d[p.vertex] = 0.0;
+    q.emplace(0.0, p.vertex);
+  } else {
+    for (int k = 0; k < 3; ++k) {
+      const int v = F(p.face, k);
+      d[v] = std::min(d[v], (V.row(v).transpose() - x).norm());
+      q.emplace(d[v], v);
+    }
+  }
+  while (!q.empty()) {
+    const auto [dv, v] = q.top();
+    q.pop();
+    if (dv > d[v]) continue;
+    for (int i = adj.offsets[v]; i < adj.offsets[v + 1]; ++i) {
+      const int w = adj.neighbors[i];
+      const double nd = dv + (V.row(v) - V.row(w)).norm();
+      if (nd < d[w]) {
+        d[w] = nd;
+        q.emplace(nd, w);
+      }
+    }
+  }
+  return d;
+}
+
+Eigen::Vector3d pointOf(const Positions& V, const Triangles& F, const SurfacePoint& p) {
+  if (p.isVertex()) return V.row(p.vertex).transpose();
+  Eigen::Vector3d x = Eigen::Vector3d::Zero();
+  for (int k = 0; k < 3; ++k) x += p.bary[k] * V.row(F(p.face, k)).transpose();
+  return x;
+}
+
+// Vertices (with a finite edge-graph distance, the source excluded) where column d (mesh units)
+// is below (1 − 0.005) × the straight-line distance or above 1.01 × the edge-graph distance.
+struct BoundCheck {
+  int vertices = 0;
+  int below = 0;
+  int above = 0;
+  double worst_below = 1.0;  // min d / straight line
+  double worst_above = 1.0;  // max d / edge graph
+};
+BoundCheck checkBounds(const Positions& V, const VertexAdjacency& adj, const Triangles& F, const SurfacePoint& p,
+                       const Eigen::VectorXd& d, double line_tol = DistanceBoundReport::kStraightLineTolerance,
+                       double graph_tol = DistanceBoundReport::kEdgeGraphTolerance) {
+  const Eigen::Vector3d x = pointOf(V, F, p);
+  const Eigen::VectorXd graph = edgeGraphDistance(V, adj, F, p, x);
+  BoundCheck c;
+  for (Eigen::Index v = 0; v < V.rows(); ++v) {
+    if (!std::isfinite(graph[v]) || (p.isVertex() && v == p.vertex)) continue;
+    ++c.vertices;
+    const double line = (V.row(v).transpose() - x).norm();
+    if (line > 0.0) c.worst_below = std::min(c.worst_below, d[v] / line);
+    if (graph[v] > 0.0) c.worst_above = std::max(c.worst_above, d[v] / graph[v]);
+    if (d[v] < (1.0 - line_tol) * line) ++c.below;
+    if (d[v] > (1.0 + graph_tol) * graph[v]) ++c.above;
+  }
+  return c;
+}
+
+struct AnalyticCase {
+  const char* name;
+  testing::BadTriangulation bad;
+  std::function<double(const Eigen::Vector3d&, const Eigen::Vector3d&)> exact;
+  std::vector<SurfacePoint> sources;
+};
+
+// The nearest on-surface vertex to q.
+int32_t nearestVertex(const testing::BadTriangulation& b, const Eigen::Vector3d& q) {
+  int32_t best = 0;
+  double bd = kInf;
+  for (int32_t v = 0; v < b.mesh.numVertices(); ++v) {
+    if (b.off_surface[static_cast<size_t>(v)]) continue;
+    const double d = (b.mesh.positions.row(v).transpose() - q).norm();
+    if (d < bd) bd = d, best = v;
+  }
+  return best;
+}
+
+// A face with the given vertex as its first corner (for a face source next to it).
+int32_t faceAt(const Mesh& m, int32_t v) {
+  for (int32_t f = 0; f < m.numFaces(); ++f)
+    if (m.faces(f, 0) == v) return f;
+  return 0;
+}
+
+AnalyticCase badSphereCase() {
+  AnalyticCase c{"sphere",
+                 testing::badlyTriangulatedSphere(1.0),
+                 [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) { return testing::sphereDistance(a, b, 1.0); },
+                 {}};
+  const testing::BadTriangulation& b = c.bad;
+  for (const Eigen::Vector3d& q : {b.dense_point, Eigen::Vector3d(-b.dense_point), Eigen::Vector3d(0, 0, 1),
+                                   Eigen::Vector3d(Eigen::Vector3d(0.3, 0.9, 0.1).normalized())})
+    c.sources.push_back(SurfacePoint::atVertex(nearestVertex(b, q)));
+  c.sources.push_back(SurfacePoint::inFace(faceAt(b.mesh, c.sources[0].vertex), Eigen::Vector3d(0.2, 0.3, 0.5)));
+  return c;
+}
+
+AnalyticCase badCylinderCase() {
+  AnalyticCase c{
+      "cylinder",
+      testing::badlyTriangulatedCylinder(1.0, 2.0),
+      [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) { return testing::cylinderDistance(a, b, 1.0); },
+      {}};
+  const testing::BadTriangulation& b = c.bad;
+  // Away from the open ends (z in [0, 2]).
+  for (const Eigen::Vector3d& q :
+       {b.dense_point, Eigen::Vector3d(-1, 0, 1), Eigen::Vector3d(0, 1, 0.6), Eigen::Vector3d(0.7, -0.7, 1.4)})
+    c.sources.push_back(SurfacePoint::atVertex(nearestVertex(b, q)));
+  c.sources.push_back(SurfacePoint::inFace(faceAt(b.mesh, c.sources[1].vertex), Eigen::Vector3d(0.6, 0.2, 0.2)));
+  return c;
+}
+
+struct CaseResult {
+  double worst_mean = 0.0, worst_max = 0.0;
+  BoundCheck bounds;  // summed over the sources
+};
+
+CaseResult runCase(const AnalyticCase& c, const HeatDistanceOptions& options, bool print) {
+  CaseResult r;
+  const Mesh& m = c.bad.mesh;
+  HeatDistanceOptions o = options;
+  o.normalize = false;
+  auto solver = HeatDistanceSolver::create(m.positions, m.faces, o);
+  if (!solver) {
+    r.worst_mean = r.worst_max = kInf;
+    return r;
+  }
+  const VertexAdjacency adj = vertexAdjacency(m.numVertices(), m.faces);
+  const Eigen::MatrixXd D = solver->distances(c.sources);
+  // "Away from the source": beyond three time-step lengths, where the O(h) rounding of the cone
+  // no longer dominates the relative error.
+  const double exclude = 3.0 * solver->timeStepLength();
+  for (size_t i = 0; i < c.sources.size(); ++i) {
+    const Eigen::Vector3d p = pointOf(m.positions, m.faces, c.sources[i]);
+    double mean = 0.0, mx = 0.0;
+    int n = 0;
+    for (int v = 0; v < m.numVertices(); ++v) {
+      if (c.bad.off_surface[static_cast<size_t>(v)]) continue;
+      const double e = c.exact(p, m.positions.row(v).transpose());
+      if (e < exclude) continue;
+      const double rel = std::abs(D(v, static_cast<Eigen::Index>(i)) - e) / e;
+      mean += rel;
+      mx = std::max(mx, rel);
+      ++n;
+    }
+    mean /= n;
+    const BoundCheck b = checkBounds(m.positions, adj, m.faces, c.sources[i], D.col(static_cast<Eigen::Index>(i)));
+    if (print)
+      std::printf("  %s %s source %zu: mean %.2f%%, max %.2f%% over %d vertices; bounds broken at %d + %d of %d\n",
+                  c.name, toString(o.cotan.triangulation), i, 100 * mean, 100 * mx, n, b.below, b.above, b.vertices);
+    r.worst_mean = std::max(r.worst_mean, mean);
+    r.worst_max = std::max(r.worst_max, mx);
+    r.bounds.vertices += b.vertices;
+    r.bounds.below += b.below;
+    r.bounds.above += b.above;
+    r.bounds.worst_below = std::min(r.bounds.worst_below, b.worst_below);
+    r.bounds.worst_above = std::max(r.bounds.worst_above, b.worst_above);
+  }
+  return r;
+}
+
+const AnalyticCase& sphereCase() {
+  static const AnalyticCase c = badSphereCase();
+  return c;
+}
+const AnalyticCase& cylinderCase() {
+  static const AnalyticCase c = badCylinderCase();
+  return c;
+}
+
+// The fixtures really are bad: edge lengths spanning > 1000×, slivers under 1°, obtuse and
+// zero-area faces, non-manifold edges, thousands of negative cotangent weights.
+TEST(HeatDistance, BadTriangulationFixturesHaveTheirDefects) {
+  for (const AnalyticCase* c : {&sphereCase(), &cylinderCase()}) {
+    SCOPED_TRACE(c->name);
+    const Mesh& m = c->bad.mesh;
+    double lmin = kInf, lmax = 0.0, amin = kInf;
+    int slivers = 0, obtuse = 0, zero = 0;
+    for (int f = 0; f < m.numFaces(); ++f) {
+      Eigen::Vector3d p[3];
+      for (int k = 0; k < 3; ++k) p[k] = m.positions.row(m.faces(f, k)).transpose();
+      if ((p[1] - p[0]).cross(p[2] - p[0]).norm() < 1e-13) ++zero;
+      for (int k = 0; k < 3; ++k) {
+        const Eigen::Vector3d u = p[(k + 1) % 3] - p[k], w = p[(k + 2) % 3] - p[k];
+        lmin = std::min(lmin, u.norm());
+        lmax = std::max(lmax, u.norm());
+        const double angle = std::atan2(u.cross(w).norm(), u.dot(w)) * 180.0 / std::numbers::pi;
+        amin = std::min(amin, angle);
+        slivers += angle < 1.0;
+        obtuse += angle > 90.0;
+      }
+    }
+    auto input = CotanOperators::create(m.positions, m.faces);
+    ASSERT_TRUE(input.hasValue());
+    int negative = 0;
+    const Eigen::SparseMatrix<double>& L = input->laplacian();
+    for (int col = 0; col < L.outerSize(); ++col)
+      for (Eigen::SparseMatrix<double>::InnerIterator it(L, col); it; ++it)
+        negative += it.row() < it.col() && it.value() > 1e-12;
+    auto T = IntrinsicTriangulation::create(m.positions, m.faces);
+    ASSERT_TRUE(T.hasValue());
+    std::printf(
+        "%s: %d faces, edges %.2g..%.2g (%.0f×), %d angles < 1°, %d obtuse, %d zero-area faces, %d non-manifold "
+        "edges, %d negative cotan weights; %lld flips in %.1f ms\n",
+        c->name, m.numFaces(), lmin, lmax, lmax / lmin, slivers, obtuse, zero, T->stats().nonmanifold_edges, negative,
+        static_cast<long long>(T->stats().flips), 1e3 * T->stats().seconds);
+    EXPECT_GT(lmax / lmin, 1000.0);
+    EXPECT_GT(slivers, 100);
+    EXPECT_GT(obtuse, 1000);
+    EXPECT_GE(zero, 3);
+    EXPECT_GE(T->stats().nonmanifold_edges, 4);
+    EXPECT_GT(negative, 1000);
+  }
+}
+
+// Mean relative error ≤ 2%, max ≤ 10% away from the source, both bounds at every vertex — on the
+// default solver (intrinsic Delaunay, area-weighted time step, bounds enforced).
+TEST(HeatDistance, BadTriangulationsMatchTheAnalyticDistance) {
+  for (const AnalyticCase* c : {&sphereCase(), &cylinderCase()}) {
+    SCOPED_TRACE(c->name);
+    const CaseResult r = runCase(*c, HeatDistanceOptions(), true);
+    EXPECT_LT(r.worst_mean, 0.02);
+    EXPECT_LT(r.worst_max, 0.10);
+    EXPECT_GT(r.bounds.vertices, 20000);
+    EXPECT_EQ(r.bounds.below, 0);
+    EXPECT_EQ(r.bounds.above, 0);
+    // By construction (see the header): exactly, up to rounding.
+    EXPECT_GT(r.bounds.worst_below, 1.0 - 1e-12);
+    EXPECT_LT(r.bounds.worst_above, 1.0 + 1e-12);
+  }
+}
+
+// The operator itself, without the bounds: the raw heat-method distances of the intrinsic
+// Delaunay operator are already within 2% on average (what the bounds correct is the O(h) error
+// near the source and at the open ends, where the raw maximum reaches 8–9%).
+TEST(HeatDistance, RawIntrinsicHeatDistancesAreAccurateOnBadTriangulations) {
+  HeatDistanceOptions raw;
+  raw.enforce_bounds = false;
+  for (const AnalyticCase* c : {&sphereCase(), &cylinderCase()}) {
+    SCOPED_TRACE(c->name);
+    const CaseResult r = runCase(*c, raw, true);
+    EXPECT_LT(r.worst_mean, 0.02);
+    EXPECT_LT(r.worst_max, 0.15);
+    // Gross violations of the bounds (by 10%) are rare: measured 0.12% (sphere, the dense region)
+    // and 0.05% (cylinder) of vertex/source pairs; the input operator: see below.
+    const CaseResult gross = [&] {
+      CaseResult g;
+      const Mesh& m = c->bad.mesh;
+      HeatDistanceOptions o = raw;
+      o.normalize = false;
+      auto solver = HeatDistanceSolver::create(m.positions, m.faces, o);
+      const VertexAdjacency adj = vertexAdjacency(m.numVertices(), m.faces);
+      const Eigen::MatrixXd D = solver->distances(c->sources);
+      for (size_t i = 0; i < c->sources.size(); ++i) {
+        const BoundCheck b =
+            checkBounds(m.positions, adj, m.faces, c->sources[i], D.col(static_cast<Eigen::Index>(i)), 0.1, 0.1);
+        g.bounds.vertices += b.vertices;
+        g.bounds.below += b.below;
+        g.bounds.above += b.above;
+      }
+      return g;
+    }();
+    EXPECT_LT(gross.bounds.below + gross.bounds.above, gross.bounds.vertices / 200);
+  }
+}
+
+// The tests above fail on the plain cotan operator of the input triangles (the operator before
+// the intrinsic Delaunay triangulation, with its mean-edge time step): they would catch a
+// regression to it, with or without the bounds.
+TEST(HeatDistance, InputCotanOperatorFailsOnBadTriangulations) {
+  HeatDistanceOptions plain;
+  plain.cotan.triangulation = CotanTriangulation::kInput;
+  plain.time_step = HeatTimeStep::kMeanEdge;
+  HeatDistanceOptions plain_raw = plain;
+  plain_raw.enforce_bounds = false;
+  const CaseResult sphere = runCase(sphereCase(), plain, true);
+  const CaseResult cylinder = runCase(cylinderCase(), plain, true);
+  const CaseResult cylinder_raw = runCase(cylinderCase(), plain_raw, false);
+  EXPECT_GT(std::max(sphere.worst_mean, cylinder.worst_mean), 0.02);
+  EXPECT_GT(cylinder.worst_mean, 0.05);  // measured 8–20% per source
+  EXPECT_GT(cylinder_raw.worst_mean, 0.15);
+  // And without the bounds the straight-line bound is broken almost everywhere.
+  EXPECT_GT(cylinder_raw.bounds.below, cylinder_raw.bounds.vertices / 2);
+}
+
+// DistanceBoundReport counts what the bounds correct: raw values below the straight line, and
+// raw values above the bounded result.
+TEST(HeatDistance, BoundReportCountsTheCorrections) {
+  const AnalyticCase& c = cylinderCase();
+  const Mesh& m = c.bad.mesh;
+  auto bounded = HeatDistanceSolver::create(m.positions, m.faces);
+  HeatDistanceOptions raw_options;
+  raw_options.enforce_bounds = false;
+  auto raw = HeatDistanceSolver::create(m.positions, m.faces, raw_options);
+  ASSERT_TRUE(bounded.hasValue());
+  ASSERT_TRUE(raw.hasValue());
+  std::vector<DistanceBoundReport> rb, rr;
+  const Eigen::MatrixXd B = bounded->distances(c.sources, &rb);
+  const Eigen::MatrixXd R = raw->distances(c.sources, &rr);
+  EXPECT_LT((B - bounded->distances(c.sources)).cwiseAbs().maxCoeff(), 1e-15) << "reports change nothing";
+  ASSERT_EQ(rb.size(), c.sources.size());
+  for (size_t i = 0; i < c.sources.size(); ++i) {
+    SCOPED_TRACE(i);
+    const Eigen::Index col = static_cast<Eigen::Index>(i);
+    const Eigen::Vector3d p = pointOf(m.positions, m.faces, c.sources[i]);
+    DistanceBoundReport expect;
+    for (int v = 0; v < m.numVertices(); ++v) {
+      if (c.sources[i].isVertex() && v == c.sources[i].vertex) continue;
+      ++expect.vertices;
+      const double line = (m.positions.row(v).transpose() - p).norm() / bounded->diagonal();
+      expect.below_straight_line += R(v, col) < 0.995 * line;
+      expect.above_edge_graph += R(v, col) > 1.01 * B(v, col);
+      expect.gross_violations += R(v, col) < 0.9 * line || R(v, col) > 1.1 * B(v, col);
+      EXPECT_GE(B(v, col), line * (1 - 1e-15));
+      EXPECT_LE(B(v, col), R(v, col) > line ? R(v, col) : line) << "bounding only lowers raw values above the line";
+    }
+    for (const DistanceBoundReport* r : {&rb[i], &rr[i]}) {
+      EXPECT_EQ(r->vertices, expect.vertices);
+      EXPECT_EQ(r->below_straight_line, expect.below_straight_line);
+      EXPECT_EQ(r->above_edge_graph, expect.above_edge_graph);
+      EXPECT_EQ(r->gross_violations, expect.gross_violations);
+    }
+    EXPECT_GT(expect.vertices, 5000);
+  }
+}
+
+// Every mesh of ../shared/data/meshes (skipped without it): both bounds at every vertex for 12
+// sources spread by farthest-point sampling over its largest component; the raw heat-method
+// values break them grossly (by 10%) at few vertex/source pairs.
+TEST(HeatDistance, SharedMeshesHonourTheBounds) {
+  const std::filesystem::path root = std::filesystem::path(FLEXI_SHARED_DATA_DIR) / "meshes";
+  if (!std::filesystem::is_directory(root)) GTEST_SKIP() << "shared data not found at " << root;
+  std::vector<std::filesystem::path> files;
+  for (const auto& e : std::filesystem::recursive_directory_iterator(root))
+    if (e.is_regular_file() && meshFormatFromName(e.path().string()) != MeshFormat::kUnknown) files.push_back(e.path());
+  std::sort(files.begin(), files.end());
+  ASSERT_FALSE(files.empty());
+  for (const std::filesystem::path& path : files) {
+    SCOPED_TRACE(path.string());
+    auto mesh = readMesh(path.string());
+    ASSERT_TRUE(mesh.hasValue()) << mesh.status().toString();
+    const WeldedMesh w = weldByPosition(*mesh);
+    auto solver = HeatDistanceSolver::create(w.positions, w.faces);
+    ASSERT_TRUE(solver.hasValue()) << solver.status().toString();
+    const VertexAdjacency adj = vertexAdjacency(w.numVertices(), w.faces);
+    const Components comp = connectedComponents(adj);
+    std::vector<int> size(static_cast<size_t>(comp.count), 0);
+    for (int v = 0; v < w.numVertices(); ++v) ++size[static_cast<size_t>(comp.label[v])];
+    const int big = static_cast<int>(std::max_element(size.begin(), size.end()) - size.begin());
+    std::vector<SurfacePoint> sources;
+    Eigen::VectorXd nearest = Eigen::VectorXd::Constant(w.numVertices(), kInf);
+    int next = 0;
+    while (comp.label[next] != big) ++next;
+    for (int i = 0; i < 12; ++i) {
+      sources.push_back(SurfacePoint::atVertex(next));
+      double far = -1.0;
+      for (int v = 0; v < w.numVertices(); ++v) {
+        if (comp.label[v] != big) continue;
+        nearest[v] = std::min(nearest[v], (w.positions.row(v) - w.positions.row(sources.back().vertex)).norm());
+        if (nearest[v] > far) far = nearest[v], next = v;
+      }
+    }
+    std::vector<DistanceBoundReport> reports;
+    const Eigen::MatrixXd D = solver->distances(sources, &reports) * solver->diagonal();
+    BoundCheck total;
+    DistanceBoundReport raw;
+    for (size_t i = 0; i < sources.size(); ++i) {
+      const BoundCheck b = checkBounds(w.positions, adj, w.faces, sources[i], D.col(static_cast<Eigen::Index>(i)));
+      total.vertices += b.vertices;
+      total.below += b.below;
+      total.above += b.above;
+      raw += reports[i];
+    }
+    const IntrinsicTriangulationStats& st = solver->operators().intrinsicStats();
+    std::printf(
+        "%-36s %7d faces: %6lld flips %6.1f ms, tufted %d/%d | bounds broken at %d + %d of %d | raw: below line "
+        "%.2f%%, above %.2f%%, gross %.2f%%\n",
+        path.filename().string().c_str(), w.numFaces(), static_cast<long long>(st.flips), 1e3 * st.seconds,
+        st.tufted_components, st.components, total.below, total.above, total.vertices,
+        100.0 * raw.below_straight_line / raw.vertices, 100.0 * raw.above_edge_graph / raw.vertices,
+        100.0 * raw.gross_violations / raw.vertices);
+    EXPECT_EQ(total.below, 0);
+    EXPECT_EQ(total.above, 0);
+    // Measured ≤ 0.8% on the meshes, 2.3% on the shoe and 8.2% on the milk truck (CAD parts with
+    // sharp creases and faces as large as the features); the input operator gave 44–52% on the
+    // human figure and the head scan.
+    EXPECT_LT(raw.gross_violations, raw.vertices / 10);
+  }
 }
 
 }  // namespace
