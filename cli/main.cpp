@@ -296,6 +296,16 @@ int main(int argc, char** argv) {
       ->envname("FLEXI_TRUST_PROXY")
       ->delimiter(',');
   serve_cmd
+      ->add_option("--shutdown-delay", serve.shutdown_delay,
+                   "Seconds between SIGTERM and the drain during which /readyz answers 503 (balancers move away)")
+      ->envname("FLEXI_SHUTDOWN_DELAY")
+      ->capture_default_str();
+  serve_cmd
+      ->add_option("--drain-timeout", serve.drain_timeout,
+                   "Seconds the drain waits for in-flight answers, queued frames and close handshakes")
+      ->envname("FLEXI_DRAIN_TIMEOUT")
+      ->capture_default_str();
+  serve_cmd
       ->add_option("--max-ws-queued-bytes", serve.max_ws_queued_bytes,
                    "Bytes all WebSocket outbound queues may hold together; past it the slowest reader is closed")
       ->envname("FLEXI_MAX_WS_QUEUED_BYTES")

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <thread>
 
 #include "server/app/api.h"
 #include "server/app/demo_session.h"
@@ -110,6 +111,9 @@ int runServe(const ServeArgs& a) {
   so.max_websockets_per_address = static_cast<size_t>(a.max_websockets_per_address);
   so.trusted_proxies = a.trusted_proxies;
   so.ws_total_queue_bytes = static_cast<size_t>(a.max_ws_queued_bytes);
+  if (!(a.shutdown_delay >= 0 && a.shutdown_delay <= 3600) || !(a.drain_timeout > 0 && a.drain_timeout <= 3600))
+    return fail("--shutdown-delay must be 0..3600 and --drain-timeout 0..3600 (exclusive) seconds");
+  so.drain_timeout = std::chrono::milliseconds(static_cast<int64_t>(a.drain_timeout * 1000));
   server::Server srv(
       so, [&api](server::Request r) { return api.handle(std::move(r)); }, api.webSocketHandler());
   if (Status st = srv.start(); !st) return fail(st.message());
@@ -124,6 +128,14 @@ int runServe(const ServeArgs& a) {
                  base.c_str(), demo.c_str());
   std::fflush(stderr);
   srv.wait();
+  if (a.shutdown_delay > 0) {
+    // Still serving, but unready: the balancer (or Kubernetes' endpoints) takes this node out
+    // before it stops accepting.
+    std::fprintf(stderr, "flexistickers: draining (/readyz 503) for %.1f s\n", a.shutdown_delay);
+    std::fflush(stderr);
+    api.setDraining(true);
+    std::this_thread::sleep_for(std::chrono::milliseconds(static_cast<int64_t>(a.shutdown_delay * 1000)));
+  }
   std::fprintf(stderr, "flexistickers: stopping\n");
   srv.stop();
   return 0;

@@ -30,6 +30,8 @@ struct ServeArgs {
   int max_websockets_per_address = 128;        // 0 = unlimited
   std::vector<std::string> trusted_proxies;    // balancer addresses (X-Forwarded-For trusted from them)
   long long max_ws_queued_bytes = 256LL << 20;  // all WebSocket outbound queues together; 0 = unlimited
+  double shutdown_delay = 0;                   // after SIGTERM, seconds of /readyz 503 before the drain
+  double drain_timeout = 10;                   // seconds for answers and queued frames to go out
 };
 
 int runServe(const ServeArgs& args);

@@ -233,29 +233,52 @@ class SessionSocket final : public WebSocketHandler {
 
   void onOpen(const std::shared_ptr<Connection>& conn) override {
     const std::vector<std::string> p = splitPath(sv(conn->upgradeRequest().target()));
-    // A session still being built (POST /v1/sessions?async=1): progress messages until it is
-    // ready (this connection's worker waits; the setup takes seconds, not minutes).
-    if (p.size() > 2) {
+    const std::string id = p.size() > 2 ? p[2] : "";
+    // A session still being built (POST /v1/sessions?async=1): the build publishes its progress,
+    // which goes out as progress messages; the join continues when it is done (on the builder's
+    // thread). No worker waits meanwhile.
+    std::weak_ptr<Connection> weak = conn;
+    struct Watch {
+      std::mutex mu;  // the first call (this worker) and the builder's may overlap
       double last = -1;
-      for (;;) {
-        auto build = sessions_.buildStatus(p[2]);
-        if (!build) break;
-        if (build->done && !build->error.isOk()) {
-          conn->send(json{{"op", "error"},
-                          {"status", static_cast<int>(httpStatus(build->error.code()))},
-                          {"message", "building the session failed: " + build->error.message()}}
-                         .dump());
-          conn->close(1011, "the session could not be built");
-          return;
-        }
-        if (build->fraction != last || build->done)
-          conn->send(json{{"op", "progress"}, {"stage", build->stage}, {"fraction", build->fraction}}.dump());
-        last = build->fraction;
-        if (build->done || !conn->isOpen()) break;
-        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      bool finished = false;
+    };
+    auto watch = std::make_shared<Watch>();
+    const auto token = sessions_.watchBuild(id, [this, weak, id, watch](const SessionManager::BuildStatus& build) {
+      std::lock_guard<std::mutex> lock(watch->mu);
+      if (watch->finished) return;  // a stale first call after the end
+      auto c = weak.lock();
+      if (!c || !c->isOpen()) return;
+      if (build.done) watch->finished = true;
+      double* last = &watch->last;
+      if (build.done && !build.error.isOk()) {
+        c->send(json{{"op", "error"},
+                     {"status", static_cast<int>(httpStatus(build.error.code()))},
+                     {"message", "building the session failed: " + build.error.message()}}
+                    .dump());
+        c->close(1011, "the session could not be built");
+        return;
       }
+      if (build.fraction != *last || build.done)
+        c->send(json{{"op", "progress"}, {"stage", build.stage}, {"fraction", build.fraction}}.dump());
+      *last = build.fraction;
+      if (build.done) join(c, id);
+    });
+    if (token) {
+      std::lock_guard<std::mutex> lock(mu_);
+      watching_[conn->id()] = {id, *token};
+      return;
     }
-    auto s = sessions_.get(p.size() > 2 ? p[2] : "");
+    join(conn, id);
+  }
+
+  // The opening of a session's WebSocket: subscription, hello, mesh frame, current frame.
+  void join(const std::shared_ptr<Connection>& conn, const std::string& id) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      watching_.erase(conn->id());
+    }
+    auto s = sessions_.get(id);
     if (!s) {
       conn->close(1008, "no such session");
       return;
@@ -367,20 +390,25 @@ class SessionSocket final : public WebSocketHandler {
       if (!seq.is_null()) out["seq"] = seq;
       return conn->send(out.dump());
     }
-    auto ack = session->edit(msg);
+    auto reply = [&](const LiveSession::EditAck& a) {
+      json r = {{"op", "ack"}, {"revision", a.revision}};
+      if (!a.created.empty()) r["created"] = a.created;
+      if (a.repeated) r["repeated"] = true;
+      if (!seq.is_null()) r["seq"] = seq;
+      conn->send(r.dump());
+    };
+    // The ack goes out inside the edit, before the state broadcast it makes (a repeat makes none).
+    auto ack = session->edit(msg, conn->id(), reply);
     if (!ack) return error(static_cast<int>(httpStatus(ack.status().code())), ack.status().message(), seq);
-    json reply = {{"op", "ack"}, {"revision", ack->revision}};
-    if (!ack->created.empty()) reply["created"] = ack->created;
-    if (ack->repeated) reply["repeated"] = true;
-    if (!seq.is_null()) reply["seq"] = seq;
-    conn->send(reply.dump());
-    if (ack->repeated) return;  // nothing changed
-    session->broadcast(
-        {{"op", "state"}, {"revision", ack->revision}, {"state", toJson(session->state())}, {"by", conn->id()}});
+    if (ack->repeated) reply(*ack);
   }
 
   void onClose(const std::shared_ptr<Connection>& conn, const CloseInfo&) override {
     std::lock_guard<std::mutex> lock(mu_);
+    if (auto w = watching_.find(conn->id()); w != watching_.end()) {
+      sessions_.unwatchBuild(w->second.first, w->second.second);
+      watching_.erase(w);
+    }
     auto it = joined_.find(conn->id());
     if (it == joined_.end()) return;
     it->second.session->unsubscribe(it->second.token);
@@ -396,6 +424,7 @@ class SessionSocket final : public WebSocketHandler {
   ApiOptions options_;
   std::mutex mu_;
   std::map<uint64_t, Joined> joined_;
+  std::map<uint64_t, std::pair<std::string, uint64_t>> watching_;  // connection → the build it waits for
 };
 
 }  // namespace
@@ -456,6 +485,11 @@ Response Api::route(const Request& req) {
   }
   if (p.size() == 1 && p[0] == "healthz") return makeTextResponse(req, http::status::ok, "ok\n");
   if (p.size() == 1 && p[0] == "readyz") {
+    if (draining_) {
+      Response r = problemResponse(req, http::status::service_unavailable, "draining: this server is stopping");
+      r.set(http::field::retry_after, "1");
+      return r;
+    }
     auto list = sessions_.store().listSessions();
     if (!list) return problemResponse(req, http::status::service_unavailable, "store: " + list.status().message());
     return makeTextResponse(req, http::status::ok, "ready\n");
@@ -525,7 +559,7 @@ Response Api::route(const Request& req) {
   if (!found) return problemResponse(req, found.status());
   LiveSession& session = **found;
   auto editResponse = [&](const json& edit, http::status ok_status) {
-    auto ack = session.edit(edit);
+    auto ack = session.edit(edit, "rest");  // broadcasts its state to the WebSocket clients
     if (!ack) return problemResponse(req, ack.status());
     edits_.fetch_add(1);
     json body = {{"revision", ack->revision}};
@@ -534,8 +568,6 @@ Response Api::route(const Request& req) {
       body["repeated"] = true;
       return jsonResponse(req, http::status::ok, body);  // nothing changed, nothing created now
     }
-    session.broadcast(
-        {{"op", "state"}, {"revision", ack->revision}, {"state", toJson(session.state())}, {"by", "rest"}});
     return jsonResponse(req, ok_status, body);
   };
   if (p.size() == 3) {

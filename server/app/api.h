@@ -60,6 +60,9 @@ class Api {
   void setTransportMetrics(std::function<TransportMetricsSnapshot()> metrics) { transport_ = std::move(metrics); }
 
   HttpResponse handle(Request req);
+  /// While draining (a stop is coming: `serve` after SIGTERM, for --shutdown-delay), /readyz
+  /// answers 503 so that load balancers stop sending new clients; everything else is served.
+  void setDraining(bool draining) { draining_ = draining; }
   std::shared_ptr<WebSocketHandler> webSocketHandler();
 
   /// The binary frame header of the WebSocket protocol (16 bytes, little endian):
@@ -82,6 +85,7 @@ class Api {
   std::function<TransportMetricsSnapshot()> transport_;
   std::shared_ptr<WebSocketHandler> ws_;
   std::atomic<uint64_t> requests_{0}, edits_{0}, errors_{0};
+  std::atomic<bool> draining_{false};
   std::mutex hist_mu_;  // the paint-time histogram of /metrics
   std::vector<uint64_t> hist_buckets_ = std::vector<uint64_t>(8, 0);
   uint64_t hist_count_ = 0;

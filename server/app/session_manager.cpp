@@ -157,22 +157,66 @@ Expected<std::string> SessionManager::createAsync(std::string mesh_bytes, const 
   ++building_;
   std::thread([this, id, hint = format_hint, bytes = std::move(mesh_bytes), m = std::move(mesh)]() mutable {
     auto progress = [this, &id](const std::string& stage, double f) {
-      std::lock_guard<std::mutex> l(mu_);
-      BuildStatus& b = builds_[id];
-      b.stage = stage;
-      b.fraction = std::max(b.fraction, f);
+      {
+        std::lock_guard<std::mutex> l(mu_);
+        BuildStatus& b = builds_[id];
+        b.stage = stage;
+        b.fraction = std::max(b.fraction, f);
+      }
+      notifyBuild(id);
     };
     auto s = build(std::move(m), bytes, hint, id, progress);
+    {
+      std::lock_guard<std::mutex> l(mu_);
+      BuildStatus& b = builds_[id];
+      b.done = true;
+      b.fraction = 1.0;
+      b.stage = s ? "ready" : b.stage;
+      if (!s) b.error = s.status();
+    }
+    notifyBuild(id);  // the last call: the watchers join (or report the failure)
     std::lock_guard<std::mutex> l(mu_);
-    BuildStatus& b = builds_[id];
-    b.done = true;
-    b.fraction = 1.0;
-    b.stage = s ? "ready" : b.stage;
-    if (!s) b.error = s.status();
+    build_watchers_.erase(id);
     --building_;
     built_cv_.notify_all();
   }).detach();
   return id;
+}
+
+std::optional<uint64_t> SessionManager::watchBuild(const std::string& id,
+                                                   std::function<void(const BuildStatus&)> fn) {
+  BuildStatus now;
+  uint64_t token = 0;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = builds_.find(id);
+    if (it == builds_.end() || it->second.done) return std::nullopt;
+    now = it->second;
+    token = next_watch_token_++;
+    build_watchers_[id][token] = fn;
+  }
+  fn(now);
+  return token;
+}
+
+void SessionManager::unwatchBuild(const std::string& id, uint64_t token) {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = build_watchers_.find(id);
+  if (it == build_watchers_.end()) return;
+  it->second.erase(token);
+  if (it->second.empty()) build_watchers_.erase(it);
+}
+
+void SessionManager::notifyBuild(const std::string& id) {
+  BuildStatus status;
+  std::vector<std::function<void(const BuildStatus&)>> watchers;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    status = builds_[id];
+    if (auto it = build_watchers_.find(id); it != build_watchers_.end())
+      for (auto& [token, fn] : it->second) watchers.push_back(fn);
+  }
+  for (auto& fn : watchers) fn(status);  // without the lock: they send, join, unwatch
 }
 
 std::optional<SessionManager::BuildStatus> SessionManager::buildStatus(const std::string& id) const {
@@ -493,7 +537,8 @@ void LiveSession::rememberRequest(const std::string& request, const EditAck& ack
   }
 }
 
-Expected<LiveSession::EditAck> LiveSession::edit(const json& original) {
+Expected<LiveSession::EditAck> LiveSession::edit(const json& original, const json& by,
+                                                 const std::function<void(const EditAck&)>& acknowledge) {
   std::lock_guard<std::mutex> lock(mu_);
   if (removed_) return notFound("session " + id_ + " was deleted");
   touch();
@@ -531,6 +576,10 @@ Expected<LiveSession::EditAck> LiveSession::edit(const json& original) {
   }
   FLEXI_ASSERT(ack.revision == history_.revision(), "journal and history revisions diverged");
   rememberRequest(request, ack);
+  // Still under mu_: edits are serialized here, so their broadcasts are in revision order, and the
+  // state is this revision's, not a later one's.
+  if (acknowledge) acknowledge(ack);
+  broadcast({{"op", "state"}, {"revision", ack.revision}, {"state", toJson(history_.current())}, {"by", by}});
   manager_->requestRender(shared_from_this());
   return ack;
 }
@@ -619,7 +668,7 @@ void LiveSession::paintPending() {
     const json event = {{"op", "error"}, {"status", 500}, {"message", "painting failed: " + frame.status().message()}};
     std::lock_guard<std::mutex> subs(sub_mu_);
     for (auto& [token, s] : subscribers_)
-      if (false && s.on_event) s.on_event(event);  // BREAK B0
+      if (s.on_event) s.on_event(event);
     return;
   }
   manager_->frames_.fetch_add(1);

@@ -100,6 +100,12 @@ class SessionManager {
   };
   /// The build of a session createAsync started (kept until the server stops), or nullopt.
   std::optional<BuildStatus> buildStatus(const std::string& id) const;
+  /// Watches a build that is still running: `fn` is called with its current status at once, then
+  /// on the builder thread at every change, the last time with done set. Callbacks run without
+  /// the manager's locks held; one may still arrive just after unwatchBuild. nullopt (and no call)
+  /// when no build of `id` is running.
+  std::optional<uint64_t> watchBuild(const std::string& id, std::function<void(const BuildStatus&)> fn);
+  void unwatchBuild(const std::string& id, uint64_t token);
 
   /// The live session, loaded from the store when not in memory. kNotFound for an unknown id.
   Expected<std::shared_ptr<LiveSession>> get(const std::string& id);
@@ -172,6 +178,10 @@ class SessionManager {
   int building_ = 0;                           // createAsync threads running (detached; under mu_)
   std::condition_variable built_cv_;           // the destructor waits for building_ == 0
   std::map<std::string, BuildStatus> builds_;  // under mu_
+  // Watchers of running builds (under mu_), by build id then token.
+  std::map<std::string, std::map<uint64_t, std::function<void(const BuildStatus&)>>> build_watchers_;
+  uint64_t next_watch_token_ = 1;  // under mu_
+  void notifyBuild(const std::string& id);  // calls the watchers with the build's status
   std::set<std::string> pinned_;                // under mu_
   std::thread sweeper_;                         // session_ttl > 0
   std::condition_variable sweep_cv_;            // under queue_mu_ with stopping_
@@ -199,7 +209,15 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   /// A client that lost an acknowledgement (a dropped connection, a server restart) can so send
   /// the edit again without adding a second sticker or constraint. The ids are in the journal and
   /// remembered again after a restart.
-  Expected<EditAck> edit(const nlohmann::json& edit);
+  ///
+  /// Every accepted edit (not a repeat) is broadcast to the subscribers as
+  /// {"op": "state", "revision": r, "state": <the state of revision r>, "by": `by`} while the edit
+  /// still holds the session: concurrent edits broadcast in revision order, each with exactly its
+  /// own revision's state (protocol/README.md "Ordering"). `acknowledge`, when given, is called
+  /// with the ack just before that broadcast, under the same lock (so a WebSocket sender gets its
+  /// ack before the state its edit made).
+  Expected<EditAck> edit(const nlohmann::json& edit, const nlohmann::json& by = "rest",
+                         const std::function<void(const EditAck&)>& acknowledge = {});
   static constexpr size_t kRememberedRequests = 4096;
   uint64_t revision() const;
   SessionState state() const;

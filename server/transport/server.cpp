@@ -82,6 +82,16 @@ bool iequals(std::string_view a, std::string_view b) {
 
 void bump(std::atomic<std::uint64_t>& counter) { counter.fetch_add(1, std::memory_order_relaxed); }
 
+/// Lowers the calling worker thread's priority by `nice` the first time it runs a handler
+/// (ServerOptions::worker_nice; Linux nice values are per thread). Asio's thread_pool has no
+/// thread-start hook, so every task posted to the pool calls this first: one thread_local test.
+void lowerWorkerPriority(int nice) {
+  thread_local bool done = false;
+  if (done || nice <= 0) return;
+  done = true;
+  ::setpriority(PRIO_PROCESS, static_cast<id_t>(::syscall(SYS_gettid)), nice);
+}
+
 /// The transport's own error answers: RFC 9457 problem details, Connection: close.
 Response problem(unsigned version, http::status status, std::string_view detail) {
   Response res{status, version};
@@ -460,6 +470,7 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
   template <typename Fn>
   void toWorker(Fn fn) {
     net::post(serial_, [self = shared_from_this(), fn = std::move(fn)]() mutable {
+      lowerWorkerPriority(self->s_.options.worker_nice);
       try {
         fn(*self->s_.ws);
       } catch (...) {
@@ -546,6 +557,7 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
     const bool binary = ws_.got_binary();
     ++pending_in_;
     net::post(serial_, [self = shared_from_this(), payload = std::move(payload), binary]() mutable {
+      lowerWorkerPriority(self->s_.options.worker_nice);
       try {
         self->s_.ws->onMessage(self->handle_, std::move(payload), binary);
       } catch (...) {
@@ -890,6 +902,7 @@ class HttpSession final : public SessionBase, public std::enable_shared_from_thi
       return onResponse(std::move(res), head, keep_alive);
     }
     net::post(*s_.pool, [self = shared_from_this(), req = std::move(req), head, keep_alive, version]() mutable {
+      lowerWorkerPriority(self->s_.options.worker_nice);
       HttpResponse res;
       try {
         res = self->s_.http(std::move(req));
@@ -942,6 +955,7 @@ class HttpSession final : public SessionBase, public std::enable_shared_from_thi
     }
     auto shared_req = std::make_shared<Request>(std::move(req));
     net::post(*s_.pool, [self = shared_from_this(), shared_req]() mutable {
+      lowerWorkerPriority(self->s_.options.worker_nice);
       UpgradeDecision decision;
       try {
         decision = self->s_.ws->onUpgrade(*shared_req);
@@ -1199,26 +1213,6 @@ Status Server::Impl::start() {
   endpoint = listener->localEndpoint();
 
   pool = std::make_unique<net::thread_pool>(static_cast<std::size_t>(options.worker_threads));
-  if (options.worker_nice > 0) {
-    // One task per worker, each held until all have started, so that every thread gets one. The
-    // tasks share the state (start() may return while the last ones are still waking up).
-    struct Barrier {
-      std::mutex m;
-      std::condition_variable cv;
-      int started = 0;
-    };
-    auto barrier = std::make_shared<Barrier>();
-    const int n = options.worker_threads, nice = options.worker_nice;
-    for (int i = 0; i < n; ++i)
-      net::post(*pool, [barrier, n, nice] {
-        ::setpriority(PRIO_PROCESS, static_cast<id_t>(::syscall(SYS_gettid)), nice);
-        std::unique_lock lock(barrier->m);
-        if (++barrier->started == n) barrier->cv.notify_all();
-        barrier->cv.wait(lock, [&] { return barrier->started == n; });
-      });
-    std::unique_lock lock(barrier->m);
-    barrier->cv.wait(lock, [&] { return barrier->started == n; });
-  }
   work.emplace(net::make_work_guard(ioc));
   listener->run();
   for (int i = 0; i < options.io_threads; ++i) io_threads.emplace_back([this] { ioc.run(); });

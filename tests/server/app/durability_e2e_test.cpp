@@ -15,10 +15,12 @@ struct Serve {
   std::string demo;  // the demo session's id
 };
 
-void startServe(const std::filesystem::path& data, Serve* out) {
-  out->process = std::make_unique<ChildProcess>(
-      std::vector<std::string>{FLEXI_CLI_PATH, "serve", "--host", "127.0.0.1", "--port", "0", "--data", data.string(),
-                               "--renderer", "cpu", "--atlas-size", "256", "--workers", "2", "--render-threads", "1"});
+void startServe(const std::filesystem::path& data, Serve* out, const std::vector<std::string>& extra = {}) {
+  std::vector<std::string> argv{FLEXI_CLI_PATH, "serve",    "--host", "127.0.0.1",     "--port",         "0",
+                                "--data",        data.string(), "--renderer", "cpu", "--atlas-size", "256",
+                                "--workers",     "2",       "--render-threads", "1"};
+  argv.insert(argv.end(), extra.begin(), extra.end());
+  out->process = std::make_unique<ChildProcess>(argv);
   const auto serving = out->process->waitForLine("serving on http://127.0.0.1:", 15s);
   ASSERT_TRUE(serving) << "no \"serving on\" line; stderr:\n" << out->process->stderrText();
   out->port = static_cast<std::uint16_t>(std::atoi(serving->c_str()));
@@ -203,6 +205,23 @@ TEST(DurabilityE2E, SigtermStopsGracefully) {
   // Nothing listens any more.
   std::string error;
   EXPECT_EQ(httpCall(serve.port, http::verb::get, "/healthz", {}, {}, &error).result_int(), 0u);
+}
+
+TEST(DurabilityE2E, SigtermWithAShutdownDelayTurnsUnreadyBeforeItStopsAccepting) {
+  // --shutdown-delay: after SIGTERM the server keeps serving but /readyz answers 503, so that a
+  // balancer (Kubernetes endpoints, HAProxy's health check) takes it out before it closes.
+  const TempDir dir("drain");
+  Serve serve;
+  ASSERT_NO_FATAL_FAILURE(startServe(dir.path() / "data", &serve, {"--shutdown-delay", "2"}));
+  EXPECT_EQ(httpCall(serve.port, http::verb::get, "/readyz").result_int(), 200u);
+  serve.process->kill(SIGTERM);
+  ASSERT_TRUE(serve.process->waitForLine("draining", 5s)) << serve.process->stderrText();
+  EXPECT_TRUE(isProblem(httpCall(serve.port, http::verb::get, "/readyz"), 503, "draining"));
+  EXPECT_EQ(httpCall(serve.port, http::verb::get, "/healthz").result_int(), 200u);  // alive, still serving
+  EXPECT_EQ(httpCall(serve.port, http::verb::get, "/v1/sessions/" + serve.demo).result_int(), 200u);
+  const auto status = serve.process->waitExit(10'000ms);
+  ASSERT_TRUE(status) << "still running 10 s after SIGTERM";
+  EXPECT_EQ(WIFEXITED(*status) ? WEXITSTATUS(*status) : -1, 0) << serve.process->stderrText();
 }
 
 }  // namespace
