@@ -1,0 +1,40 @@
+# The server's whole configuration: one key per `flexistickers serve` flag, the environment variable
+# it reads (the StatefulSet loads them all with envFrom). An empty value is the same as unset (the
+# flag's default); lists are comma-separated. The token is not here: it comes from the Secret
+# `flexistickers` (key `token`), see statefulset.yaml. A change takes effect on the next start:
+#   kubectl rollout restart statefulset/flexistickers
+apiVersion: v1
+kind: ConfigMap
+metadata:
+  name: flexistickers
+  labels:
+    app.kubernetes.io/name: flexistickers
+data:
+  # Every interface of the pod (the kubelet probes the pod IP), on the port the Service targets.
+  FLEXI_HOST: "0.0.0.0"
+  FLEXI_PORT: "8080"
+  # The PersistentVolumeClaim `data`, mounted here by the StatefulSet.
+  FLEXI_DATA: /var/lib/flexistickers
+  # Empty: the image's installed editor, /usr/share/flexistickers/web.
+  FLEXI_WEB: ""
+  # Origins allowed to open a WebSocket (comma-separated); empty: any. Set it to the public origin.
+  FLEXI_ALLOW_ORIGINS: ""
+  FLEXI_RENDERER: auto
+  FLEXI_ATLAS_SIZE: "1024"
+  # Threads: match them to the CPU request below (statefulset.yaml).
+  FLEXI_WORKERS: "4"
+  FLEXI_RENDER_THREADS: "1"
+  FLEXI_MAX_UPLOAD_BYTES: "268435456"
+  FLEXI_MAX_FACES: "2000000"
+  FLEXI_MAX_SESSIONS: "64"
+  FLEXI_MESSAGES_PER_SECOND: "200"
+  # "1": no demo session on an empty store.
+  FLEXI_NO_DEMO: ""
+  # Delete sessions idle for longer than this (90s, 15m, 12h, 30d); "0" keeps them forever.
+  FLEXI_SESSION_TTL: "0"
+  FLEXI_MAX_CONNECTIONS_PER_ADDRESS: "256"
+  FLEXI_MAX_WEBSOCKETS_PER_ADDRESS: "128"
+  # The ingress controller's pod addresses when they are stable (comma-separated IP literals):
+  # exempt from the per-address limits, and their X-Forwarded-For names the client.
+  FLEXI_TRUST_PROXY: ""
+  FLEXI_MAX_WS_QUEUED_BYTES: "268435456"
