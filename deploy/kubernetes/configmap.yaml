@@ -38,3 +38,7 @@ data:
   # exempt from the per-address limits, and their X-Forwarded-For names the client.
   FLEXI_TRUST_PROXY: ""
   FLEXI_MAX_WS_QUEUED_BYTES: "268435456"
+  # After SIGTERM (which comes after the preStop sleep): /readyz answers 503 for this long while
+  # everything is still served, then the drain (at most FLEXI_DRAIN_TIMEOUT s) begins.
+  FLEXI_SHUTDOWN_DELAY: "0"
+  FLEXI_DRAIN_TIMEOUT: "10"
