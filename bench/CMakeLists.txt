@@ -4,6 +4,14 @@ foreach(src ${FLEXI_BENCHES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE flexi::render benchmark::benchmark flexi_warnings)
+  # The server's benchmarks (server_*_bench.cpp) run its transport over loopback.
+  if(name MATCHES "^server_")
+    target_link_libraries(${name} PRIVATE flexi::server_transport)
+  endif()
+  # The sessions' benchmarks (session_*_bench.cpp) run the application and its store.
+  if(name MATCHES "^session_")
+    target_link_libraries(${name} PRIVATE flexi::server_app)
+  endif()
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
 endforeach()
 

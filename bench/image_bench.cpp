@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <random>
 #include <vector>
 
@@ -137,6 +138,48 @@ void BM_ToImage8(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(toImage8(l));
 }
 BENCHMARK(BM_ToImage8)->Unit(benchmark::kMillisecond);
+
+// A PNG whose valid IHDR claims 100000 x 100000 RGBA8 (80 GB decoded) and holds no pixel data:
+// refused from the header (tests/core/image/image_io_test.cpp checks that nothing near the
+// claimed size is allocated); this times the refusal.
+std::vector<uint8_t> pngBombHeader(uint32_t w, uint32_t h) {
+  auto crc32 = [](const uint8_t* p, size_t n) {
+    uint32_t c = 0xFFFFFFFFu;
+    for (size_t i = 0; i < n; ++i) {
+      c ^= p[i];
+      for (int k = 0; k < 8; ++k) c = (c >> 1) ^ (0xEDB88320u & (0u - (c & 1u)));
+    }
+    return c ^ 0xFFFFFFFFu;
+  };
+  auto be32 = [](std::vector<uint8_t>& out, uint32_t v) {
+    for (int s = 24; s >= 0; s -= 8) out.push_back(static_cast<uint8_t>(v >> s));
+  };
+  std::vector<uint8_t> png = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  auto chunk = [&](const char* type, const std::vector<uint8_t>& data) {
+    be32(png, static_cast<uint32_t>(data.size()));
+    const size_t start = png.size();
+    png.insert(png.end(), type, type + 4);
+    png.insert(png.end(), data.begin(), data.end());
+    be32(png, crc32(png.data() + start, png.size() - start));
+  };
+  std::vector<uint8_t> ihdr;
+  be32(ihdr, w);
+  be32(ihdr, h);
+  ihdr.insert(ihdr.end(), {8, 6, 0, 0, 0});
+  chunk("IHDR", ihdr);
+  chunk("IEND", {});
+  return png;
+}
+
+void BM_RefuseHugePngHeader(benchmark::State& state) {
+  const std::vector<uint8_t> png = pngBombHeader(100000, 100000);
+  for (auto _ : state) {
+    Expected<LinearImage> im = readImageFromMemory(png, "bomb.png");
+    if (im || im.status().code() != StatusCode::kResourceExhausted) state.SkipWithError("the bomb was not refused");
+    benchmark::DoNotOptimize(im);
+  }
+}
+BENCHMARK(BM_RefuseHugePngHeader)->Unit(benchmark::kMicrosecond);
 
 void BM_ResizeTo1000x750(benchmark::State& state) {
   const LinearImage l = toLinear(photo());

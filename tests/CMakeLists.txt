@@ -46,6 +46,13 @@ target_compile_definitions(flexi_test_support INTERFACE
   FLEXI_NODE_EXECUTABLE="$<$<BOOL:${NODE_EXECUTABLE}>:${NODE_EXECUTABLE}>"
   FLEXI_EXPORT_TESTS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/export"
   FLEXI_DRACO_DECODER_EXECUTABLE="$<$<BOOL:${DRACO_DECODER_EXECUTABLE}>:${DRACO_DECODER_EXECUTABLE}>")
+# Every test that needs one of those tools (node and its npm packages, draco_decoder, chromium, the
+# web client's build) skips without it; this one always runs and fails naming what is missing, so
+# that a run of tools/test.sh (CI) cannot pass with those checks skipped.
+add_test(NAME tools.installed
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_test_tools.sh ${PROJECT_SOURCE_DIR}
+                 "$<$<BOOL:${NODE_EXECUTABLE}>:${NODE_EXECUTABLE}>"
+                 "$<$<BOOL:${DRACO_DECODER_EXECUTABLE}>:${DRACO_DECODER_EXECUTABLE}>")
 if(NODE_EXECUTABLE)
   add_test(NAME protocol.schema_examples
            COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/protocol/validate_examples.mjs
@@ -65,7 +72,36 @@ if(NODE_EXECUTABLE)
                    ${CMAKE_BINARY_DIR}/test_artifacts/web_client)
   # Alone: a software-rendered browser and the server's painter share the two cores.
   set_tests_properties(web_client.browser_editor PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300 RUN_SERIAL TRUE)
+  # The load client (bench/load/README.md): its pure parts with node's test runner (no npm
+  # packages), then ~3 s of 1 session × 2 clients × 5 edits/s and 2 POST /v1/texture against a
+  # spawned server, checking its JSON result and SVG. Skips (77) without bench/load/node_modules
+  # (ws, hdr-histogram-js; tools/test.sh installs them). Alone: it measures latency.
+  add_test(NAME bench.load_unit COMMAND ${NODE_EXECUTABLE} --test ${PROJECT_SOURCE_DIR}/bench/load/test/tracker.test.mjs)
+  set_tests_properties(bench.load_unit PROPERTIES TIMEOUT 60)
+  add_test(NAME bench.load_smoke
+           COMMAND ${NODE_EXECUTABLE} ${PROJECT_SOURCE_DIR}/bench/load/load.mjs --smoke --spawn $<TARGET_FILE:flexistickers>
+                   --out ${CMAKE_BINARY_DIR}/test_artifacts/bench_load/ws)
+  add_test(NAME bench.load_rest_smoke
+           COMMAND ${NODE_EXECUTABLE} ${PROJECT_SOURCE_DIR}/bench/load/load.mjs --smoke --mode rest
+                   --spawn $<TARGET_FILE:flexistickers> --out ${CMAKE_BINARY_DIR}/test_artifacts/bench_load/rest)
+  set_tests_properties(bench.load_smoke bench.load_rest_smoke PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 180 RUN_SERIAL TRUE)
+  # deploy/ (deploy/README.md, "What the tests check"): the Kubernetes manifests against the API
+  # schemas and the deployment's invariants, the Dockerfile and the systemd unit, statically (npm
+  # packages of tests/deploy, installed by tools/test.sh; 77 without them); then the real server
+  # with each deployment file's environment and deploy/healthcheck.sh.
+  add_test(NAME deploy.manifests
+           COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/deploy/validate_deploy.mjs ${PROJECT_SOURCE_DIR})
+  set_tests_properties(deploy.manifests PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+  add_test(NAME deploy.runtime_config
+           COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/deploy/run_deploy_config.mjs ${PROJECT_SOURCE_DIR}
+                   $<TARGET_FILE:flexistickers>)
+  set_tests_properties(deploy.runtime_config PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
 endif()
+# The systemd unit passes `systemd-analyze verify` (on a scratch root with a stub executable) and
+# its security review; 77 without systemd-analyze.
+add_test(NAME deploy.systemd_verify
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/deploy/systemd_verify.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(deploy.systemd_verify PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
 
 # The server transport over real sockets on 127.0.0.1 (ephemeral ports) and its static files.
 file(GLOB_RECURSE FLEXI_SERVER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*_test.cpp)

@@ -4,10 +4,12 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 
@@ -118,19 +120,117 @@ TEST_F(TextureCli, LocalCullingAndMasksChangeWhatIsPainted) {
   EXPECT_EQ(two.exit_code, 0) << two.stderr_text;
 }
 
+// The JSON chunk of a GLB file (empty object when the layout is not a GLB's).
+nlohmann::json glbJson(const std::string& path, std::string* bin = nullptr) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  const std::string glb = ss.str();
+  auto u32 = [&](size_t at) {
+    uint32_t v = 0;
+    for (int k = 3; k >= 0; --k) v = (v << 8) | static_cast<uint8_t>(glb[at + k]);
+    return v;
+  };
+  if (glb.size() < 28 || glb.compare(0, 4, "glTF") != 0 || u32(16) != 0x4E4F534Au) return nlohmann::json::object();
+  const uint32_t json_length = u32(12);
+  if (20 + json_length + 8 > glb.size()) return nlohmann::json::object();
+  if (bin) *bin = glb.substr(20 + json_length + 8);
+  return nlohmann::json::parse(glb.substr(20, json_length), nullptr, false);
+}
+
+// Two different stickers on the same constraints: the demo photo kept on its left half (mask),
+// a plain green photo kept on its right half. The atlas shows both, so output that paints only
+// one sticker fails; the OBJ carries that atlas as its PNG, the Draco GLB as its JPEG.
 TEST_F(TextureCli, TwoStickersObjOutputAndDraco) {
-  const CliRun r = run(base() + " --sticker " + path("photo.png") + " " + path("constraints.json") +
-                       " --mode affine --out " + path("out.obj"));
+  auto photo = readImage(path("photo.png"));
+  ASSERT_TRUE(photo.hasValue());
+  const int w = photo->width, h = photo->height;
+  auto halfMask = [&](bool left) {
+    Image8 m;
+    m.width = w;
+    m.height = h;
+    m.rgba.assign(static_cast<size_t>(w) * h * 4, 255);
+    for (int j = 0; j < h; ++j)
+      for (int i = 0; i < w; ++i)
+        if ((i < w / 2) != left)
+          for (int c = 0; c < 3; ++c) m.rgba[4 * (static_cast<size_t>(j) * w + i) + c] = 0;
+    return m;
+  };
+  Image8 green;
+  green.width = w;
+  green.height = h;
+  green.rgba.resize(static_cast<size_t>(w) * h * 4);
+  for (size_t k = 0; k < green.rgba.size(); k += 4) {
+    green.rgba[k] = green.rgba[k + 2] = 0;
+    green.rgba[k + 1] = green.rgba[k + 3] = 255;
+  }
+  ASSERT_TRUE(writeImage(halfMask(true), path("left.png")).isOk());
+  ASSERT_TRUE(writeImage(halfMask(false), path("right.png")).isOk());
+  ASSERT_TRUE(writeImage(green, path("green.png")).isOk());
+  const std::string two = base() + " --mask " + path("left.png") + " --sticker " + path("green.png") + " " +
+                          path("constraints.json") + " --mask " + path("right.png");
+  auto isGreen = [](const uint8_t* t) { return t[3] == 255 && t[1] > 230 && t[0] < 30 && t[2] < 30; };
+
+  // The demo photo alone, masked the same way: none of its texels are green.
+  ASSERT_EQ(run(base() + " --mask " + path("left.png") + " --out " + path("one.glb") + " --atlas-out " +
+                path("one.png"))
+                .exit_code,
+            0);
+  auto one = readImage(path("one.png"));
+  ASSERT_TRUE(one.hasValue());
+  const Image8 one8 = toImage8(*one);
+  int64_t one_painted = 0, one_green = 0;
+  for (size_t k = 0; k < one8.rgba.size(); k += 4) {
+    one_painted += one8.rgba[k + 3] > 0;
+    one_green += isGreen(&one8.rgba[k]);
+  }
+  EXPECT_EQ(one_green, 0);
+
+  // OBJ with both stickers (affine).
+  const CliRun r = run(two + " --mode affine --out " + path("out.obj"));
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  EXPECT_NE(r.stderr_text.find("sticker " + path("photo.png") + ": "), std::string::npos) << r.stderr_text;
+  EXPECT_NE(r.stderr_text.find("sticker " + path("green.png") + ": "), std::string::npos) << r.stderr_text;
   EXPECT_TRUE(fs::exists(path("out.mtl")));
-  EXPECT_TRUE(fs::exists(path("out.png")));
   auto obj = readMesh(path("out.obj"));
   ASSERT_TRUE(obj.hasValue()) << obj.status().toString();
   EXPECT_FALSE(obj->texture_path.empty());
-  const CliRun d = run(base() + " --draco --texture-format jpeg --out " + path("d.glb"));
+  EXPECT_EQ(fs::path(obj->texture_path).filename(), "out.png");
+  auto atlas = readImage(path("out.png"));
+  ASSERT_TRUE(atlas.hasValue()) << atlas.status().toString();
+  const Image8 a8 = toImage8(*atlas);
+  int64_t painted = 0, green_texels = 0, other = 0;
+  for (size_t k = 0; k < a8.rgba.size(); k += 4) {
+    if (a8.rgba[k + 3] == 0) continue;
+    ++painted;
+    (isGreen(&a8.rgba[k]) ? green_texels : other) += 1;
+  }
+  std::printf("[ two stickers ] painted %lld texels: %lld green (the second sticker), %lld other; "
+              "the first alone %lld\n",
+              static_cast<long long>(painted), static_cast<long long>(green_texels), static_cast<long long>(other),
+              static_cast<long long>(one_painted));
+  EXPECT_GT(green_texels, painted / 5) << "the second sticker is not in the atlas";
+  EXPECT_GT(other, painted / 5) << "the first sticker is not in the atlas";
+  EXPECT_GT(painted, one_painted * 5 / 4) << "two half-masked stickers paint more than one";
+
+  // Draco GLB with a JPEG atlas: the extension is required, the image is a JPEG.
+  const CliRun d = run(two + " --draco --texture-format jpeg --out " + path("d.glb"));
   ASSERT_EQ(d.exit_code, 0) << d.stderr_text;
   auto glb = readMesh(path("d.glb"));
   ASSERT_TRUE(glb.hasValue()) << glb.status().toString();
+  EXPECT_EQ(glb->numFaces(), obj->numFaces());
+  std::string bin;
+  const nlohmann::json gltf = glbJson(path("d.glb"), &bin);
+  ASSERT_TRUE(gltf.is_object() && gltf.contains("asset")) << "d.glb is not a GLB";
+  const nlohmann::json required = gltf.value("extensionsRequired", nlohmann::json::array());
+  EXPECT_TRUE(std::find(required.begin(), required.end(), "KHR_draco_mesh_compression") != required.end())
+      << "extensionsRequired: " << required.dump();
+  ASSERT_EQ(gltf["images"].size(), 1u) << gltf.dump().substr(0, 400);
+  EXPECT_EQ(gltf["images"][0].value("mimeType", ""), "image/jpeg");
+  const nlohmann::json& view = gltf["bufferViews"][gltf["images"][0]["bufferView"].get<size_t>()];
+  const size_t offset = view.value("byteOffset", size_t{0});
+  ASSERT_LE(offset + 3, bin.size());
+  EXPECT_EQ(bin.substr(offset, 3), "\xFF\xD8\xFF");
 }
 
 TEST_F(TextureCli, BadInputEndsWithOneLineAndExitCode1) {

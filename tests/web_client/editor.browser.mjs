@@ -319,8 +319,13 @@ try {
     const moved = await find(target.id);
     assert.notDeepEqual(moved.mesh, target.mesh, 'the mesh end moved');
     assert.deepEqual(moved.image, target.image, 'the photo end stayed');
+    // The drag's last move may still be on its way when the first one has settled: wait until the
+    // whole gesture is in, then undo it.
+    await page.waitForTimeout(300);
+    await waitFor(page, 'the whole mesh drag', (d) => settled(d));
+    const r1 = (await debug(page)).revision;
     await page.keyboard.press('Control+z');
-    await waitFor(page, 'the undo', (d) => settled(d) && d.revision > r0 + 1);
+    await waitFor(page, 'the undo', (d) => settled(d) && d.revision > r1);
     assert.deepEqual((await find(target.id)).mesh, target.mesh, 'one undo restores the mesh end');
 
     const victim = added[5];

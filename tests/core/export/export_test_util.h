@@ -154,6 +154,24 @@ inline size_t distinctCorners(const Triangles& faces, const Triangles& face_uvs)
   return pairs.size();
 }
 
+/// Why the Khronos glTF Validator (node + tests/export/node_modules/gltf-validator) cannot run
+/// here, for GTEST_SKIP; empty when it can. ctest's tools.installed fails where this skips.
+inline std::string missingGltfValidator() {
+  const std::filesystem::path node = FLEXI_NODE_EXECUTABLE, dir = FLEXI_EXPORT_TESTS_DIR;
+  if (node.empty() || !std::filesystem::exists(node))
+    return "node not found: install Node.js, then run `npm ci --prefix tests/export`";
+  if (dir.empty() || !std::filesystem::exists(dir / "node_modules" / "gltf-validator" / "package.json"))
+    return "the Khronos glTF Validator is not installed: run `npm ci --prefix tests/export`";
+  return {};
+}
+
+/// Why Debian's draco_decoder cannot run here, for GTEST_SKIP; empty when it can.
+inline std::string missingDracoDecoder() {
+  const std::filesystem::path decoder = FLEXI_DRACO_DECODER_EXECUTABLE;
+  if (decoder.empty() || !std::filesystem::exists(decoder)) return "draco_decoder not found (Debian package `draco`)";
+  return {};
+}
+
 /// Runs a shell command, returning its exit status and (in *output) its stdout and stderr.
 inline int runCommand(const std::string& command, std::string* output) {
   output->clear();

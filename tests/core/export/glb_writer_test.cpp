@@ -611,11 +611,9 @@ TEST(GlbWriter, RejectsBadInputWithClearMessages) {
 // External validators
 
 TEST(GlbWriterValidation, KhronosValidatorReportsNoErrors) {
+  // Skips without node or the validator (ctest's tools.installed fails then).
+  if (const std::string missing = test::missingGltfValidator(); !missing.empty()) GTEST_SKIP() << missing;
   const std::filesystem::path node = FLEXI_NODE_EXECUTABLE, dir = FLEXI_EXPORT_TESTS_DIR;
-  if (node.empty() || !std::filesystem::exists(node))
-    GTEST_SKIP() << "node not found: install Node.js, then run `npm ci --prefix tests/export`";
-  if (dir.empty() || !std::filesystem::exists(dir / "node_modules" / "gltf-validator" / "package.json"))
-    GTEST_SKIP() << "the Khronos glTF Validator is not installed: run `npm ci --prefix tests/export`";
 
   const test::TempDir temp("validator");
   const Mesh sphere = makeUVSphere(1.0, 24, 32);
@@ -678,9 +676,8 @@ TEST(GlbWriterValidation, KhronosValidatorReportsNoErrors) {
 }
 
 TEST(GlbWriterValidation, DracoDecoderToolDecodesTheEmbeddedDracoData) {
+  if (const std::string missing = test::missingDracoDecoder(); !missing.empty()) GTEST_SKIP() << missing;
   const std::filesystem::path decoder = FLEXI_DRACO_DECODER_EXECUTABLE;
-  if (decoder.empty() || !std::filesystem::exists(decoder))
-    GTEST_SKIP() << "draco_decoder not found (Debian package `draco`)";
   const test::TempDir temp("draco_decoder");
   const int segments = 20, stacks = 5;
   const Mesh mesh = weldedCylinder(segments, stacks);
@@ -716,25 +713,56 @@ TEST(GlbWriterValidation, DracoDecoderToolDecodesTheEmbeddedDracoData) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Sizes and times (run with --gtest_also_run_disabled_tests; the 1M-face mesh takes seconds).
+// Sizes at scale (how fast they are written: bench/export_bench)
 
-void reportSizeAndTime(const Mesh& mesh) {
-  for (const bool use_draco : {false, true}) {
-    GlbOptions options;
-    options.draco = use_draco;
-    const test::Stopwatch watch;
-    const auto glb = writeTexturedGlb(mesh, mesh.uvs, mesh.face_uvs, png(), options);
-    const auto [wall, cpu] = watch.seconds();
-    ASSERT_TRUE(glb) << glb.status().toString();
-    std::printf("[ glb ] %d faces, %d vertices, %s: %zu bytes (%.2f bytes/face) in %.3f s wall, %.3f s CPU\n",
-                mesh.numFaces(), mesh.numVertices(), use_draco ? "draco" : "plain", glb->size(),
-                static_cast<double>(glb->size()) / mesh.numFaces(), wall, cpu);
-  }
+// A plain GLB's size follows from the counts: per output vertex (a distinct (position, UV) pair)
+// 12 bytes of POSITION, 12 of NORMAL and 8 of TEXCOORD_0, per face 3 indices of 2 bytes below
+// 65536 vertices and 4 from there, and the texture's bytes, each bufferView starting at a 4-byte
+// boundary (at most 3 bytes of padding each), under a small JSON chunk. The Draco GLB of the same
+// mesh keeps the counts in its accessors, reads back with the same faces, and is much smaller.
+void expectSizesFollowFromTheCounts(const Mesh& mesh) {
+  const size_t F = static_cast<size_t>(mesh.numFaces()), V = distinctCorners(mesh.faces, mesh.face_uvs);
+  const size_t payload = 3 * F * (V < 65536 ? 2 : 4) + (12 + 12 + 8) * V + png().bytes.size();
+  const auto plain = writeTexturedGlb(mesh, mesh.uvs, mesh.face_uvs, png());
+  ASSERT_TRUE(plain) << plain.status().toString();
+  const test::GlbChunks c = parseGlbChunks(*plain);
+  ASSERT_TRUE(c.json.is_object());
+  const auto& primitive = c.json["meshes"][0]["primitives"][0];
+  const auto& accessors = c.json["accessors"];
+  EXPECT_EQ(accessors[primitive["attributes"]["POSITION"].get<size_t>()]["count"], V);
+  EXPECT_EQ(accessors[primitive["attributes"]["NORMAL"].get<size_t>()]["count"], V);
+  EXPECT_EQ(accessors[primitive["attributes"]["TEXCOORD_0"].get<size_t>()]["count"], V);
+  EXPECT_EQ(accessors[primitive["indices"].get<size_t>()]["count"], 3 * F);
+  EXPECT_EQ(accessors[primitive["indices"].get<size_t>()]["componentType"], V < 65536 ? kUnsignedShort : kUnsignedInt);
+  EXPECT_GE(c.bin.size(), payload);
+  EXPECT_LE(c.bin.size(), payload + 3 * c.json["bufferViews"].size() + 3) << "more than alignment padding";
+  EXPECT_LT(c.json_text.size(), 4096u);
+  EXPECT_EQ(plain->size(), 12 + 8 + c.json_text.size() + 8 + c.bin.size());
+  const auto read = readBack(*plain);
+  ASSERT_TRUE(read) << read.status().toString();
+  EXPECT_EQ(static_cast<size_t>(read->numFaces()), F);
+
+  GlbOptions options;
+  options.draco = true;
+  const auto draco = writeTexturedGlb(mesh, mesh.uvs, mesh.face_uvs, png(), options);
+  ASSERT_TRUE(draco) << draco.status().toString();
+  const test::GlbChunks d = parseGlbChunks(*draco);
+  ASSERT_TRUE(d.json.is_object());
+  const auto& dp = d.json["meshes"][0]["primitives"][0];
+  EXPECT_EQ(d.json["accessors"][dp["attributes"]["POSITION"].get<size_t>()]["count"], V);
+  EXPECT_EQ(d.json["accessors"][dp["indices"].get<size_t>()]["count"], 3 * F);
+  EXPECT_LT(draco->size(), plain->size() / 3);
+  const auto decoded = readBack(*draco);
+  ASSERT_TRUE(decoded) << decoded.status().toString();
+  EXPECT_EQ(static_cast<size_t>(decoded->numFaces()), F);
+  std::printf("[ glb ] %zu faces, %zu vertices: plain %zu bytes (%.2f bytes/face), draco %zu bytes (%.2f bytes/face)\n",
+              F, V, plain->size(), static_cast<double>(plain->size()) / F, draco->size(),
+              static_cast<double>(draco->size()) / F);
 }
 
-TEST(GlbWriterTiming, SizeAndWriteTime24kFaces) { reportSizeAndTime(makeUVSphere(1.0, 101, 120)); }
+TEST(GlbWriterSize, SizesFollowFromTheCounts24kFaces) { expectSizesFollowFromTheCounts(makeUVSphere(1.0, 101, 120)); }
 
-TEST(GlbWriterTiming, DISABLED_SizeAndWriteTime1MFaces) { reportSizeAndTime(makeUVSphere(1.0, 501, 1000)); }
+TEST(GlbWriterSize, SizesFollowFromTheCounts1MFaces) { expectSizesFollowFromTheCounts(makeUVSphere(1.0, 501, 1000)); }
 
 }  // namespace
 }  // namespace flexi

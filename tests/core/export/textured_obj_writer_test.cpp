@@ -2,8 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <map>
 #include <random>
 
 #include "core/mesh/smooth_normals.h"
@@ -148,21 +150,39 @@ TEST(TexturedObjWriter, RejectsBadInputAndReportsUnwritablePaths) {
                "cannot open for writing");
 }
 
-// Sizes and times (run with --gtest_also_run_disabled_tests for the 1M-face mesh).
-void reportObjTime(const Mesh& mesh, const std::string& name) {
+// At scale (how fast, also at 1M faces: bench/export_bench): the OBJ has one v line per vertex, one vt line per UV,
+// one vn line per normal and one f line per face, and names its MTL; the PNG beside it is the
+// texture's bytes.
+void expectLinesFollowFromTheCounts(const Mesh& mesh, const std::string& name) {
   const TempDir dir(name);
   const std::string obj = (dir.path() / "mesh.obj").string();
-  const test::Stopwatch watch;
   const Status written = writeTexturedObj(obj, mesh, mesh.uvs, mesh.face_uvs, png());
-  const auto [wall, cpu] = watch.seconds();
   ASSERT_TRUE(written.isOk()) << written.toString();
-  std::printf("[ obj ] %d faces, %d vertices: %ju bytes in %.3f s wall, %.3f s CPU\n", mesh.numFaces(),
-              mesh.numVertices(), static_cast<uintmax_t>(std::filesystem::file_size(obj)), wall, cpu);
+  const std::string text = readBytes(obj);
+  std::map<std::string, size_t> lines;
+  for (size_t at = 0; at < text.size();) {
+    const size_t end = std::min(text.find('\n', at), text.size());
+    const size_t space = text.find(' ', at);
+    lines[text.substr(at, std::min(space, end) - at)]++;
+    at = end + 1;
+  }
+  EXPECT_EQ(lines["v"], static_cast<size_t>(mesh.numVertices()));
+  // The mesh's own normals as they are, else one smooth normal per vertex.
+  EXPECT_EQ(lines["vn"], static_cast<size_t>(mesh.normals.rows() > 0 ? mesh.normals.rows() : mesh.numVertices()));
+  EXPECT_EQ(lines["vt"], static_cast<size_t>(mesh.uvs.rows()));
+  EXPECT_EQ(lines["f"], static_cast<size_t>(mesh.numFaces()));
+  EXPECT_EQ(lines["mtllib"], 1u);
+  EXPECT_EQ(readBytes(dir.path() / "mesh.png"), std::string(png().bytes.begin(), png().bytes.end()));
+  const auto read = readMesh(obj);
+  ASSERT_TRUE(read) << read.status().toString();
+  EXPECT_EQ(read->numFaces(), mesh.numFaces());
+  std::printf("[ obj ] %d faces, %d vertices: %ju bytes\n", mesh.numFaces(), mesh.numVertices(),
+              static_cast<uintmax_t>(std::filesystem::file_size(obj)));
 }
 
-TEST(TexturedObjWriterTiming, WriteTime24kFaces) { reportObjTime(makeUVSphere(1.0, 101, 120), "time24k"); }
-
-TEST(TexturedObjWriterTiming, DISABLED_WriteTime1MFaces) { reportObjTime(makeUVSphere(1.0, 501, 1000), "time1m"); }
+TEST(TexturedObjWriterSize, LinesFollowFromTheCounts24kFaces) {
+  expectLinesFollowFromTheCounts(makeUVSphere(1.0, 101, 120), "lines24k");
+}
 
 }  // namespace
 }  // namespace flexi

@@ -83,7 +83,7 @@ struct SphereFixture {
   }
 };
 
-TEST(HeatDistance, SphereVertexSourcesWithinTwoPercent) {
+TEST(HeatDistance, SphereVertexSourcesWithinSevenTenthsOfAPercent) {
   const auto& fx = SphereFixture::get();
   const HeatDistanceSolver& s = fx.solver;
   ASSERT_EQ(fx.mesh.numFaces(), 81920);
@@ -105,7 +105,9 @@ TEST(HeatDistance, SphereVertexSourcesWithinTwoPercent) {
     });
     std::printf("sphere vertex source %d: mean relative error %.3f%%, max %.3f%% over %d vertices (t = %.3g)\n", src[i],
                 100 * e.mean, 100 * e.max, e.count, s.timeStep());
-    EXPECT_LT(e.mean, 0.02);
+    // Measured ≤ 0.46%; halving the time step (the study above: 0.90%) or losing the anchored
+    // shift (0.49–0.68%) fails this: 0.7% is what the analysis justifies, not the 2% of the name.
+    EXPECT_LT(e.mean, 0.007);
     // Measured max 1.9%: a localized failure (a wrong sign in one face, a bad shift) shows here.
     EXPECT_LT(e.max, 0.05);
     EXPECT_GT(e.count, fx.mesh.numVertices() * 9 / 10);
@@ -126,7 +128,7 @@ TEST(HeatDistance, SphereFaceSourceIsMeasuredFromThePoint) {
     });
     std::printf("sphere face source (%.2f %.2f %.2f): mean relative error %.3f%%, max %.3f%%\n", b[0], b[1], b[2],
                 100 * e.mean, 100 * e.max);
-    EXPECT_LT(e.mean, 0.02);
+    EXPECT_LT(e.mean, 0.007);  // measured 0.39–0.40%; as for vertex sources
     // The corners are at their exact in-face distance from p, so the interpolation at p is the
     // linear interpolant of the exact distance there: positive, below one edge length.
     double interp = 0.0;

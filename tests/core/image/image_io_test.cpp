@@ -390,15 +390,13 @@ TEST(ImageIo, HugePngHeaderIsRefusedBeforeAllocating) {
   // A valid IHDR (correct CRC) claiming 100000 x 100000 RGBA8 (80 GB decoded).
   const std::vector<uint8_t> png = image_test::pngHeaderOnly(100000, 100000);
   const int64_t rss_before = peakRssKb();
-  const auto t0 = std::chrono::steady_clock::now();
   Expected<LinearImage> m = readImageFromMemory(png, "bomb.png");
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   ASSERT_FALSE(m.hasValue());
   EXPECT_EQ(m.status().code(), StatusCode::kResourceExhausted);
   expectMessage(m.status(),
                 "bomb.png: the image is 100000 x 100000 = 10000000000 pixels, more than the limit of 268435456");
-  EXPECT_LT(seconds, 0.5);
-  EXPECT_LT(peakRssKb() - rss_before, 64 * 1024);  // nothing near the claimed size was touched
+  // Nothing near the claimed size was touched (how fast: bench/image_bench BM_RefuseHugePngHeader).
+  EXPECT_LT(peakRssKb() - rss_before, 64 * 1024);
 
   const auto path = imageTempDir("bomb") / "bomb.png";
   writeBytes(path, png);

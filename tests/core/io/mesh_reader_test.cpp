@@ -174,8 +174,8 @@ TEST(MeshReader, EveryFormatRejectsVerticesWithoutFaces) {
   doc.json["meshes"][0]["primitives"][0]["mode"] = 0;
   expectMessage(readMeshFromMemory(test::toGlbBytes(doc), "zero.glb").status(),
                 "zero.glb: no triangles (the scene has 0 vertices in triangle primitives)");
-  // Draco: the encoder accepts a mesh without faces, but what it writes does not decode; either
-  // way the reader must not produce a mesh.
+  // Draco: the encoder accepts a mesh without faces (required: otherwise this case tests nothing),
+  // but what it writes does not decode; the reader must not produce a mesh from it.
   draco::Mesh dm;
   dm.set_num_points(8);
   draco::GeometryAttribute ga;
@@ -184,11 +184,12 @@ TEST(MeshReader, EveryFormatRejectsVerticesWithoutFaces) {
   draco::Encoder encoder;
   encoder.SetEncodingMethod(draco::MESH_SEQUENTIAL_ENCODING);
   draco::EncoderBuffer buffer;
-  if (encoder.EncodeMeshToBuffer(dm, &buffer).ok()) {
-    const Expected<Mesh> m = readMeshFromMemory(std::string_view(buffer.data(), buffer.size()), "zero.drc");
-    ASSERT_FALSE(m.hasValue());
-    EXPECT_EQ(m.status().message().rfind("zero.drc: ", 0), 0u) << m.status().message();
-  }
+  const draco::Status encoded = encoder.EncodeMeshToBuffer(dm, &buffer);
+  ASSERT_TRUE(encoded.ok()) << "the Draco encoder refused a mesh without faces: " << encoded.error_msg_string();
+  ASSERT_GT(buffer.size(), 0u);
+  const Expected<Mesh> m = readMeshFromMemory(std::string_view(buffer.data(), buffer.size()), "zero.drc");
+  ASSERT_FALSE(m.hasValue());
+  EXPECT_EQ(m.status().message().rfind("zero.drc: ", 0), 0u) << m.status().message();
 }
 
 // ../shared/data meshes with the vertex / triangle counts of ../shared/data/SOURCES.md.

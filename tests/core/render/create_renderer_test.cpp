@@ -40,13 +40,15 @@ TEST(CreateRenderer, AutoTakesEglOnlyOnAGpuAndSaysWhyOtherwise) {
 
 #ifdef FLEXI_WITH_EGL
 TEST(CreateRenderer, EglAcceptsASoftwareRasterizer) {
-  // Where EGL can be made at all (llvmpipe included), kEgl gives it, whatever auto would choose.
+  // kEgl takes any EGL context, Mesa's llvmpipe included, whatever auto would choose. This build has
+  // the EGL backend and tools/install_deps.sh installs Mesa's EGL (libegl-mesa0, libgl1-mesa-dri), so
+  // a context must be possible here: without one this fails instead of comparing two failures.
   auto any = createEglRenderer();
+  ASSERT_TRUE(any.hasValue()) << "no EGL context can be made here: " << any.status().toString()
+                              << " (apt-get install libegl-mesa0 libgl1-mesa-dri)";
   auto r = createRenderer({RendererKind::kEgl, 0});
-  ASSERT_EQ(any.hasValue(), r.hasValue());
-  if (r.hasValue()) {
-    EXPECT_NE((*r)->name(), "cpu");
-  }
+  ASSERT_TRUE(r.hasValue()) << r.status().toString();
+  EXPECT_EQ((*r)->name().rfind("egl (", 0), 0u) << (*r)->name();
 }
 #endif
 

@@ -11,18 +11,12 @@
 #include <Eigen/LU>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
-#include <filesystem>
-#include <fstream>
 #include <numbers>
 #include <numeric>
 
 #include "core/image/image_convert.h"
-#include "core/image/image_io.h"
-#include "core/io/obj_writer.h"
 #include "core/mapping/mapping_solver.h"
 #include "core/mesh/weld.h"
-#include "core/synthetic/photo_render.h"
 #include "core/synthetic/procedural_texture.h"
 #include "core/synthetic/text_raster.h"
 
@@ -254,29 +248,6 @@ TEST(MugScene, AffineMlsMapsThePrintedSideWithinAFewPixels) {
   // global affine camera that the local cameras improve on.
   EXPECT_LT(err[0], 12.0);
   EXPECT_LT(err[0], 0.6 * err[2]) << "affine MLS should clearly beat one global affine camera";
-}
-
-// Writes the demo case (photo, texture, model with its UVs, constraints) to $FLEXI_MUG_DEMO_OUT for
-// looking at it, e.g. through `flexistickers texture`.
-TEST(MugScene, WritesTheDemoCaseWhenAsked) {
-  const char* out = std::getenv("FLEXI_MUG_DEMO_OUT");
-  if (!out || !*out) GTEST_SKIP() << "set FLEXI_MUG_DEMO_OUT to a directory";
-  const std::filesystem::path dir(out);
-  std::filesystem::create_directories(dir);
-  const PhotoScene& s = scene();
-  const LinearImage tex = makeMugTexture(mugTextureOptions());
-  auto photo = SyntheticPhoto::render(s.object, s.model.uvs, s.model.face_uvs, MipPyramid::build(tex), s.camera,
-                                      mugPhotoRenderOptions(s));
-  ASSERT_TRUE(photo.hasValue()) << photo.status().toString();
-  ASSERT_TRUE(writeImage(toImage8(photo->image()), (dir / "photo.png").string()).isOk());
-  ASSERT_TRUE(writeImage(toImage8(tex), (dir / "texture.png").string()).isOk());
-  ASSERT_TRUE(writeObj(s.model, (dir / "model.obj").string()).isOk());
-  std::ofstream c(dir / "constraints.json");
-  c << "{\"mode\": \"affine\", \"constraints\": [";
-  for (size_t k = 0; k < s.constraints.size(); ++k)
-    c << (k ? ", " : "") << "{\"mesh\": {\"vertex\": " << s.constraints[k].mesh.vertex << "}, \"image\": ["
-      << s.constraints[k].image.x() << ", " << s.constraints[k].image.y() << "]}";
-  c << "]}\n";
 }
 
 }  // namespace

@@ -7,8 +7,6 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
-#include <chrono>
-#include <iostream>
 #include <random>
 
 #include "core/mesh/primitives.h"
@@ -177,15 +175,12 @@ TEST(SyntheticPhoto, VisibilityOfAConvexObjectIsItsFacing) {
   // front one, and visible() errs towards visible. So: no front-facing point is ever hidden, and
   // the few back-facing points taken as visible are all within 10° of edge-on (|cos| < 0.17).
   // Points within 3° of edge-on (|cos| < 0.05) are left out altogether.
+  // (How fast this render is: bench/photo_render_bench.)
   const PhotoScene s = makePhotoScene();
-  const auto t0 = std::chrono::steady_clock::now();
   auto photo =
       SyntheticPhoto::render(s.object, s.model.uvs, s.model.face_uvs, MipPyramid::build(makeProceduralTexture()),
                              s.camera, {s.image_width, s.image_height, 2});
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   ASSERT_TRUE(photo.hasValue()) << photo.status().toString();
-  std::cout << "render " << s.image_width << "x" << s.image_height << " at 2x2 samples: " << seconds << " s\n";
-  RecordProperty("render_seconds", std::to_string(seconds));
   // The camera centre: P = K [R | -R C].
   const Eigen::Vector3d C = -s.camera.leftCols<3>().inverse() * s.camera.col(3);
   std::mt19937 rng(5);
@@ -220,8 +215,6 @@ TEST(SyntheticPhoto, VisibilityOfAConvexObjectIsItsFacing) {
   // The scene's ground-truth projection and the renderer's agree.
   for (int32_t v : {0, 500, 2000, 4000})
     EXPECT_LT((photo->project(SurfacePoint::atVertex(v)) - s.truth.row(v).transpose()).norm(), 1e-9);
-  // Measured about 0.3 s on this machine (2 shared cores); generous bound for loaded CI machines.
-  EXPECT_LT(seconds, 5.0);
 }
 
 TEST(SyntheticPhoto, EdgesAreAntiAliased) {

@@ -359,18 +359,11 @@ inline std::string dracoBuffer(const GlbChunks& c) {
   }
 }
 
-/// Runs the Khronos glTF Validator (tests/export/validate_gltf.mjs) on `files`: its JSON report,
-/// or a discarded value with `*skip` set when node or the validator is missing.
-inline json validateGltf(const std::vector<std::filesystem::path>& files, std::string* skip, std::string* output) {
+/// Runs the Khronos glTF Validator (tests/export/validate_gltf.mjs) on `files`: its JSON report
+/// (discarded when its output is not JSON). The caller skips first when
+/// flexi::test::missingGltfValidator() says it cannot run.
+inline json validateGltf(const std::vector<std::filesystem::path>& files, std::string* output) {
   const std::filesystem::path node = FLEXI_NODE_EXECUTABLE, dir = FLEXI_EXPORT_TESTS_DIR;
-  if (node.empty() || !std::filesystem::exists(node)) {
-    *skip = "node not found: install Node.js, then run `npm ci --prefix tests/export`";
-    return json(json::value_t::discarded);
-  }
-  if (dir.empty() || !std::filesystem::exists(dir / "node_modules" / "gltf-validator" / "package.json")) {
-    *skip = "the Khronos glTF Validator is not installed: run `npm ci --prefix tests/export`";
-    return json(json::value_t::discarded);
-  }
   std::string command = shellQuote(node.string()) + " " + shellQuote((dir / "validate_gltf.mjs").string());
   for (const auto& f : files) command += " " + shellQuote(f.string());
   runCommand(command, output);
@@ -378,10 +371,10 @@ inline json validateGltf(const std::vector<std::filesystem::path>& files, std::s
 }
 
 /// Decodes a Draco bitstream with Debian's draco_decoder into OBJ and reads it back: the face
-/// count, -1 when decoding failed (`*output` says why), -2 when the tool is missing.
+/// count, -1 when decoding failed (`*output` says why). The caller skips first when
+/// flexi::test::missingDracoDecoder() says the tool is not there.
 inline int dracoDecodedFaces(const std::string& drc, const std::filesystem::path& dir, std::string* output) {
   const std::filesystem::path decoder = FLEXI_DRACO_DECODER_EXECUTABLE;
-  if (decoder.empty() || !std::filesystem::exists(decoder)) return -2;
   const std::filesystem::path in = dir / "mesh.drc", out = dir / "mesh_decoded.obj";
   writeFile(in, drc);
   const int rc = runCommand(
@@ -398,7 +391,7 @@ inline int dracoDecodedFaces(const std::string& drc, const std::filesystem::path
 // ---------------------------------------------------------------------------------------------
 // WebSocket
 
-/// The 16-byte header of the server's binary frames (Api::frameHeader).
+/// The 16-byte header of the server's binary frames (protocol/wire.h).
 struct FrameHeader {
   int opcode = 0, format = 0, flags = 0;
   uint64_t revision = 0;

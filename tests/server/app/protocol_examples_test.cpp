@@ -7,7 +7,8 @@
 //   - ws/client: every message is accepted by the WebSocket handler (replies ack / mapping / pong,
 //     never error), in a scripted order;
 //   - ws/server: each example has the shape (keys, JSON types, recursively) of a message the
-//     server really sent in that run; states parse with sessionStateFromJson and round-trip;
+//     server really sent in that run (the painter's error from a renderer made to fail once, the
+//     unpainted preview from a drag); states parse with sessionStateFromJson and round-trip;
 //   - the binary frames (mesh, atlas) carry the documented 16-byte header, and revisions only grow.
 // No sockets: the Api's HTTP handler and WebSocket handler are called directly (a fake
 // Connection records what the server sends).
@@ -15,6 +16,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <filesystem>
@@ -30,6 +32,7 @@
 #include "server/app/session_manager.h"
 #include "server/app/session_state.h"
 #include "server/store/sqlite_store.h"
+#include "tests/server/app/holding_store.h"
 
 namespace flexi::server {
 namespace {
@@ -225,8 +228,8 @@ class FakeConnection final : public Connection {
     return {messages_.begin() + std::min(from, messages_.size()), messages_.end()};
   }
   // Waits until `pred` holds for the messages, at most `timeout`.
-  template <typename Pred>
-  bool waitFor(Pred pred, std::chrono::seconds timeout = std::chrono::seconds(30)) {
+  template <typename Pred, typename Duration = std::chrono::seconds>
+  bool waitFor(Pred pred, Duration timeout = std::chrono::seconds(30)) {
     std::unique_lock<std::mutex> lock(mu_);
     return cv_.wait_for(lock, timeout, [&] { return pred(messages_); });
   }
@@ -330,6 +333,30 @@ TEST(ProtocolExamples, WebSocketStatesInExamplesRoundTrip) {
   }
 }
 
+// The CPU renderer, but for one paint after fail_next is set: that one fails as a renderer does
+// when its GPU context is lost (what error_painting.json shows), through the session's test seam
+// TexturingOptions::make_renderer. A real CPU paint of a valid state cannot fail.
+class FailOnceRenderer final : public render::Renderer {
+ public:
+  FailOnceRenderer(std::unique_ptr<render::Renderer> inner, std::shared_ptr<std::atomic<bool>> fail_next)
+      : inner_(std::move(inner)), fail_next_(std::move(fail_next)) {}
+  std::string name() const override { return inner_->name(); }
+  Status buildDBuffers(std::span<const render::Layer> layers) override { return inner_->buildDBuffers(layers); }
+  Expected<std::vector<uint8_t>> visible(int layer, std::span<const float> image_xy,
+                                         std::span<const float> depth) override {
+    return inner_->visible(layer, image_xy, depth);
+  }
+  Expected<render::PaintResult> paint(const render::AtlasTarget& target,
+                                      std::span<const render::Layer> layers) override {
+    if (fail_next_->exchange(false)) return failedPrecondition("renderer: GL context lost (the test's renderer)");
+    return inner_->paint(target, layers);
+  }
+
+ private:
+  std::unique_ptr<render::Renderer> inner_;
+  std::shared_ptr<std::atomic<bool>> fail_next_;
+};
+
 // A real server (store, manager, Api) in a temp dir, sessions on the grid mesh.
 class ProtocolExamplesLive : public ::testing::Test {
  protected:
@@ -343,7 +370,13 @@ class ProtocolExamplesLive : public ::testing::Test {
     mo.texturing.atlas_size = 256;
     mo.texturing.renderer.kind = render::RendererKind::kCpu;
     mo.settle = std::chrono::milliseconds(20);
-    manager_ = std::make_unique<SessionManager>(store_, mo);
+    mo.texturing.make_renderer =
+        [fail = fail_next_paint_](const render::RendererOptions& o) -> Expected<std::unique_ptr<render::Renderer>> {
+      FLEXI_ASSIGN_OR_RETURN(std::unique_ptr<render::Renderer> cpu, render::createRenderer(o));
+      return std::unique_ptr<render::Renderer>(new FailOnceRenderer(std::move(cpu), fail));
+    };
+    holding_ = std::make_shared<test::HoldingStore>(store_);
+    manager_ = std::make_unique<SessionManager>(holding_, mo);
     ApiOptions ao;
     ao.openapi_path = (fs::path(FLEXI_PROTOCOL_DIR) / "openapi.json").string();
     api_ = std::make_unique<Api>(*manager_, ao);
@@ -420,7 +453,10 @@ class ProtocolExamplesLive : public ::testing::Test {
   }
 
   fs::path dir_;
+  // Set: the next paint of any session fails (FailOnceRenderer).
+  std::shared_ptr<std::atomic<bool>> fail_next_paint_ = std::make_shared<std::atomic<bool>>(false);
   std::shared_ptr<SessionStore> store_;
+  std::shared_ptr<test::HoldingStore> holding_;  // store_, with a latch for catching a build
   std::unique_ptr<SessionManager> manager_;
   std::unique_ptr<Api> api_;
   std::vector<std::shared_ptr<FakeConnection>> conns_;
@@ -626,7 +662,57 @@ TEST_F(ProtocolExamplesLive, WebSocketMessagesAreWhatTheServerSends) {
     ASSERT_EQ(bad_seq.size(), 1u);
     EXPECT_EQ(bad_seq[0]["status"], 400);
     real["error_bad_seq.json"] = bad_seq[0];
-    real["error_painting.json"] = bad_seq[0];  // the painter's error has the same fields (no seq)
+  }
+  // The painter's error: the renderer fails once (a lost GPU context); every client of the session
+  // gets a 500 without seq (it answers no message), and the session carries on.
+  {
+    const size_t from = conn->count();
+    fail_next_paint_->store(true);
+    const std::vector<json> r = sendWs(conn, R"({"op": "update_sticker", "sticker": "s2", "name": "Unpaintable"})");
+    const json* ack = findOp(r, "ack");
+    ASSERT_NE(ack, nullptr) << json(r).dump();
+    EXPECT_EQ((*ack)["revision"], ++last_ack);
+    ASSERT_TRUE(conn->waitFor([&](auto& ms) {
+      for (size_t k = from; k < ms.size(); ++k)
+        if (!ms[k].binary && json::parse(ms[k].payload).value("op", "") == "error") return true;
+      return false;
+    })) << "no error event from the failed paint";
+    EXPECT_FALSE(fail_next_paint_->load()) << "the renderer was not asked to paint";
+    const std::vector<json> texts = textsSince(conn, from);
+    const json* e = findOp(texts, "error");
+    ASSERT_NE(e, nullptr);
+    EXPECT_EQ((*e)["status"], 500);
+    EXPECT_EQ((*e)["message"], "painting failed: renderer: GL context lost (the test's renderer)");
+    EXPECT_FALSE(e->contains("seq"));
+    real["error_painting.json"] = *e;
+  }
+  // A preview (a frame painted during a drag: half resolution, JPEG) with a sticker it could not
+  // paint: s2 has one constraint, fewer than its mode needs. A drag's frame is a preview when the
+  // painter starts it within `settle` of the move; each move that missed is followed by another.
+  {
+    bool preview = false;
+    for (int k = 0; k < 50 && !preview; ++k) {
+      const size_t from = conn->count();
+      const json move = {{"op", "move_constraint"}, {"sticker", "s1"},     {"constraint", "c3"},
+                         {"image", {1.0 + k, 2.0}}, {"drag", "preview"}, {"seq", 100 + k}};
+      const std::vector<json> r = sendWs(conn, move.dump());
+      const json* ack = findOp(r, "ack");
+      ASSERT_NE(ack, nullptr) << json(r).dump();
+      EXPECT_EQ((*ack)["revision"], ++last_ack);
+      // Its frame (or a later one: the next move) arrives.
+      ASSERT_TRUE(conn->waitFor([&](auto& ms) {
+        for (size_t j = from; j < ms.size(); ++j)
+          if (!ms[j].binary && ms[j].payload.find("\"frame\"") != std::string::npos) {
+            const json f = json::parse(ms[j].payload);
+            if (f["op"] == "frame" && f["revision"] == last_ack) {
+              preview = f["preview"] == true;
+              return true;
+            }
+          }
+        return false;
+      })) << "no frame of revision " << last_ack;
+    }
+    ASSERT_TRUE(preview) << "50 drag moves, and every frame was painted at full resolution";
   }
   // Frames: each binary atlas frame is followed by its "frame" message; the newest revision is
   // painted at full resolution once edits settle. The last edit comes after the settle time, so
@@ -682,8 +768,11 @@ TEST_F(ProtocolExamplesLive, WebSocketMessagesAreWhatTheServerSends) {
         found = true;
         EXPECT_EQ(t["revision"], h.revision);
         EXPECT_EQ(t["preview"], preview);
-        real[preview ? "frame_preview_unpainted.json" : "frame.json"] = t;
-        if (!real.count("frame_preview_unpainted.json")) real["frame_preview_unpainted.json"] = t;
+        if (!preview) {
+          real["frame.json"] = t;
+        } else if (!t["unpainted"].empty()) {
+          real["frame_preview_unpainted.json"] = t;
+        }
       }
       EXPECT_TRUE(found) << "binary frame " << h.revision << " without its frame message";
     }
@@ -698,22 +787,38 @@ TEST_F(ProtocolExamplesLive, WebSocketMessagesAreWhatTheServerSends) {
     EXPECT_EQ(e[0]["status"], 409);
     real["error_nothing_to_undo.json"] = e[0];
   }
-  // progress: joining a session created with ?async=1 (its build has ended here: the last one).
+  // progress: joining a session created with ?async=1 while it is being built (held where it
+  // stores its mesh, after the engine's setup), then its end and the usual opening.
   {
+    holding_->arm();
+    struct Release {
+      test::HoldingStore& s;
+      ~Release() { s.release(); }  // also when an assertion returns early
+    } release{*holding_};
     Response r = call(http::verb::post, "/v1/sessions?async=1&format=obj", gridObj(), "application/octet-stream");
     ASSERT_EQ(r.result_int(), 202u) << r.body();
     const std::string async_id = json::parse(r.body())["id"];
-    for (int k = 0; k < 5000 && call(http::verb::get, "/v1/sessions/" + async_id).result_int() == 202u; ++k)
-      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    ASSERT_TRUE(holding_->waitHeld(std::chrono::seconds(30))) << "the build never reached the store";
     auto c = join(async_id);
-    ASSERT_TRUE(c->waitFor([](auto& ms) { return ms.size() >= 2; }));
-    const auto first = c->since(0);
-    ASSERT_FALSE(first[0].binary);
-    const json p = json::parse(first[0].payload);
-    EXPECT_EQ(p["op"], "progress");
-    EXPECT_EQ(p["stage"], "ready");
-    real["progress.json"] = p;
-    EXPECT_EQ(json::parse(first[1].payload)["op"], "hello");  // then the usual opening
+    ASSERT_TRUE(c->waitFor([](auto& ms) { return ms.size() >= 1; }));
+    const json building = json::parse(c->since(0)[0].payload);
+    EXPECT_EQ(building["op"], "progress");
+    EXPECT_EQ(building["stage"], "painter");
+    EXPECT_EQ(building["fraction"], 1.0);
+    EXPECT_EQ(c->count(), 1u) << "more than progress before the session is built";
+    real["progress.json"] = building;
+    holding_->release();
+    ASSERT_TRUE(c->waitFor([](auto& ms) {
+      for (const auto& m : ms)
+        if (!m.binary && json::parse(m.payload).value("op", "") == "hello") return true;
+      return false;
+    })) << "no hello once the build ended";
+    const auto all = c->since(0);
+    ASSERT_GE(all.size(), 3u);
+    const json done = json::parse(all[1].payload);
+    EXPECT_EQ(done["op"], "progress");
+    EXPECT_EQ(done["stage"], "ready");
+    EXPECT_EQ(json::parse(all[2].payload)["op"], "hello");  // then the usual opening
   }
   // Every server example has the shape of what the server sent.
   for (const fs::path& f : jsonFiles(kExamples / "ws" / "server")) {

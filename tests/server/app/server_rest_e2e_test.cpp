@@ -1,8 +1,9 @@
 // The REST API end to end over real sockets on 127.0.0.1 (server/app/api.h on the real transport):
-// the flow from a mesh upload to an atlas, a GLB that passes the Khronos glTF Validator, a Draco
-// GLB that Debian's draco_decoder decodes, the mapping, edits with undo/redo; then one case per
-// kind of bad input, each answered with its status and an RFC 9457 body naming the problem,
-// the session and the server unharmed afterwards.
+// the flow from a mesh upload to an atlas, GLBs (plain and Draco), the mapping, edits with
+// undo/redo; the GLBs through the Khronos glTF Validator and Debian's draco_decoder (tests of their
+// own that skip without the tool; ctest's tools.installed fails then); then one case per kind of
+// bad input, each answered with its status and an RFC 9457 body naming the problem, the session
+// and the server unharmed afterwards.
 #include <gtest/gtest.h>
 
 #include "tests/server/app/e2e_test_util.h"
@@ -24,7 +25,27 @@ const json* findConstraint(const json& state, const std::string& sticker, const 
   return nullptr;
 }
 
-TEST(ServerE2E, RestFlowFromUploadToValidatedGlb) {
+// GET model.glb and model.glb?draco=1 of a session, both checked to be GLBs.
+struct ModelGlbs {
+  std::string plain, draco;
+  GlbChunks plain_chunks, draco_chunks;
+};
+void getModelGlbs(std::uint16_t port, const std::string& id, ModelGlbs* out) {
+  const std::string base = "/v1/sessions/" + id;
+  HttpRes res = httpCall(port, http::verb::get, base + "/model.glb");
+  ASSERT_EQ(res.result_int(), 200u) << describe(res);
+  EXPECT_EQ(res[http::field::content_type], "model/gltf-binary");
+  out->plain = res.body();
+  res = httpCall(port, http::verb::get, base + "/model.glb?draco=1");
+  ASSERT_EQ(res.result_int(), 200u) << describe(res);
+  out->draco = res.body();
+  out->plain_chunks = parseGlb(out->plain);
+  out->draco_chunks = parseGlb(out->draco);
+  ASSERT_TRUE(out->plain_chunks.gltf.is_object()) << "model.glb is not a GLB";
+  ASSERT_TRUE(out->draco_chunks.gltf.is_object()) << "model.glb?draco=1 is not a GLB";
+}
+
+TEST(ServerE2E, RestFlowFromUploadToGlb) {
   ServerFixture f;
   const std::uint16_t port = f.port();
   RestSession s;
@@ -63,56 +84,22 @@ TEST(ServerE2E, RestFlowFromUploadToValidatedGlb) {
   EXPECT_EQ(small.width, 128);
   EXPECT_EQ(small.height, 128);
 
-  // GLB, plain and Draco: both pass the Khronos glTF Validator; the Draco one decodes.
-  const TempDir dir("rest_glb");
-  res = httpCall(port, http::verb::get, base + "/model.glb");
-  ASSERT_EQ(res.result_int(), 200u) << describe(res);
-  EXPECT_EQ(res[http::field::content_type], "model/gltf-binary");
-  const std::string plain = res.body();
-  res = httpCall(port, http::verb::get, base + "/model.glb?draco=1");
-  ASSERT_EQ(res.result_int(), 200u) << describe(res);
-  const std::string draco = res.body();
-  const GlbChunks plain_chunks = parseGlb(plain), draco_chunks = parseGlb(draco);
-  ASSERT_TRUE(plain_chunks.gltf.is_object()) << "model.glb is not a GLB";
-  ASSERT_TRUE(draco_chunks.gltf.is_object()) << "model.glb?draco=1 is not a GLB";
-  EXPECT_FALSE(plain_chunks.gltf.contains("extensionsUsed") &&
-               plain_chunks.gltf["extensionsUsed"].dump().find("KHR_draco") != std::string::npos);
-  EXPECT_NE(draco_chunks.gltf.value("extensionsRequired", json::array()).dump().find("KHR_draco_mesh_compression"),
-            std::string::npos);
-  EXPECT_LT(draco.size(), plain.size());
+  // GLB, plain and Draco (the external validators check them in the tests below).
+  ModelGlbs glbs;
+  ASSERT_NO_FATAL_FAILURE(getModelGlbs(port, s.id, &glbs));
+  EXPECT_FALSE(glbs.plain_chunks.gltf.contains("extensionsUsed") &&
+               glbs.plain_chunks.gltf["extensionsUsed"].dump().find("KHR_draco") != std::string::npos);
+  EXPECT_NE(
+      glbs.draco_chunks.gltf.value("extensionsRequired", json::array()).dump().find("KHR_draco_mesh_compression"),
+      std::string::npos);
+  EXPECT_LT(glbs.draco.size(), glbs.plain.size());
   // The engine reads both back with the mesh's faces.
-  for (const std::string* glb : {&plain, &draco}) {
+  for (const std::string* glb : {&glbs.plain, &glbs.draco}) {
     auto mesh = readMeshFromMemory(*glb, "glb");
     ASSERT_TRUE(mesh) << mesh.status().toString();
     EXPECT_EQ(mesh->numFaces(), scene.scene.model.numFaces());
   }
-  writeFile(dir.path() / "model.glb", plain);
-  writeFile(dir.path() / "model_draco.glb", draco);
-  std::string skip, output;
-  const json report = validateGltf({dir.path() / "model.glb", dir.path() / "model_draco.glb"}, &skip, &output);
-  if (skip.empty()) {
-    ASSERT_TRUE(report.is_object()) << "validator output is not JSON:\n" << output;
-    ASSERT_EQ(report["files"].size(), 2u) << output;
-    for (const json& file : report["files"]) {
-      ASSERT_FALSE(file.contains("failure")) << file.dump(1);
-      EXPECT_EQ(file["errors"], 0) << file["file"] << ": " << file["messages"].dump(1);
-      std::printf("[ gltf-validator %s ] %s: %d errors, %d warnings\n", report.value("validator", "?").c_str(),
-                  std::filesystem::path(file["file"].get<std::string>()).filename().c_str(), file["errors"].get<int>(),
-                  file["warnings"].get<int>());
-    }
-  } else {
-    std::printf("[ e2e ] glTF Validator skipped: %s\n", skip.c_str());
-  }
-  const std::string drc = dracoBuffer(draco_chunks);
-  ASSERT_FALSE(drc.empty()) << "no KHR_draco_mesh_compression buffer in model.glb?draco=1";
-  EXPECT_EQ(drc.substr(0, 5), "DRACO");
-  std::string decoder_output;
-  const int decoded_faces = dracoDecodedFaces(drc, dir.path(), &decoder_output);
-  if (decoded_faces == -2) {
-    std::printf("[ e2e ] draco_decoder not found (Debian package `draco`): Draco decode not checked\n");
-  } else {
-    EXPECT_EQ(decoded_faces, scene.scene.model.numFaces()) << decoder_output;
-  }
+  EXPECT_EQ(dracoBuffer(glbs.draco_chunks).substr(0, 5), "DRACO");
 
   // Mapping: one T(v) per vertex.
   res = httpCall(port, http::verb::get, base + "/mapping?sticker=s1");
@@ -194,6 +181,47 @@ TEST(ServerE2E, RestFlowFromUploadToValidatedGlb) {
 // Bad input
 
 // What the web client reads besides the session: its stickers' photos and the demo's id.
+
+// The session's GLBs, plain and Draco, pass the Khronos glTF Validator with no errors. Skips
+// without node or the validator (ctest's tools.installed fails then).
+TEST(ServerE2E, ModelGlbsPassTheKhronosGltfValidator) {
+  if (const std::string missing = flexi::test::missingGltfValidator(); !missing.empty()) GTEST_SKIP() << missing;
+  ServerFixture f;
+  RestSession s;
+  ASSERT_NO_FATAL_FAILURE(createRestSession(f.port(), &s, 12));
+  ModelGlbs glbs;
+  ASSERT_NO_FATAL_FAILURE(getModelGlbs(f.port(), s.id, &glbs));
+  const TempDir dir("rest_glb");
+  writeFile(dir.path() / "model.glb", glbs.plain);
+  writeFile(dir.path() / "model_draco.glb", glbs.draco);
+  std::string output;
+  const json report = validateGltf({dir.path() / "model.glb", dir.path() / "model_draco.glb"}, &output);
+  ASSERT_TRUE(report.is_object()) << "validator output is not JSON:\n" << output;
+  ASSERT_EQ(report["files"].size(), 2u) << output;
+  for (const json& file : report["files"]) {
+    ASSERT_FALSE(file.contains("failure")) << file.dump(1);
+    EXPECT_EQ(file["errors"], 0) << file["file"] << ": " << file["messages"].dump(1);
+    std::printf("[ gltf-validator %s ] %s: %d errors, %d warnings\n", report.value("validator", "?").c_str(),
+                std::filesystem::path(file["file"].get<std::string>()).filename().c_str(), file["errors"].get<int>(),
+                file["warnings"].get<int>());
+  }
+}
+
+// The Draco GLB's KHR_draco_mesh_compression buffer decodes with Debian's draco_decoder to the
+// mesh's faces. Skips without draco_decoder (ctest's tools.installed fails then).
+TEST(ServerE2E, DracoModelGlbDecodesWithDracoDecoder) {
+  if (const std::string missing = flexi::test::missingDracoDecoder(); !missing.empty()) GTEST_SKIP() << missing;
+  ServerFixture f;
+  RestSession s;
+  ASSERT_NO_FATAL_FAILURE(createRestSession(f.port(), &s, 12));
+  ModelGlbs glbs;
+  ASSERT_NO_FATAL_FAILURE(getModelGlbs(f.port(), s.id, &glbs));
+  const std::string drc = dracoBuffer(glbs.draco_chunks);
+  ASSERT_FALSE(drc.empty()) << "no KHR_draco_mesh_compression buffer in model.glb?draco=1";
+  const TempDir dir("rest_drc");
+  std::string output;
+  EXPECT_EQ(dracoDecodedFaces(drc, dir.path(), &output), sceneData().scene.model.numFaces()) << output;
+}
 TEST(ServerE2E, StickerPhotosAndTheDemoSessionForTheWebClient) {
   {
     ServerFixture f;
@@ -382,10 +410,13 @@ TEST_F(ServerBadInputE2E, TruncatedUploadsDoNotHurtTheServer) {
     server::test::HttpClient client(f_.port());
     ASSERT_FALSE(client.connect_error);
     ASSERT_FALSE(client.writeRaw("\x16\x03\x01 this is TLS, or noise\r\n\r\n"));
+    // The transport answers a request it cannot parse with one 400 problem, then closes.
     HttpRes res;
-    if (!client.read(res)) {
-      EXPECT_EQ(res.result_int(), 400u) << describe(res);
-    }
+    const auto ec = client.read(res);
+    ASSERT_FALSE(ec) << "no answer to a malformed request: " << ec.message();
+    EXPECT_TRUE(isProblem(res, 400, "malformed HTTP request")) << describe(res);
+    EXPECT_FALSE(res.keep_alive());
+    EXPECT_TRUE(client.closedByServer());
   }
   EXPECT_EQ(f_.store().listSessions()->size(), sessions_before) << "a truncated upload created a session";
   expectUnharmed();

@@ -4,16 +4,22 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <condition_variable>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <mutex>
 #include <sstream>
 #include <thread>
 
 #include "core/image/image_io.h"
+#include "core/io/mesh_reader.h"
 #include "core/io/obj_writer.h"
 #include "core/mesh/primitives.h"
 #include "server/app/api.h"
 #include "server/store/sqlite_store.h"
+#include "tests/server/app/holding_store.h"
+#include "tests/server/app/zip_test_util.h"
 
 namespace flexi::server {
 namespace {
@@ -74,10 +80,31 @@ TEST(SessionManager, ObjDownloadIsAZipOfObjMtlAndPng) {
   auto res = std::get<Response>(api.handle(req));
   ASSERT_EQ(res.result_int(), 200u) << res.body();
   EXPECT_EQ(res[http::field::content_type], "application/zip");
-  const std::string& zip = res.body();
-  ASSERT_GT(zip.size(), 100u);
-  EXPECT_EQ(zip.substr(0, 4), std::string("PK\x03\x04", 4));
-  for (const char* name : {"model.obj", "model.mtl", "model.png"}) EXPECT_NE(zip.find(name), std::string::npos) << name;
+  // Read back: exactly the three files, each whole (CRC-checked).
+  const std::map<std::string, std::string> files = test::readZip(res.body());
+  ASSERT_EQ(files.size(), 3u);
+  ASSERT_TRUE(files.count("model.obj") && files.count("model.mtl") && files.count("model.png"));
+  // The OBJ: the uploaded mesh's faces (the engine's own reader, and the f lines), with the
+  // atlas UVs, using the material of model.mtl.
+  const std::string& obj = files.at("model.obj");
+  auto mesh = readMeshFromMemory(obj, "model.obj");
+  ASSERT_TRUE(mesh.hasValue()) << mesh.status().toString();
+  const Mesh uploaded = makeCylinder(1.0, 2.0, 16, 4, true);
+  EXPECT_EQ(mesh->numFaces(), uploaded.numFaces());
+  EXPECT_TRUE(mesh->hasUVs());
+  size_t f_lines = 0;
+  for (size_t at = 0; (at = obj.find("\nf ", at)) != std::string::npos; ++at) ++f_lines;
+  EXPECT_EQ(f_lines, static_cast<size_t>(uploaded.numFaces()));
+  EXPECT_NE(obj.find("mtllib model.mtl\n"), std::string::npos) << obj.substr(0, 300);
+  // The MTL: its diffuse map is the PNG in the archive.
+  EXPECT_NE(files.at("model.mtl").find("\nmap_Kd model.png\n"), std::string::npos) << files.at("model.mtl");
+  // The PNG: the session's atlas, decoded.
+  const std::string& png = files.at("model.png");
+  auto atlas = readImageFromMemory(
+      std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(png.data()), png.size()), "model.png");
+  ASSERT_TRUE(atlas.hasValue()) << atlas.status().toString();
+  EXPECT_EQ(atlas->width, 256);
+  EXPECT_EQ(atlas->height, 256);
 }
 
 std::string icosphereObj(const std::filesystem::path& dir) {
@@ -91,10 +118,17 @@ std::string icosphereObj(const std::filesystem::path& dir) {
 
 TEST(SessionManager, AsynchronousCreateReportsProgressThenTheSessionWorks) {
   Fixture f;
-  auto store = openSqliteStore((f.dir / "store").string());
-  ASSERT_TRUE(store.hasValue());
-  SessionManager sessions(std::move(store).value(), small());
+  auto sqlite = openSqliteStore((f.dir / "store").string());
+  ASSERT_TRUE(sqlite.hasValue());
+  auto store = std::make_shared<test::HoldingStore>(std::move(sqlite).value());
+  SessionManager sessions(store, small());
   Api api(sessions, {});
+  // The build is held where it stores the mesh (after the engine's setup), until released below.
+  store->arm();
+  struct Release {
+    test::HoldingStore& s;
+    ~Release() { s.release(); }  // also when an assertion returns early
+  } release{*store};
   Request post{http::verb::post, "/v1/sessions?async=1&format=obj", 11};
   post.body() = icosphereObj(f.dir);
   auto res = std::get<Response>(api.handle(post));
@@ -103,36 +137,54 @@ TEST(SessionManager, AsynchronousCreateReportsProgressThenTheSessionWorks) {
   EXPECT_EQ(res[http::field::location], "/v1/sessions/" + id);
   std::vector<std::string> stages;
   double last = -1;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
-  for (;;) {
+  auto poll = [&] {
     auto b = sessions.buildStatus(id);
-    ASSERT_TRUE(b.has_value());
+    EXPECT_TRUE(b.has_value());
+    if (!b) return SessionManager::BuildStatus{};
     EXPECT_GE(b->fraction, last);  // never goes back
     last = b->fraction;
     if (stages.empty() || stages.back() != b->stage) stages.push_back(b->stage);
-    if (b->done) {
-      EXPECT_TRUE(b->error.isOk()) << b->error.toString();
-      break;
-    }
-    // While building, GET answers 202 with the progress, and other routes 409.
-    Request get{http::verb::get, "/v1/sessions/" + id, 11};
-    auto g = std::get<Response>(api.handle(get));
-    if (g.result_int() == 202u) {
-      EXPECT_EQ(nlohmann::json::parse(g.body())["status"], "building");
-      Request atlas{http::verb::get, "/v1/sessions/" + id + "/atlas", 11};
-      const auto a = std::get<Response>(api.handle(atlas)).result_int();
-      EXPECT_TRUE(a == 409u || a == 200u) << a;  // 200 when the build ended in between
-    }
+    return *b;
+  };
+  // Progress while the setup runs, up to the hold.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (!store->waitHeld(std::chrono::seconds(0))) {
+    ASSERT_FALSE(poll().done) << "the build ended without storing its mesh";
+    ASSERT_LT(std::chrono::steady_clock::now(), deadline) << "the build never reached the store";
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  // Held, so still building: GET answers 202 with the progress, every other route 409.
+  const SessionManager::BuildStatus held = poll();
+  EXPECT_FALSE(held.done);
+  EXPECT_EQ(held.stage, "painter");
+  EXPECT_DOUBLE_EQ(held.fraction, 1.0);
+  Request get{http::verb::get, "/v1/sessions/" + id, 11};
+  auto g = std::get<Response>(api.handle(get));
+  ASSERT_EQ(g.result_int(), 202u) << g.body();
+  const nlohmann::json building = nlohmann::json::parse(g.body());
+  EXPECT_EQ(building["status"], "building");
+  EXPECT_EQ(building["stage"], "painter");
+  EXPECT_EQ(building["fraction"], 1.0);
+  for (const std::string route : {"/atlas", "/model.glb", "/mapping?sticker=s1"}) {
+    Request other{http::verb::get, "/v1/sessions/" + id + route, 11};
+    EXPECT_EQ(std::get<Response>(api.handle(other)).result_int(), 409u) << route;
+  }
+  Request edit{http::verb::post, "/v1/sessions/" + id + "/edits", 11};
+  edit.body() = R"({"op": "add_sticker", "image": "x"})";
+  EXPECT_EQ(std::get<Response>(api.handle(edit)).result_int(), 409u);
+  // Released: the build ends, and the session works.
+  store->release();
+  while (!poll().done) {
     ASSERT_LT(std::chrono::steady_clock::now(), deadline) << "the build never ended";
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
+  EXPECT_TRUE(sessions.buildStatus(id)->error.isOk()) << sessions.buildStatus(id)->error.toString();
   EXPECT_EQ(stages.back(), "ready");
   EXPECT_DOUBLE_EQ(last, 1.0);
   std::string seen;
   for (const auto& st : stages) seen += st + " ";
   std::printf("build stages seen: %s\n", seen.c_str());
-  EXPECT_GE(stages.size(), 2u) << seen;
-  Request get{http::verb::get, "/v1/sessions/" + id, 11};
+  EXPECT_GE(stages.size(), 2u) << seen;  // at least painter (held) and ready; earlier ones as polled
   auto done = std::get<Response>(api.handle(get));
   ASSERT_EQ(done.result_int(), 200u) << done.body();
   EXPECT_TRUE(nlohmann::json::parse(done.body())["atlas"]["generated"].get<bool>());

@@ -38,6 +38,12 @@ TEST(SessionSocketE2E, StatesArriveInRevisionOrderWithTheirOwnRevisionsState) {
   for (std::thread& t : editors) t.join();
   const uint64_t last = s.revision + kClients * kEditsPerClient + kRestEdits;
 
+  // The WebSocket edits were sent without waiting: every client has seen the last state only once
+  // every edit is applied (and journaled, which precedes its broadcast).
+  for (int k = 0; k < kClients; ++k)
+    ASSERT_TRUE(clients[k]->readUntil([&](const SessionWs::Msg& m) {
+      return !m.binary && m.j.value("op", "") == "state" && m.j["revision"] == last;
+    }, 30'000ms)) << "client " << k << " never saw the state of revision " << last;
   // The state of every revision, from the journal (what a restart would replay).
   auto record = server.store().loadSession(s.id);
   ASSERT_TRUE(record) << record.status().toString();
@@ -54,9 +60,6 @@ TEST(SessionSocketE2E, StatesArriveInRevisionOrderWithTheirOwnRevisionsState) {
 
   for (int k = 0; k < kClients; ++k) {
     SessionWs& c = *clients[k];
-    ASSERT_TRUE(c.readUntil([&](const SessionWs::Msg& m) {
-      return !m.binary && m.j.value("op", "") == "state" && m.j["revision"] == last;
-    }, 30'000ms)) << "client " << k << " never saw the state of revision " << last;
     uint64_t previous = s.revision;
     int states = 0, acks = 0;
     for (const SessionWs::Msg& m : c.log) {

@@ -1,14 +1,23 @@
-// Session state and edits (server/app/session_state.h): pure, replayable, with exact errors.
+// Session state and edits (server/app/session_state.h): pure, replayable, with exact errors; bad
+// edits also through a live session (LiveSession::edit), which they must leave as it was.
 #include "server/app/session_state.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <memory>
+#include <sstream>
+
+#include "server/app/session_manager.h"
+#include "server/store/sqlite_store.h"
 
 namespace flexi::server {
 namespace {
 
 using nlohmann::json;
 
-const MeshSize kMesh{100, 150};
+const MeshSize kMesh{100, 162};  // the 10 x 10 vertex grid of LiveGrid
 
 SessionState applyOk(const SessionState& s, const json& edit, std::string* created = nullptr) {
   auto r = applyEdit(s, edit, kMesh);
@@ -70,45 +79,109 @@ TEST(SessionState, EditsCreateStickersAndConstraintsWithUniqueIds) {
   EXPECT_EQ(s.stickers[0].name, "back");
 }
 
+// A live session on the 10 x 10 grid (kMesh) with error()'s limits (2 stickers, 3 constraints per
+// sticker), in a SessionManager on a SQLite store in a temp dir: edits go through
+// LiveSession::edit, the path REST and the WebSocket take (validation, journal, history).
+class LiveGrid {
+ public:
+  LiveGrid()
+      : dir_(std::filesystem::temp_directory_path() /
+             ("flexi_state_" + std::to_string(::getpid()) + "_" +
+              ::testing::UnitTest::GetInstance()->current_test_info()->name())) {
+    std::filesystem::remove_all(dir_);
+  }
+  ~LiveGrid() {
+    session_.reset();
+    manager_.reset();
+    std::filesystem::remove_all(dir_);
+  }
+  void start() {
+    auto store = openSqliteStore(dir_.string());
+    ASSERT_TRUE(store.hasValue()) << store.status().toString();
+    ManagerOptions o;
+    o.texturing.atlas_size = 256;
+    o.texturing.renderer.kind = render::RendererKind::kCpu;
+    o.limits = {2, 3};
+    manager_ = std::make_unique<SessionManager>(std::move(store).value(), o);
+    std::ostringstream obj;
+    for (int y = 0; y < 10; ++y)
+      for (int x = 0; x < 10; ++x) obj << "v " << x * 0.1 << ' ' << y * 0.1 << " 0\n";
+    for (int y = 0; y < 9; ++y)
+      for (int x = 0; x < 9; ++x) {
+        const int i = y * 10 + x + 1;  // OBJ indices start at 1
+        obj << "f " << i << ' ' << i + 1 << ' ' << i + 11 << "\nf " << i << ' ' << i + 11 << ' ' << i + 10 << '\n';
+      }
+    auto s = manager_->create(obj.str(), "obj");
+    ASSERT_TRUE(s.hasValue()) << s.status().toString();
+    session_ = *s;
+    ASSERT_EQ(session_->describe()["mesh"]["faces"], kMesh.faces);
+    ASSERT_EQ(session_->describe()["mesh"]["vertices"], kMesh.vertices);
+  }
+  void ok(const json& edit) {
+    auto r = session_->edit(edit);
+    EXPECT_TRUE(r.hasValue()) << edit.dump() << ": " << r.status().toString();
+  }
+  /// `edit` is refused by applyEdit and by the session, both messages containing `needle`, and the
+  /// session's revision and state are what they were.
+  void refused(const json& edit, const std::string& needle) {
+    SCOPED_TRACE(edit.dump());
+    const uint64_t revision = session_->revision();
+    const json state = toJson(session_->state());
+    const std::string pure = error(session_->state(), edit);
+    EXPECT_NE(pure.find(needle), std::string::npos) << "applyEdit: \"" << pure << "\" lacks \"" << needle << "\"";
+    auto r = session_->edit(edit);
+    ASSERT_FALSE(r.hasValue()) << "the session accepted it";
+    EXPECT_NE(r.status().message().find(needle), std::string::npos)
+        << "the session: \"" << r.status().message() << "\" lacks \"" << needle << "\"";
+    EXPECT_EQ(session_->revision(), revision) << "a refused edit took a revision";
+    EXPECT_EQ(toJson(session_->state()), state) << "a refused edit changed the state";
+  }
+  SessionState state() const { return session_->state(); }
+
+ private:
+  std::filesystem::path dir_;
+  std::unique_ptr<SessionManager> manager_;
+  std::shared_ptr<LiveSession> session_;
+};
+
 TEST(SessionState, BadEditsNameTheProblemAndChangeNothing) {
-  SessionState s = applyOk({}, {{"op", "add_sticker"}, {"image", "abc"}});
-  const json before = toJson(s);
-  EXPECT_NE(error(s, json::array()).find("JSON object"), std::string::npos);
-  EXPECT_NE(error(s, {{"op", "explode"}}).find("unknown op \"explode\""), std::string::npos);
-  EXPECT_NE(error(s, {{"op", 3}}).find("op"), std::string::npos);
-  EXPECT_NE(error(s, {{"op", "add_sticker"}}).find("image: required"), std::string::npos);
-  EXPECT_NE(error(s, {{"op", "add_sticker"}, {"image", "x"}, {"colour", 1}}).find("unknown field \"colour\""),
-            std::string::npos);
-  EXPECT_NE(error(s, {{"op", "add_sticker"}, {"image", "x"}, {"mode", "cubist"}}).find("mode"), std::string::npos);
-  EXPECT_NE(error(s, {{"op", "remove_sticker"}, {"sticker", "s9"}}).find("no sticker \"s9\""), std::string::npos);
+  LiveGrid live;
+  ASSERT_NO_FATAL_FAILURE(live.start());
+  live.ok({{"op", "add_sticker"}, {"image", "abc"}});
+  live.refused(json::array(), "JSON object");
+  live.refused({{"op", "explode"}}, "unknown op \"explode\"");
+  live.refused({{"op", 3}}, "op");
+  live.refused({{"op", "add_sticker"}}, "image: required");
+  live.refused({{"op", "add_sticker"}, {"image", "x"}, {"colour", 1}}, "unknown field \"colour\"");
+  live.refused({{"op", "add_sticker"}, {"image", "x"}, {"mode", "cubist"}}, "mode");
+  live.refused({{"op", "remove_sticker"}, {"sticker", "s9"}}, "no sticker \"s9\"");
   const json c = {{"op", "add_constraint"}, {"sticker", "s1"}, {"image", {1, 2}}};
   json far = c;
   far["mesh"] = {{"vertex", 100}};
-  EXPECT_NE(error(s, far).find("vertex 100 does not exist"), std::string::npos);
+  live.refused(far, "vertex 100 does not exist");
   json face = c;
-  face["mesh"] = {{"face", 150}, {"bary", {1, 0, 0}}};
-  EXPECT_NE(error(s, face).find("face 150 does not exist"), std::string::npos);
+  face["mesh"] = {{"face", 162}, {"bary", {1, 0, 0}}};
+  live.refused(face, "face 162 does not exist");
   json bary = c;
   bary["mesh"] = {{"face", 1}, {"bary", {0.5, 0.1, 0.1}}};
-  EXPECT_NE(error(s, bary).find("sum to 1"), std::string::npos);
+  live.refused(bary, "sum to 1");
   json text = c;
   text["mesh"] = {{"vertex", 1}};
   text["image"] = {"a", 2};
-  EXPECT_NE(error(s, text).find("image"), std::string::npos);
-  EXPECT_NE(error(s, {{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", "c7"}, {"image", {1, 1}}})
-                .find("no constraint \"c7\""),
-            std::string::npos);
-  EXPECT_NE(error(s, {{"op", "update_sticker"}, {"sticker", "s1"}, {"cull_cos", 1.0}}).find("cull_cos"),
-            std::string::npos);
-  EXPECT_NE(error(s, {{"op", "move_sticker"}, {"sticker", "s1"}, {"index", 5}}).find("index"), std::string::npos);
-  // Limits (2 stickers, 3 constraints in error()).
-  SessionState full = applyOk(s, {{"op", "add_sticker"}, {"image", "b"}});
-  EXPECT_NE(error(full, {{"op", "add_sticker"}, {"image", "c"}}).find("at most 2 stickers"), std::string::npos);
+  live.refused(text, "image");
+  live.refused({{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", "c7"}, {"image", {1, 1}}},
+               "no constraint \"c7\"");
+  live.refused({{"op", "update_sticker"}, {"sticker", "s1"}, {"cull_cos", 1.0}}, "cull_cos");
+  live.refused({{"op", "move_sticker"}, {"sticker", "s1"}, {"index", 5}}, "index");
+  // Limits (2 stickers, 3 constraints).
+  live.ok({{"op", "add_sticker"}, {"image", "b"}});
+  live.refused({{"op", "add_sticker"}, {"image", "c"}}, "at most 2 stickers");
   json ok = c;
   ok["mesh"] = {{"vertex", 1}};
-  for (int k = 0; k < 3; ++k) full = applyOk(full, ok);
-  EXPECT_NE(error(full, ok).find("at most 3 constraints"), std::string::npos);
-  EXPECT_EQ(toJson(s), before);
+  for (int k = 0; k < 3; ++k) live.ok(ok);
+  live.refused(ok, "at most 3 constraints");
+  EXPECT_EQ(live.state().stickers.size(), 2u);
+  EXPECT_EQ(live.state().stickers[0].constraints.size(), 3u);
 }
 
 TEST(SessionState, AnInvalidEditIsRefusedAsSuchEvenAtALimit) {

@@ -1,9 +1,9 @@
 // The WebSocket protocol flexistickers.v1 end to end over real sockets on 127.0.0.1, with a Beast
 // client and a Node `ws` client (tests/server/app/ws_client.mjs): join (hello, the Draco mesh
-// frame, the first atlas frame), edits acknowledged with increasing revisions and broadcast to
-// every client of the session, atlas frames that follow the revisions, a drag coalesced into fewer
-// frames ending with a full-resolution one, bad messages answered with errors on a connection
-// that stays usable, unknown sessions refused at the upgrade.
+// frame, which Debian's draco_decoder decodes, the first atlas frame), edits acknowledged with
+// increasing revisions and broadcast to every client of the session, atlas frames that follow the
+// revisions, a drag coalesced into fewer frames ending with a full-resolution one, bad messages
+// answered with errors on a connection that stays usable, unknown sessions refused at the upgrade.
 #include <gtest/gtest.h>
 
 #include "tests/server/app/e2e_test_util.h"
@@ -81,17 +81,9 @@ TEST_F(WebSocketE2E, JoinGetsHelloDracoMeshAndAtlas) {
   EXPECT_EQ(read->numFaces(), faces);
   EXPECT_GT(read->uvs.rows(), 0) << "the mesh frame has no atlas UVs";
   EXPECT_GT(read->normals.rows(), 0) << "the mesh frame has no normals";
-  const GlbChunks chunks = parseGlb(glb);
-  const std::string drc = dracoBuffer(chunks);
+  const std::string drc = dracoBuffer(parseGlb(glb));
   ASSERT_FALSE(drc.empty()) << "the mesh frame is not Draco-compressed";
-  const TempDir dir("ws_mesh");
-  std::string output;
-  const int decoded = dracoDecodedFaces(drc, dir.path(), &output);
-  if (decoded == -2) {
-    std::printf("[ e2e ] draco_decoder not found (Debian package `draco`): Draco decode not checked\n");
-  } else {
-    EXPECT_EQ(decoded, faces) << output;
-  }
+  EXPECT_EQ(drc.substr(0, 5), "DRACO");  // Debian's draco_decoder reads it: MeshFrameDecodesWithDracoDecoder
   // 3. the atlas: a PNG of the current revision at full resolution.
   const Msg* atlas = ws.readUntil(isAtlas);
   ASSERT_NE(atlas, nullptr) << ws.last_error.message();
@@ -109,6 +101,23 @@ TEST_F(WebSocketE2E, JoinGetsHelloDracoMeshAndAtlas) {
   ASSERT_NE(frame, nullptr);
   EXPECT_EQ(frame->j["revision"], s_.revision);
   EXPECT_GT(frame->j.value("painted_texels", 0), 0);
+  EXPECT_FALSE(ws.ws.close());
+}
+
+// The mesh frame's Draco bitstream decodes with Debian's draco_decoder to the mesh's faces. Skips
+// without draco_decoder (ctest's tools.installed fails then).
+TEST_F(WebSocketE2E, MeshFrameDecodesWithDracoDecoder) {
+  if (const std::string missing = flexi::test::missingDracoDecoder(); !missing.empty()) GTEST_SKIP() << missing;
+  SessionWs ws;
+  ASSERT_FALSE(ws.connect(f_.port(), s_.id));
+  ASSERT_NE(ws.readOp("hello"), nullptr) << ws.last_error.message();
+  const Msg* mesh = ws.readUntil([](const Msg& m) { return m.binary && m.h.opcode == 2; });
+  ASSERT_NE(mesh, nullptr) << ws.last_error.message();
+  const std::string drc = dracoBuffer(parseGlb(std::string_view(mesh->data).substr(16)));
+  ASSERT_FALSE(drc.empty()) << "the mesh frame is not Draco-compressed";
+  const TempDir dir("ws_mesh");
+  std::string output;
+  EXPECT_EQ(dracoDecodedFaces(drc, dir.path(), &output), sceneData().scene.model.numFaces()) << output;
   EXPECT_FALSE(ws.ws.close());
 }
 

@@ -1,9 +1,9 @@
 // The in-memory ZIP writer (server/app/zip_writer.h): read back by an independent reader written
-// against the APPNOTE layout with zlib's inflate, and by Python's zipfile where python3 exists.
+// against the APPNOTE layout with zlib's inflate (tests/server/app/zip_test_util.h), and by
+// Python's zipfile where python3 exists.
 #include "server/app/zip_writer.h"
 
 #include <gtest/gtest.h>
-#include <zlib.h>
 
 #include <cstdio>
 #include <cstdlib>
@@ -12,46 +12,12 @@
 #include <map>
 #include <random>
 
+#include "tests/server/app/zip_test_util.h"
+
 namespace flexi::server {
 namespace {
 
-uint32_t get32(const std::string& s, size_t at) {
-  return uint32_t(uint8_t(s[at])) | uint32_t(uint8_t(s[at + 1])) << 8 | uint32_t(uint8_t(s[at + 2])) << 16 |
-         uint32_t(uint8_t(s[at + 3])) << 24;
-}
-uint32_t get16(const std::string& s, size_t at) { return uint32_t(uint8_t(s[at])) | uint32_t(uint8_t(s[at + 1])) << 8; }
-
-// Name → contents, through the central directory and each local header.
-std::map<std::string, std::string> readZip(const std::string& zip) {
-  std::map<std::string, std::string> files;
-  const size_t end = zip.size() - 22;
-  EXPECT_EQ(get32(zip, end), 0x06054b50u);
-  const uint32_t count = get16(zip, end + 10);
-  size_t cd = get32(zip, end + 16);
-  for (uint32_t k = 0; k < count; ++k) {
-    EXPECT_EQ(get32(zip, cd), 0x02014b50u);
-    const uint32_t crc = get32(zip, cd + 16), csize = get32(zip, cd + 20), usize = get32(zip, cd + 24);
-    const uint32_t nlen = get16(zip, cd + 28), elen = get16(zip, cd + 30), clen = get16(zip, cd + 32);
-    const uint32_t local = get32(zip, cd + 42);
-    const std::string name = zip.substr(cd + 46, nlen);
-    EXPECT_EQ(get32(zip, local), 0x04034b50u);
-    EXPECT_EQ(get16(zip, local + 8), 8u);  // deflate
-    const size_t data = local + 30 + get16(zip, local + 26) + get16(zip, local + 28);
-    std::string out(usize, '\0');
-    z_stream z{};
-    inflateInit2(&z, -15);
-    z.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(zip.data() + data));
-    z.avail_in = csize;
-    z.next_out = reinterpret_cast<Bytef*>(out.data());
-    z.avail_out = usize;
-    EXPECT_EQ(inflate(&z, Z_FINISH), Z_STREAM_END) << name;
-    inflateEnd(&z);
-    EXPECT_EQ(uint32_t(crc32(0, reinterpret_cast<const Bytef*>(out.data()), usize)), crc) << name;
-    files[name] = out;
-    cd += 46 + nlen + elen + clen;
-  }
-  return files;
-}
+using test::readZip;
 
 TEST(ZipWriter, EntriesReadBackExactly) {
   std::mt19937 rng(1);

@@ -5,11 +5,16 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
+#include <condition_variable>
 #include <filesystem>
 #include <fstream>
 #include <future>
+#include <mutex>
+#include <set>
 #include <stdexcept>
+#include <thread>
 
 #include <csignal>
 #include <unistd.h>
@@ -19,14 +24,41 @@ namespace {
 
 using namespace test;
 
-/// GET -> the target as body; POST -> the request body; /slow sleeps 200 ms; /throw throws.
+/// GET -> the target as body; POST -> the request body; /slow sleeps 200 ms; /throw throws;
+/// /hold waits until release() (at most 10 s), counting the handlers inside at once and the
+/// threads they run on.
 struct EchoApp {
   std::atomic<int> slow_started{0};
-  std::atomic<bool> on_io_thread{false};
+
+  std::mutex hold_mu;
+  std::condition_variable hold_cv;
+  int inside = 0, max_inside = 0;  // /hold handlers now, and at most at once
+  bool released = false;
+  std::set<std::thread::id> hold_threads;
+
+  /// Waits until `n` /hold handlers are inside at once (at most `timeout`).
+  bool waitInside(int n, std::chrono::milliseconds timeout) {
+    std::unique_lock lock(hold_mu);
+    return hold_cv.wait_for(lock, timeout, [&] { return inside >= n; });
+  }
+  void release() {
+    std::lock_guard lock(hold_mu);
+    released = true;
+    hold_cv.notify_all();
+  }
 
   HttpHandler handler() {
     return [this](Request req) -> HttpResponse {
       const std::string target(req.target());
+      if (target == "/hold") {
+        std::unique_lock lock(hold_mu);
+        max_inside = std::max(max_inside, ++inside);
+        hold_threads.insert(std::this_thread::get_id());
+        hold_cv.notify_all();
+        hold_cv.wait_for(lock, 10s, [&] { return released; });
+        --inside;
+        return makeTextResponse(req, http::status::ok, "held");
+      }
       if (target == "/slow") {
         ++slow_started;
         std::this_thread::sleep_for(200ms);
@@ -214,20 +246,40 @@ TEST_F(HttpServerTest, ThrowingHandlerGives500AndTheServerLivesOn) {
 }
 
 TEST_F(HttpServerTest, HandlersRunOnWorkerThreadsInParallel) {
-  ServerOptions o = testOptions();
+  ServerOptions o = testOptions();  // one I/O thread
   o.worker_threads = 4;
   startServer(o);
-  // Four 200 ms requests on four connections finish in about 200 ms, not 800: the handler does
-  // not run on the single I/O thread.
-  const auto t0 = std::chrono::steady_clock::now();
-  std::vector<std::future<http::status>> results;
+  // Four requests on four connections, each handler held until all four are inside at once: they
+  // run in parallel, on four threads. Meanwhile the transport answers /healthz, which it does on
+  // its single I/O thread: no handler is holding that thread.
+  struct Release {
+    EchoApp& app;
+    ~Release() { app.release(); }  // also when an assertion returns early
+  } release{app_};
+  std::vector<std::future<std::pair<error_code, std::string>>> results;
   for (int i = 0; i < 4; ++i)
     results.push_back(std::async(std::launch::async, [&] {
       HttpClient c(port());
-      return c.request(http::verb::get, "/slow").result();
+      auto res = c.request(http::verb::get, "/hold");
+      return std::make_pair(c.error, res.body());
     }));
-  for (auto& r : results) EXPECT_EQ(r.get(), http::status::ok);
-  EXPECT_LT(std::chrono::steady_clock::now() - t0, 700ms);
+  ASSERT_TRUE(app_.waitInside(4, 5000ms)) << "the four handlers never ran at once (at most " << [&] {
+    std::lock_guard lock(app_.hold_mu);
+    return app_.max_inside;
+  }() << ")";
+  HttpClient probe(port());
+  auto live = probe.request(http::verb::get, "/healthz");
+  ASSERT_FALSE(probe.error) << "the I/O thread did not answer while the handlers ran: " << probe.error.message();
+  EXPECT_EQ(live.result(), http::status::ok);
+  app_.release();
+  for (auto& r : results) {
+    auto [ec, body] = r.get();
+    EXPECT_FALSE(ec) << ec.message();
+    EXPECT_EQ(body, "held");
+  }
+  std::lock_guard lock(app_.hold_mu);
+  EXPECT_EQ(app_.max_inside, 4);
+  EXPECT_EQ(app_.hold_threads.size(), 4u);
 }
 
 TEST_F(HttpServerTest, StopDeliversTheResponseBeingComputed) {

@@ -5,7 +5,9 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <condition_variable>
 #include <future>
+#include <memory>
 #include <mutex>
 #include <set>
 #include <stdexcept>
@@ -16,8 +18,10 @@ namespace {
 using namespace test;
 
 /// Echoes every message. Commands: "throw" throws, "flood:N:S" sends N messages of S bytes,
-/// "close" closes with 4000 "bye", "who" answers with the upgrade target and remote address.
-/// Checks that no two handler calls of one connection overlap and that none runs on an I/O thread.
+/// "close" closes with 4000 "bye", "who" answers with the upgrade target and remote address,
+/// "hold" waits until release() (at most 10 s), then answers "held". Counts the handler calls of
+/// one connection that overlap (TearDown expects none); HandlersRunOnWorkersAndLeaveTheIoThreadFree
+/// holds every worker and shows the I/O thread still serving.
 class EchoWs : public WebSocketHandler {
  public:
   UpgradeDecision onUpgrade(const Request& req) override {
@@ -33,6 +37,16 @@ class EchoWs : public WebSocketHandler {
     Enter e(*this, conn->id());
     if (payload == "throw") throw std::runtime_error("handler bug");
     if (payload == "close") return conn->close(4000, "bye");
+    if (payload == "hold") {
+      {
+        std::unique_lock l(hold_mutex);
+        ++holding;
+        hold_cv.notify_all();
+        hold_cv.wait_for(l, 10s, [&] { return released; });
+        --holding;
+      }
+      return conn->send("held");
+    }
     if (payload == "who") {
       return conn->send(std::string(conn->upgradeRequest().target()) + " " +
                         conn->remoteEndpoint().address().to_string() + " " + conn->subprotocol());
@@ -62,6 +76,17 @@ class EchoWs : public WebSocketHandler {
     return closes;
   }
 
+  /// Waits until `n` "hold" calls are inside at once (at most `timeout`).
+  bool waitHolding(int n, std::chrono::milliseconds timeout) {
+    std::unique_lock l(hold_mutex);
+    return hold_cv.wait_for(l, timeout, [&] { return holding >= n; });
+  }
+  void release() {
+    std::lock_guard l(hold_mutex);
+    released = true;
+    hold_cv.notify_all();
+  }
+
   std::atomic<int> opens{0};
   std::atomic<int> floods_done{0};
   std::atomic<int> overlaps{0};
@@ -82,6 +107,10 @@ class EchoWs : public WebSocketHandler {
   std::mutex mutex;
   std::set<std::uint64_t> busy;
   std::vector<CloseInfo> closes;
+  std::mutex hold_mutex;
+  std::condition_variable hold_cv;
+  int holding = 0;
+  bool released = false;
 };
 
 ServerOptions testOptions() {
@@ -347,7 +376,6 @@ TEST_F(WebSocketServerTest, FiftyConcurrentClientsGetAllTheirEchoes) {
   ServerOptions o = testOptions();
   startServer(o);
   const std::uint16_t p = port();
-  const auto t0 = std::chrono::steady_clock::now();
   std::vector<std::future<int>> clients;
   for (int k = 0; k < 50; ++k) {
     clients.push_back(std::async(std::launch::async, [p, k] {
@@ -365,10 +393,42 @@ TEST_F(WebSocketServerTest, FiftyConcurrentClientsGetAllTheirEchoes) {
       return good;
     }));
   }
+  // Every read has the client's deadline, so a stall fails here; how fast it goes is
+  // bench/server_transport_bench's BM_FiftyWebSocketClientsEcho.
   for (int k = 0; k < 50; ++k) EXPECT_EQ(clients[k].get(), 100) << "client " << k;
-  EXPECT_LT(std::chrono::steady_clock::now() - t0, 8000ms);
   EXPECT_EQ(metrics().total_websockets, 50u);
   EXPECT_EQ(metrics().ws_messages_in, 5000u);
+}
+
+TEST_F(WebSocketServerTest, HandlersRunOnWorkersAndLeaveTheIoThreadFree) {
+  ServerOptions o = testOptions();
+  o.io_threads = 1;
+  o.worker_threads = 3;
+  startServer(o);
+  // Three connections each send "hold": all three handlers are inside at once (one per worker),
+  // and meanwhile the transport still answers /healthz, which it does on its single I/O thread:
+  // no handler is holding that thread.
+  struct Release {
+    EchoWs& ws;
+    ~Release() { ws.release(); }  // also when an assertion returns early
+  } release{*ws_};
+  std::vector<std::unique_ptr<WsClient>> held;
+  for (int k = 0; k < 3; ++k) {
+    held.push_back(std::make_unique<WsClient>());
+    ASSERT_FALSE(held.back()->connect(port()));
+    ASSERT_FALSE(held.back()->write("hold"));
+  }
+  ASSERT_TRUE(ws_->waitHolding(3, 5000ms)) << "the three handlers never ran at once";
+  HttpClient probe(port());
+  auto live = probe.request(http::verb::get, "/healthz");
+  ASSERT_FALSE(probe.error) << "the I/O thread did not answer while every worker was busy: " << probe.error.message();
+  EXPECT_EQ(live.result(), http::status::ok);
+  ws_->release();
+  for (auto& c : held) {
+    auto m = c->read();
+    ASSERT_FALSE(m.ec) << m.ec.message();
+    EXPECT_EQ(m.data, "held");
+  }
 }
 
 TEST_F(WebSocketServerTest, HttpStillServedOnTheSamePortAndConnectionsCountedBoth) {

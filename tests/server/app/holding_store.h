@@ -1,0 +1,78 @@
+// A SessionStore wrapper for tests that must catch an asynchronous build in the act.
+#pragma once
+
+#include <chrono>
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "server/store/session_store.h"
+
+namespace flexi::server::test {
+
+// A store that holds putAsset, when armed, until released: SessionManager::build stores the mesh
+// right after the engine's setup, so an asynchronous build armed this way stays "building" for as
+// long as the test needs. Everything else is passed through.
+class HoldingStore final : public SessionStore {
+ public:
+  explicit HoldingStore(std::shared_ptr<SessionStore> inner) : inner_(std::move(inner)) {}
+  void arm() {
+    std::lock_guard<std::mutex> lock(mu_);
+    armed_ = true;
+  }
+  /// Waits until a putAsset is held (at most `timeout`).
+  bool waitHeld(std::chrono::seconds timeout) {
+    std::unique_lock<std::mutex> lock(mu_);
+    return cv_.wait_for(lock, timeout, [&] { return held_; });
+  }
+  void release() {
+    std::lock_guard<std::mutex> lock(mu_);
+    armed_ = false;
+    cv_.notify_all();
+  }
+
+  Expected<std::string> putAsset(std::string_view bytes, std::string_view media_type) override {
+    {
+      std::unique_lock<std::mutex> lock(mu_);
+      if (armed_) {
+        held_ = true;
+        cv_.notify_all();
+        cv_.wait(lock, [&] { return !armed_; });
+      }
+    }
+    return inner_->putAsset(bytes, media_type);
+  }
+  Expected<Asset> getAsset(const std::string& id) override { return inner_->getAsset(id); }
+  bool hasAsset(const std::string& id) override { return inner_->hasAsset(id); }
+  Status createSession(const std::string& id, std::string_view meta) override {
+    return inner_->createSession(id, meta);
+  }
+  Expected<SessionRecord> loadSession(const std::string& id) override { return inner_->loadSession(id); }
+  Expected<std::vector<SessionSummary>> listSessions() override { return inner_->listSessions(); }
+  Status deleteSession(const std::string& id) override { return inner_->deleteSession(id); }
+  Status touch(const std::string& id) override { return inner_->touch(id); }
+  Status addAssetRefs(const std::string& id, const std::vector<std::string>& assets) override {
+    return inner_->addAssetRefs(id, assets);
+  }
+  Expected<std::vector<std::string>> assetRefs(const std::string& id) override { return inner_->assetRefs(id); }
+  Expected<std::uint64_t> append(const std::string& id, std::uint64_t expected, std::string_view edit) override {
+    return inner_->append(id, expected, edit);
+  }
+  Status putSnapshot(const std::string& id, std::uint64_t revision, std::string_view state) override {
+    return inner_->putSnapshot(id, revision, state);
+  }
+  Expected<std::uint64_t> compactJournal(const std::string& id, std::uint64_t through) override {
+    return inner_->compactJournal(id, through);
+  }
+
+ private:
+  std::shared_ptr<SessionStore> inner_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  bool armed_ = false, held_ = false;
+};
+
+}  // namespace flexi::server::test
