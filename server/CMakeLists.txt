@@ -19,10 +19,14 @@ target_compile_definitions(flexi_server_transport PUBLIC BOOST_ASIO_NO_DEPRECATE
 add_library(flexi_server_app STATIC
   ${CMAKE_CURRENT_SOURCE_DIR}/app/api.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/demo_session.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/app/http_util.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/multipart.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/zip_writer.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/app/server_metrics.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/session_manager.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/app/session_socket.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/session_state.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/app/texture_route.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/texturing_session.cpp)
 add_library(flexi::server_app ALIAS flexi_server_app)
 target_compile_features(flexi_server_app PUBLIC cxx_std_20)

@@ -27,14 +27,20 @@
 //   GET    /v1/openapi.json, /healthz, /readyz, /metrics (Prometheus text)
 // Everything else is a static file of the web client (GET/HEAD), when a web root is set.
 //
-// WebSocket: /v1/sessions/{id}/ws, subprotocol flexistickers.v1 (see api.cpp's header comment
-// and protocol/README.md for the messages and the binary frame header).
+// WebSocket: /v1/sessions/{id}/ws, subprotocol flexistickers.v1 (server/app/session_socket.h,
+// protocol/README.md; the binary frame header in protocol/wire.h). POST /v1/texture is
+// server/app/texture_route.h, /metrics server/app/server_metrics.h.
 
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
+#include <vector>
 
+#include "server/app/http_util.h"
+#include "server/app/server_metrics.h"
 #include "server/app/session_manager.h"
+#include "server/app/session_socket.h"
 #include "server/transport/handler.h"
 #include "server/transport/server.h"
 #include "server/transport/static_files.h"
@@ -49,10 +55,11 @@ struct ApiOptions {
   std::string demo_session;  // id answered by GET /v1/demo; empty = 404 (no demo)
 };
 
-/// WebSocket close code for "the session was deleted" (DELETE /v1/sessions/{id} or the
-/// session TTL): application range 4000-4999, 4404 as in HTTP's 404. A client should not reconnect.
-inline constexpr uint16_t kSessionDeletedCloseCode = 4404;
-
+/// The router: the table of routes above (api.cpp's routes(), one short handler each). A path that
+/// matches no route is a static file (when a web root is set) or 404; a path that matches with
+/// another method is 405 with `Allow`. HEAD is answered wherever GET is. /v1 needs the bearer
+/// token when one is set; /healthz, /readyz and /metrics never do. Thread-safe: the transport calls
+/// handle() on any worker.
 class Api {
  public:
   Api(SessionManager& sessions, ApiOptions options);
@@ -65,18 +72,48 @@ class Api {
   void setDraining(bool draining) { draining_ = draining; }
   std::shared_ptr<WebSocketHandler> webSocketHandler();
 
-  /// The binary frame header of the WebSocket protocol (16 bytes, little endian):
-  ///   [0] opcode (1 = atlas frame, 2 = mesh), [1] format (1 = PNG: full frames, RGBA with the
-  ///   coverage in alpha; 2 = JPEG: preview frames during drags, RGB; 3 = GLB with Draco),
-  ///   [2] flags (bit 0: preview, half resolution), [3] 0, [4..11] revision (uint64),
-  ///   [12..13] width, [14..15] height (uint16; 0 for a mesh); the payload follows.
-  static std::string frameHeader(uint8_t opcode, uint8_t format, uint8_t flags, uint64_t revision, int width,
-                                 int height);
-
  private:
-  Response route(const Request& req);
-  Response metrics(const Request& req);
-  Response textureOneShot(const Request& req);
+  struct Call;  // one request as a handler sees it: the request, the path's {parameters}, the session
+  using Handler = Response (Api::*)(Call&);
+  enum class Needs {
+    kNothing,  // no token, no session (the operational routes)
+    kToken,    // the bearer token when one is set
+    kSession,  // the token, and {id} a session that is built (409 while building, 404 unknown)
+  };
+  struct Route {
+    http::verb verb;
+    std::string_view pattern;  // "/v1/sessions/{id}/stickers/{s}": literal or {parameter} segments
+    Needs needs;
+    Handler handler;
+  };
+  static const std::vector<Route>& routes();
+  HttpResponse dispatch(const Request& req);
+  Response editAnswer(Call& call, const nlohmann::json& edit, http::status created_status);
+
+  Response healthz(Call& call);
+  Response readyz(Call& call);
+  Response metrics(Call& call);
+  Response openapi(Call& call);
+  Response texture(Call& call);
+  Response demo(Call& call);
+  Response createSession(Call& call);
+  Response getSession(Call& call);
+  Response deleteSession(Call& call);
+  Response postImage(Call& call);
+  Response getImage(Call& call);
+  Response postEdit(Call& call);
+  Response undo(Call& call);
+  Response redo(Call& call);
+  Response addSticker(Call& call);
+  Response updateSticker(Call& call);
+  Response removeSticker(Call& call);
+  Response addConstraint(Call& call);
+  Response moveConstraint(Call& call);
+  Response deleteConstraint(Call& call);
+  Response atlas(Call& call);
+  Response modelGlb(Call& call);
+  Response modelZip(Call& call);
+  Response mapping(Call& call);
 
   SessionManager& sessions_;
   ApiOptions options_;
@@ -84,18 +121,8 @@ class Api {
   std::string openapi_;
   std::function<TransportMetricsSnapshot()> transport_;
   std::shared_ptr<WebSocketHandler> ws_;
-  std::atomic<uint64_t> requests_{0}, edits_{0}, errors_{0};
+  ServerMetrics metrics_;
   std::atomic<bool> draining_{false};
-  std::mutex hist_mu_;  // the paint-time histogram of /metrics
-  std::vector<uint64_t> hist_buckets_ = std::vector<uint64_t>(8, 0);
-  uint64_t hist_count_ = 0;
-  double hist_sum_ = 0;
 };
-
-/// RFC 9457 problem details for a status: application/problem+json with type, title, status,
-/// detail. Maps StatusCode to HTTP: parse error 400, invalid argument 422, not found 404, failed
-/// precondition 409, resource exhausted 413, unimplemented 501, I/O 500.
-Response problemResponse(const Request& req, const Status& status);
-Response problemResponse(const Request& req, http::status code, const std::string& detail);
 
 }  // namespace flexi::server
