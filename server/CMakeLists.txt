@@ -4,8 +4,10 @@
 # The only Boost user of the project.
 add_library(flexi_server_transport STATIC
   ${CMAKE_CURRENT_SOURCE_DIR}/transport/handler.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/transport/http_session.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/transport/server.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/transport/static_files.cpp)
+  ${CMAKE_CURRENT_SOURCE_DIR}/transport/static_files.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/transport/websocket_session.cpp)
 add_library(flexi::server_transport ALIAS flexi_server_transport)
 target_compile_features(flexi_server_transport PUBLIC cxx_std_20)
 target_include_directories(flexi_server_transport PUBLIC ${PROJECT_SOURCE_DIR})
