@@ -49,6 +49,9 @@ include(GNUInstallDirs)
 # Where `cmake --install` puts the data files; `flexistickers serve` finds them relative to its own
 # executable (<prefix>/bin/../share/flexistickers), so an install works wherever its prefix is.
 set(FLEXI_INSTALL_DATADIR ${CMAKE_INSTALL_DATADIR}/flexistickers)
+# Where the modules opened on first use go (libflexi_image_oiio.so, libflexi_render_egl.so:
+# core/common/module_loader.h); the executable finds them relative to itself, like the data files.
+set(FLEXI_INSTALL_MODULEDIR ${CMAKE_INSTALL_LIBDIR}/flexistickers)
 
 add_subdirectory(core)
 add_subdirectory(protocol)
@@ -62,18 +65,29 @@ endif()
 if(FLEXI_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
+# The EGL backend's own tests and benchmark use its internals (EglContext, the GL helpers), so they
+# link libflexi_render_egl.so; everything else reaches it through createRenderer() only.
+if(FLEXI_WITH_EGL)
+  foreach(target flexi_core_tests egl_render_bench)
+    if(TARGET ${target})
+      target_link_libraries(${target} PRIVATE flexi::render_egl)
+    endif()
+  endforeach()
+endif()
 
 # ---- Installing and packaging ------------------------------------------------------------------
-# The executable (cli/), the protocol's schemas, examples and OpenAPI (protocol/), and the browser
-# editor's built files: web_client/dist, made by `npm run --prefix web_client build` before the
-# build (tools/build.sh's callers do it); skipped with a message when it has not been built.
+# The executable (cli/), its modules (core/: lib/flexistickers/*.so), the protocol's schemas,
+# examples and OpenAPI (protocol/), and the browser editor's built files: web_client/dist, made by
+# `npm run --prefix web_client build` before the build (tools/build.sh's callers do it); skipped
+# with a message when it has not been built.
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/web_client/dist/ DESTINATION ${FLEXI_INSTALL_DATADIR}/web OPTIONAL)
 install(CODE "if(NOT EXISTS \"${PROJECT_SOURCE_DIR}/web_client/dist/index.html\")
   message(WARNING \"web_client/dist is not built (npm run --prefix web_client build): the install has no browser editor\")
 endif()")
 
 # A Debian package: `cpack --config build/CPackConfig.cmake -G DEB` (tools/package.sh). Its runtime
-# dependencies come from the shared libraries the executable links (dpkg-shlibdeps).
+# dependencies come from the shared libraries the executable and its modules link (dpkg-shlibdeps
+# reads every ELF file of the package).
 set(CPACK_PACKAGE_NAME flexistickers)
 set(CPACK_PACKAGE_VENDOR "FlexiStickers")
 set(CPACK_PACKAGE_CONTACT "FlexiStickers developers <flexistickers@localhost>")

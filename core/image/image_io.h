@@ -1,6 +1,10 @@
 #pragma once
 // Reading photographs and textures into LinearImage, and encoding Image8 (the atlas, previews) as
-// PNG or JPEG, through OpenImageIO.
+// PNG or JPEG, through OpenImageIO. OpenImageIO lives in a module of its own,
+// lib/flexistickers/libflexi_image_oiio.so (core/image/image_codec.h), opened by the first call
+// that reads or encodes: a process that never does (`flexistickers --help`, `map`) does not map
+// OpenImageIO and the ~250 libraries it brings. toString, imageFormatFromPath and
+// imageFormatFromMagic never open it.
 //
 // Formats read: every format this OpenImageIO build has a reader for (PNG, JPEG, TIFF, OpenEXR,
 // WebP, BMP, GIF, Radiance HDR, TGA, PSD, PNM, DPX, JPEG 2000, HEIF, camera raw, ...), except
@@ -44,7 +48,9 @@
 //     data (its JPEG, WebP and GIF readers allocate or decode at open); for other formats it is
 //     checked on the header OpenImageIO reads at open (TIFF, OpenEXR, BMP, TGA, ... allocate no
 //     pixels there; HEIF and camera-raw libraries decode during open, under their own limits);
-//   - kUnimplemented: volume (deep z) images, video files.
+//   - kUnimplemented: volume (deep z) images, video files; and every read, probe and encode when
+//     the image module cannot be loaded ("no image support: libflexi_image_oiio.so not found
+//     (looked in ...)", or the dynamic loader's reason: core/common/module_loader.h).
 //
 // Thread safety: every function may be called from several threads at once (no shared mutable
 // state; OpenImageIO's per-thread error message is read and cleared by each call).

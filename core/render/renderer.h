@@ -130,6 +130,10 @@ struct RendererOptions {
 /// on a machine without a GPU the CPU backend is the faster of the two (bench/paint_bench:
 /// llvmpipe takes 2 to 3 times as long) and paints the same texels. name() says which one runs;
 /// `note`, when given, receives why auto chose the CPU backend (empty otherwise).
+/// The EGL backend is a shared library of its own (lib/flexistickers/libflexi_render_egl.so,
+/// core/render/egl/egl_backend.h), opened by the first call that is not kCpu: kCpu never maps EGL
+/// or GL. When it cannot be loaded, kEgl fails with kUnimplemented ("no EGL backend: ...") and
+/// kAuto takes the CPU backend and says why in `note`.
 Expected<std::unique_ptr<Renderer>> createRenderer(const RendererOptions& options = {}, std::string* note = nullptr);
 
 }  // namespace flexi::render

@@ -1,6 +1,7 @@
 // `cmake --install` and the Debian package (CMakeLists.txt's install rules and CPack): what a user
-// gets is a `flexistickers` that serves its own installed web client and OpenAPI document, found
-// relative to the executable, wherever the prefix is.
+// gets is a `flexistickers` that serves its own installed web client and OpenAPI document, and
+// reads and writes images with its own installed modules (lib/flexistickers), all found relative
+// to the executable, wherever the prefix is.
 #include <arpa/inet.h>
 #include <fcntl.h>
 #include <netinet/in.h>
@@ -167,6 +168,45 @@ void expectServesItsOwnFiles(const fs::path& prefix, const fs::path& data) {
   EXPECT_EQ(httpGet(port, "/healthz", &status), "ok\n");
 }
 
+/// The first regular file named `name` under `root`, or an empty path.
+fs::path findFile(const fs::path& root, const std::string& name) {
+  std::error_code ec;
+  for (fs::recursive_directory_iterator it(root, ec), end; !ec && it != end; it.increment(ec))
+    if (it->is_regular_file() && it->path().filename() == name) return it->path();
+  return {};
+}
+
+/// The installed `prefix`/bin/flexistickers writes the demo case (PNG encoding) and paints it
+/// (reading the photo) through the image module installed under `prefix`, not the build tree's.
+void expectImagesWorkWithItsOwnModules(const fs::path& prefix, const fs::path& scratch) {
+  const fs::path module = findFile(prefix, "libflexi_image_oiio.so");
+  ASSERT_FALSE(module.empty()) << "libflexi_image_oiio.so not installed under " << prefix;
+  EXPECT_EQ(module.parent_path().filename(), "flexistickers") << module;
+  const fs::path exe = prefix / "bin" / "flexistickers";
+  const fs::path demo = scratch / "demo";
+  const fs::path trace = scratch / "trace";
+  fs::create_directories(trace);
+  std::string out;
+  ASSERT_EQ(shell("env LD_DEBUG=files LD_DEBUG_OUTPUT=" + quote(trace / "ld") + " " + quote(exe) + " demo --out " +
+                      quote(demo),
+                  &out),
+            0)
+      << out;
+  ASSERT_TRUE(fs::is_regular_file(demo / "photo.png"));
+  ASSERT_EQ(shell(quote(exe) + " texture --quiet --renderer cpu --atlas-size 256 --mesh " + quote(demo / "model.obj") +
+                      " --image " + quote(demo / "photo.png") + " --constraints " + quote(demo / "constraints.json") +
+                      " --out " + quote(scratch / "model.glb"),
+                  &out),
+            0)
+      << out;
+  std::string loaded;
+  for (const auto& e : fs::directory_iterator(trace)) loaded += readText(e.path());
+  EXPECT_NE(loaded.find("file=" + fs::weakly_canonical(module).string() + " "), std::string::npos)
+      << "the installed module was not the one loaded:\n"
+      << loaded.substr(0, 4000);
+  EXPECT_EQ(loaded.find(std::string(FLEXI_BUILD_DIR) + "/lib/"), std::string::npos) << "a build-tree module was loaded";
+}
+
 bool webClientBuilt() { return fs::exists(fs::path(FLEXI_SOURCE_DIR) / "web_client" / "dist" / "index.html"); }
 
 TEST(Install, CmakeInstallGivesAServerThatServesItsOwnFiles) {
@@ -188,6 +228,7 @@ TEST(Install, CmakeInstallGivesAServerThatServesItsOwnFiles) {
   EXPECT_TRUE(fs::is_regular_file(share / "protocol" / "schemas" / "edit.schema.json"));
   EXPECT_TRUE(fs::is_regular_file(share / "protocol" / "README.md"));
   expectServesItsOwnFiles(prefix, dir.path() / "data");
+  expectImagesWorkWithItsOwnModules(prefix, dir.path() / "images");
 }
 
 TEST(Install, DebianPackageHoldsTheInstallAndItsRuntimeDependencies) {
@@ -212,12 +253,13 @@ TEST(Install, DebianPackageHoldsTheInstallAndItsRuntimeDependencies) {
   std::string contents;
   ASSERT_EQ(shell("dpkg-deb -c " + quote(deb), &contents), 0);
   for (const char* file : {"./usr/bin/flexistickers", "./usr/share/flexistickers/web/index.html",
-                           "./usr/share/flexistickers/protocol/openapi.json"})
+                           "./usr/share/flexistickers/protocol/openapi.json", "/flexistickers/libflexi_image_oiio.so"})
     EXPECT_NE(contents.find(file), std::string::npos) << file << " not in the package:\n" << contents.substr(0, 2000);
   // Unpacked (dpkg -i without touching this machine's /usr): the tree serves its own files.
   const fs::path root = dir.path() / "root";
   ASSERT_EQ(shell("dpkg-deb -x " + quote(deb) + " " + quote(root), &out), 0) << out;
   expectServesItsOwnFiles(root / "usr", dir.path() / "data");
+  expectImagesWorkWithItsOwnModules(root / "usr", dir.path() / "images");
 }
 
 }  // namespace
