@@ -63,6 +63,13 @@ if(NODE_EXECUTABLE)
   add_test(NAME web_client.protocol_unit
            COMMAND ${NODE_EXECUTABLE} --test ${PROJECT_SOURCE_DIR}/tests/web_client/protocol.test.mjs)
   set_tests_properties(web_client.protocol_unit PROPERTIES TIMEOUT 120)
+  # The editor's DOM-free modules (web_client/src: editor state and signals, edit sync, markers,
+  # mapping requests, shortcuts, the panels' pure parts): every other tests/web_client/*.test.mjs,
+  # with node's own test runner (the files are named: `node --test DIR` differs between versions).
+  file(GLOB WEB_CLIENT_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/web_client/*.test.mjs)
+  list(REMOVE_ITEM WEB_CLIENT_UNIT_TESTS ${CMAKE_CURRENT_SOURCE_DIR}/web_client/protocol.test.mjs)
+  add_test(NAME web_client.editor_unit COMMAND ${NODE_EXECUTABLE} --test ${WEB_CLIENT_UNIT_TESTS})
+  set_tests_properties(web_client.editor_unit PROPERTIES TIMEOUT 120)
   # The editor in Debian's chromium (playwright-core from tests/web_client/node_modules) against the
   # real server; screenshots in the build tree. Skips (77) without chromium, playwright-core or
   # the web client's build (web_client/dist).

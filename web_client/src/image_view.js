@@ -1,10 +1,10 @@
 // The 2D view: a sticker's photo (or the atlas) with pan/zoom/fit, the constraints' image ends as
 // numbered markers, and the mapping overlay: the mesh projected by T drawn as a wireframe on the
-// photo (paper Fig. 1c). Draws only when something changed.
-import {drawMarker} from './model_view.js';
+// photo (paper Fig. 1c). Draws only when something changed. No three.js: the markers come from
+// markers.js, shared with the model view.
+import {drawMarker, nearestMarker} from './markers.js';
 
 const CLICK_SLOP_PX = 4;
-const MARKER_HIT_PX = 12;
 
 export class ImageView {
   /// Callbacks: onPick([x, y]) a click on the image (pixels of the image), onMarkerDown(key),
@@ -24,6 +24,7 @@ export class ImageView {
     this.interactive = true;
     this.pending = false;
     this.placeholder = '';
+    this.draws = 0;  // frames drawn (the browser test checks none while idle)
     this.resizeObserver = new ResizeObserver(() => this.resize());
     this.resizeObserver.observe(container);
     this.installHandlers();
@@ -122,7 +123,7 @@ export class ImageView {
       if (!m.image) continue;
       drawMarker(ctx, x + m.image[0] * scale, y + m.image[1] * scale, m);
     }
-    this.draws = (this.draws ?? 0) + 1;
+    this.draws++;
   }
 
   drawWire(ctx) {
@@ -149,14 +150,9 @@ export class ImageView {
 
   markerAt(clientX, clientY) {
     const r = this.canvas.getBoundingClientRect();
-    const px = clientX - r.left, py = clientY - r.top;
-    let best = null, bestD = MARKER_HIT_PX;
-    for (const m of this.markers) {
-      if (!m.image || m.pending) continue;
-      const d = Math.hypot(this.view.x + m.image[0] * this.view.scale - px, this.view.y + m.image[1] * this.view.scale - py);
-      if (d < bestD) (best = m.key), (bestD = d);
-    }
-    return best;
+    const {scale, x, y} = this.view;
+    const onScreen = this.markers.filter((m) => m.image && !m.pending).map((m) => ({key: m.key, x: x + m.image[0] * scale, y: y + m.image[1] * scale}));
+    return nearestMarker(onScreen, clientX - r.left, clientY - r.top);
   }
 
   installHandlers() {

@@ -8,9 +8,9 @@ import {GLTFLoader} from 'three/addons/loaders/GLTFLoader.js';
 import {DRACOLoader} from 'three/addons/loaders/DRACOLoader.js';
 import {acceleratedRaycast, computeBoundsTree, disposeBoundsTree} from 'three-mesh-bvh';
 import {heatColor} from './colors.js';
+import {drawMarker, nearestMarker} from './markers.js';
 
 const CLICK_SLOP_PX = 4;  // a press that moves less than this is a click, not an orbit
-const MARKER_RADIUS_PX = 8;
 
 export class ModelView {
   /// `container` holds the WebGL canvas and the marker overlay. Callbacks:
@@ -48,7 +48,9 @@ export class ModelView {
       this.requestRender();
     });
 
-    this.texture = null;
+    this.texture = null;         // the atlas texture shown: previewTexture or fullTexture
+    this.previewTexture = null;  // half-size frames during drags, no mipmaps
+    this.fullTexture = null;
     // Physically based shading on a GPU; Lambert (per-vertex-cheap, a third of the fragment work)
     // on a software rasterizer.
     const Material = this.softwareGl ? THREE.MeshLambertMaterial : THREE.MeshStandardMaterial;
@@ -58,6 +60,10 @@ export class ModelView {
     this.plainMaterial = new Material({color: 0xb8bcc6, ...(this.softwareGl ? {} : {roughness: 0.9}), ...pbr});
     this.shading = 'texture';
     this.mesh = null;
+    this.vertexIds = null;       // the GLB's _VERTEX_ID attribute: server vertex of each GLB vertex
+    this.glbOfVertex = null;     // server vertex -> one GLB vertex (Int32Array, -1: none)
+    this.numServerVertices = 0;
+    this.fitPoints = null;       // the points the last fit() looked at (world positions) or null
     this.markers = [];
     this.markerScreen = [];  // [{key, x, y, visible}] after the last render
     this.raycaster = new THREE.Raycaster();
@@ -68,7 +74,10 @@ export class ModelView {
     this.cameraVersion = 0;
     this.visibility = new Map();  // key -> {point (JSON), camera version, visible}
     this.occlusionTimer = null;
-    this.drag = null;
+    this.occlusionNow = false;   // the camera rests: test the markers it has not tested yet
+    this.drag = null;            // a marker being dragged: {key, pointerId, moved}
+    this.press = null;           // a press off the markers: {x, y}, a click when it does not move
+    this.renders = 0;            // frames rendered (the browser test checks none while idle)
 
     const dracoLoader = new DRACOLoader();
     dracoLoader.setDecoderPath(new URL('../vendor/three/examples/jsm/libs/draco/gltf/', import.meta.url).href);
@@ -256,7 +265,7 @@ export class ModelView {
     return out;
   }
 
-  /// Markers: [{key, label, color, point, selected, pending}].
+  /// Markers (markers.js buildMarkers): [{key, label, color, point, selected, pending, flagged}].
   setMarkers(markers) {
     this.markers = markers;
     this.requestRender();
@@ -274,7 +283,7 @@ export class ModelView {
   renderNow() {
     this.renderer.render(this.scene, this.camera);
     this.drawMarkers();
-    this.renders = (this.renders ?? 0) + 1;
+    this.renders++;
   }
 
   resize() {
@@ -360,14 +369,7 @@ export class ModelView {
 
   markerAt(clientX, clientY) {
     const rect = this.overlay.getBoundingClientRect();
-    const x = clientX - rect.left, y = clientY - rect.top;
-    let best = null, bestD = MARKER_RADIUS_PX + 4;
-    for (const m of this.markerScreen) {
-      if (!m.visible || m.pending) continue;
-      const d = Math.hypot(m.x - x, m.y - y);
-      if (d < bestD) (best = m.key), (bestD = d);
-    }
-    return best;
+    return nearestMarker(this.markerScreen.filter((m) => m.visible && !m.pending), clientX - rect.left, clientY - rect.top);
   }
 
   /// Screen position (client coordinates) of a marker after the last render, for tests and tools.
@@ -443,32 +445,4 @@ export function isSoftwareWebGl() {
   } catch (e) {
     return false;
   }
-}
-
-export function drawMarker(ctx, x, y, m, alpha = 1) {
-  ctx.save();
-  ctx.globalAlpha = alpha;
-  ctx.beginPath();
-  ctx.arc(x, y, MARKER_RADIUS_PX + (m.selected ? 3 : 0), 0, Math.PI * 2);
-  ctx.fillStyle = m.color;
-  ctx.fill();
-  ctx.lineWidth = m.selected ? 3 : 1.5;
-  ctx.strokeStyle = m.selected ? '#ffffff' : 'rgba(0,0,0,0.8)';
-  if (m.pending) ctx.setLineDash([3, 2]);
-  ctx.stroke();
-  ctx.setLineDash([]);
-  if (m.flagged) {
-    // A pair whose residual is far above the others' (protocol.js outlierConstraints): a red ring.
-    ctx.beginPath();
-    ctx.arc(x, y, MARKER_RADIUS_PX + (m.selected ? 3 : 0) + 4, 0, Math.PI * 2);
-    ctx.lineWidth = 2.5;
-    ctx.strokeStyle = '#ff2a2a';
-    ctx.stroke();
-  }
-  ctx.fillStyle = '#000';
-  ctx.font = 'bold 10px system-ui, sans-serif';
-  ctx.textAlign = 'center';
-  ctx.textBaseline = 'middle';
-  ctx.fillText(m.label, x, y + 0.5);
-  ctx.restore();
 }
