@@ -22,6 +22,10 @@ const char* toString(StatusCode code) {
       return "unimplemented";
     case StatusCode::kNotFound:
       return "not found";
+    case StatusCode::kStorageFull:
+      return "storage full";
+    case StatusCode::kUnavailable:
+      return "unavailable";
   }
   return "unknown";
 }

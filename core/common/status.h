@@ -18,6 +18,9 @@ enum class StatusCode {
   kResourceExhausted,   // a configured limit was exceeded
   kUnimplemented,       // a valid feature this build does not support
   kNotFound,            // a named thing (session, asset, ...) does not exist
+  kStorageFull,         // the storage has no room left (a full disk or quota); retry when it has
+  kUnavailable,         // something this depends on is down or refuses writes for now (a read-only
+                        // data directory, a lost database connection); retry later
 };
 
 /// Human-readable name of a status code ("invalid argument", ...).
@@ -48,6 +51,8 @@ inline Status failedPrecondition(std::string msg) { return {StatusCode::kFailedP
 inline Status resourceExhausted(std::string msg) { return {StatusCode::kResourceExhausted, std::move(msg)}; }
 inline Status unimplemented(std::string msg) { return {StatusCode::kUnimplemented, std::move(msg)}; }
 inline Status notFound(std::string msg) { return {StatusCode::kNotFound, std::move(msg)}; }
+inline Status storageFull(std::string msg) { return {StatusCode::kStorageFull, std::move(msg)}; }
+inline Status unavailable(std::string msg) { return {StatusCode::kUnavailable, std::move(msg)}; }
 
 /// Thrown only for broken internal invariants (a bug), never for bad user input.
 class InvariantError : public std::logic_error {

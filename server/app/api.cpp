@@ -178,8 +178,24 @@ Response Api::readyz(Call& call) {
     r.set(http::field::retry_after, "1");
     return r;
   }
-  auto list = sessions_.store().listSessions();
-  if (!list) return problemResponse(call.req, http::status::service_unavailable, "store: " + list.status().message());
+  // Ready means able to acknowledge edits: the store takes a write that reaches the disk (a full
+  // or read-only data directory, a database that is down, all make this 503). Checked at most once
+  // a second however often the balancer asks.
+  Status writable;
+  {
+    std::lock_guard<std::mutex> lock(ready_mu_);
+    const auto now = std::chrono::steady_clock::now();
+    if (!ready_checked_ || now - *ready_checked_ >= std::chrono::seconds(1)) {
+      ready_status_ = sessions_.store().checkWritable();
+      ready_checked_ = now;
+    }
+    writable = ready_status_;
+  }
+  if (!writable) {
+    Response r = problemResponse(call.req, http::status::service_unavailable, "storage: " + writable.message());
+    r.set(http::field::retry_after, "5");
+    return r;
+  }
   return makeTextResponse(call.req, http::status::ok, "ready\n");
 }
 

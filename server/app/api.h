@@ -31,7 +31,9 @@
 // protocol/README.md; the binary frame header in protocol/wire.h). POST /v1/texture is
 // server/app/texture_route.h, /metrics server/app/server_metrics.h.
 
+#include <chrono>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -123,6 +125,9 @@ class Api {
   std::shared_ptr<WebSocketHandler> ws_;
   ServerMetrics metrics_;
   std::atomic<bool> draining_{false};
+  std::mutex ready_mu_;  // the store's last write check (/readyz), at most one a second
+  std::optional<std::chrono::steady_clock::time_point> ready_checked_;
+  Status ready_status_;
 };
 
 }  // namespace flexi::server

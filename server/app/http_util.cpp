@@ -43,6 +43,10 @@ http::status httpStatus(StatusCode code) {
       return http::status::not_implemented;
     case StatusCode::kIoError:
       return http::status::internal_server_error;
+    case StatusCode::kStorageFull:
+      return http::status::insufficient_storage;
+    case StatusCode::kUnavailable:
+      return http::status::service_unavailable;
   }
   return http::status::internal_server_error;
 }
@@ -56,7 +60,9 @@ Response problemResponse(const Request& req, http::status code, const std::strin
 }
 
 Response problemResponse(const Request& req, const Status& status) {
-  return problemResponse(req, httpStatus(status.code()), status.message());
+  Response r = problemResponse(req, httpStatus(status.code()), status.message());
+  if (status.code() == StatusCode::kUnavailable) r.set(http::field::retry_after, "5");  // it is for now
+  return r;
 }
 
 Response jsonResponse(const Request& req, http::status status, const nlohmann::json& body) {

@@ -16,7 +16,7 @@ namespace flexi::server {
 
 /// The HTTP status of a Status code (protocol/README.md "Errors"): parse error 400, invalid
 /// argument 422, not found 404, failed precondition 409, resource exhausted 413, unimplemented
-/// 501, I/O error 500.
+/// 501, I/O error 500, storage full 507, unavailable 503 (with Retry-After in problemResponse).
 http::status httpStatus(StatusCode code);
 
 /// An RFC 9457 problem (application/problem+json) with `detail`; or the Status's message at its

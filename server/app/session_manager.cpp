@@ -20,26 +20,12 @@ namespace {
 using nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
-bool isDrag(const json& edit) {
-  return edit.value("op", "") == "move_constraint" && edit.contains("image") && !edit.contains("mesh");
-}
-
 AssetLoader loaderFor(std::shared_ptr<SessionStore> store) {
   return [store](const std::string& id) -> Expected<std::string> {
     auto asset = store->getAsset(id);
     if (!asset) return asset.status();
     return std::move(asset->bytes);
   };
-}
-
-// Splits an edit's "request" id off (into *request; empty when none), after checkRequestId.
-Status takeRequestId(json& edit, std::string* request) {
-  request->clear();
-  FLEXI_RETURN_IF_ERROR(checkRequestId(edit));
-  if (!edit.is_object() || !edit.contains("request")) return Status::ok();
-  *request = edit["request"].get<std::string>();
-  edit.erase("request");
-  return Status::ok();
 }
 
 }  // namespace
@@ -55,6 +41,7 @@ SessionManager::SessionManager(std::shared_ptr<SessionStore> store, ManagerOptio
     : store_(std::move(store)), options_(std::move(options)) {
   for (int k = 0; k < std::max(1, options_.render_threads); ++k) render_threads_.emplace_back([this] { renderLoop(); });
   if (options_.session_ttl.count() > 0) sweeper_ = std::thread([this] { sweepLoop(); });
+  snapshotter_ = std::thread([this] { snapshotLoop(); });
 }
 
 SessionManager::~SessionManager() {
@@ -70,6 +57,24 @@ SessionManager::~SessionManager() {
   sweep_cv_.notify_all();
   for (std::thread& t : render_threads_) t.join();
   if (sweeper_.joinable()) sweeper_.join();
+  // A clean stop: every session in memory gets its snapshot, so the next start replays nothing.
+  if (options_.snapshot_on_unload) {
+    std::vector<std::shared_ptr<LiveSession>> live;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      for (auto& [id, s] : live_) live.push_back(s);
+    }
+    for (const auto& s : live) {
+      std::lock_guard<std::mutex> lock(s->mu_);
+      s->maybeSnapshot(/*unloading=*/true);
+    }
+  }
+  {
+    std::lock_guard<std::mutex> lock(snap_mu_);
+    snap_stopping_ = true;  // the thread drains the queue, then ends
+  }
+  snap_cv_.notify_all();
+  snapshotter_.join();
 }
 
 size_t SessionManager::liveSessions() const {
@@ -301,38 +306,57 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& i
   TexturingOptions to = options_.texturing;
   to.atlas_size = meta.value("atlas_size", to.atlas_size);
   FLEXI_ASSIGN_OR_RETURN(s->engine_, TexturingSession::create(std::move(mesh), to, loaderFor(store_)));
-  // Replay: the same edits on the same states give the same states (session_state.h).
+  // The newest snapshot, then the entries after it, through the live edit's own path
+  // (EditHistory::prepare / commit): the same edits on the same states give the same states.
   const MeshSize size = s->engine_->meshSize();
   std::set<std::string> used = {mesh_asset.id};
-  for (const JournalEntry& e : record.journal) {
-    json edit = parseJson(e.edit_json).value_or(json());
-    std::string request;
-    const Status request_ok = takeRequestId(edit, &request);
-    bool ok = request_ok.isOk();
-    std::string why = request_ok.message();
-    LiveSession::EditAck ack;
-    const std::string op = edit.is_object() ? edit.value("op", "") : "";
-    if (ok && (op == "undo" || op == "redo")) {
-      ok = op == "undo" ? s->history_.undo() : s->history_.redo();
-      why = "nothing to " + op;
-    } else if (ok) {
-      auto r = applyEdit(s->history_.current(), edit, size, options_.limits);
-      if (r) {
-        s->history_.push(std::move(r->state), r->merge_key);
-        ack.created = r->created;
-      } else {
-        ok = false;
-        why = r.status().message();
-      }
-    }
-    if (!ok || s->history_.revision() != e.revision)
-      return parseError("session " + id + ": journal entry " + std::to_string(e.revision) + " does not replay: " + why);
-    ack.revision = e.revision;
-    s->rememberRequest(request, ack);
-    for (const StickerSpec& sticker : s->history_.current().stickers)
+  auto use = [&](const SessionState& state) {
+    for (const StickerSpec& sticker : state.stickers)
       for (const std::string* a : {&sticker.image, &sticker.mask})
         if (!a->empty()) used.insert(*a);
+  };
+  const uint64_t first_stored = record.journal.empty() ? record.last_revision + 1 : record.journal.front().revision;
+  if (record.snapshot) {
+    auto restored = EditHistory::fromSnapshotJson(record.snapshot->state_json);
+    if (restored && restored->revision() != record.snapshot->revision)
+      restored = parseError("history snapshot: it says revision " + std::to_string(restored->revision()) +
+                            ", the store has it as revision " + std::to_string(record.snapshot->revision));
+    if (restored) {
+      s->history_ = std::move(restored).value();
+      s->snapshot_revision_ = record.snapshot->revision;
+      s->snapshot_bytes_ = record.snapshot->state_json.size();
+    } else if (first_stored != 1) {
+      // The entries it covers are compacted away: without it the session cannot be rebuilt.
+      return parseError("session " + id + ": the stored snapshot (revision " +
+                        std::to_string(record.snapshot->revision) + ") is unreadable and the journal before revision " +
+                        std::to_string(first_stored) + " was compacted: " + restored.status().message());
+    }
+    // Else the journal is whole: replay all of it, as if there were no snapshot.
   }
+  if (first_stored > s->history_.revision() + 1)
+    return parseError("session " + id + ": the journal starts at revision " + std::to_string(first_stored) +
+                      " but the history is at revision " + std::to_string(s->history_.revision()) +
+                      " (entries missing)");
+  for (size_t k = 0; k < s->history_.stateCount(); ++k) use(s->history_.state(k));
+  for (const JournalEntry& e : record.journal) {
+    if (e.revision <= s->history_.revision()) continue;  // covered by the snapshot
+    auto why = [&](const std::string& what) {
+      return parseError("session " + id + ": journal entry " + std::to_string(e.revision) + " does not replay: " + what);
+    };
+    auto edit = parseJson(e.edit_json);
+    if (!edit) return why(edit.status().message());
+    auto prepared = s->history_.prepare(*edit, size, options_.limits);
+    if (!prepared) return why(prepared.status().message());
+    if (prepared->kind == PreparedEdit::Kind::kRepeat) return why("its request id was answered before");
+    s->history_.commit(std::move(prepared).value());
+    if (s->history_.revision() != e.revision) return why("the history is at revision " +
+                                                          std::to_string(s->history_.revision()));
+    s->tail_bytes_ += e.edit_json.size();
+    use(s->history_.current());
+  }
+  if (s->history_.revision() != record.last_revision)
+    return parseError("session " + id + ": the journal ends at revision " + std::to_string(s->history_.revision()) +
+                      ", the session is at revision " + std::to_string(record.last_revision));
   // Every asset the journal ever used is recorded as this session's (sessions stored before the
   // store kept references get theirs now; for the others this changes nothing).
   // Best effort: an asset that is gone (collected meanwhile) is the sticker's problem at paint
@@ -346,31 +370,113 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& i
       break;
     }
   }
+  {
+    // A long tail (a session journaled by a build without snapshots): snapshot it now.
+    std::lock_guard<std::mutex> lock(s->mu_);
+    s->maybeSnapshot(/*unloading=*/false);
+  }
   return s;
 }
 
 void SessionManager::evictIfNeeded() {
-  std::lock_guard<std::mutex> lock(mu_);
-  // Idle ones first: journaled, they come back on the next get().
-  const int64_t idle_before = (Clock::now() - options_.idle_unload).time_since_epoch().count();
-  for (auto it = live_.begin(); it != live_.end();) {
-    bool watched;
-    {
-      std::lock_guard<std::mutex> subs(it->second->sub_mu_);
-      watched = !it->second->subscribers_.empty();
+  std::vector<std::shared_ptr<LiveSession>> unloaded;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    // Idle ones first: journaled, they come back on the next get().
+    const int64_t idle_before = (Clock::now() - options_.idle_unload).time_since_epoch().count();
+    for (auto it = live_.begin(); it != live_.end();) {
+      bool watched;
+      {
+        std::lock_guard<std::mutex> subs(it->second->sub_mu_);
+        watched = !it->second->subscribers_.empty();
+      }
+      if (!watched && it->second->last_used_.load() < idle_before) {
+        unloaded.push_back(it->second);
+        it = live_.erase(it);
+      } else {
+        ++it;
+      }
     }
-    it = !watched && it->second->last_used_.load() < idle_before ? live_.erase(it) : std::next(it);
-  }
-  while (live_.size() > options_.max_live_sessions) {
-    auto victim = live_.end();
-    for (auto it = live_.begin(); it != live_.end(); ++it) {
-      std::lock_guard<std::mutex> subs(it->second->sub_mu_);
-      if (!it->second->subscribers_.empty()) continue;
-      if (victim == live_.end() || it->second->last_used_.load() < victim->second->last_used_.load()) victim = it;
+    while (live_.size() > options_.max_live_sessions) {
+      auto victim = live_.end();
+      for (auto it = live_.begin(); it != live_.end(); ++it) {
+        std::lock_guard<std::mutex> subs(it->second->sub_mu_);
+        if (!it->second->subscribers_.empty()) continue;
+        if (victim == live_.end() || it->second->last_used_.load() < victim->second->last_used_.load()) victim = it;
+      }
+      if (victim == live_.end()) break;  // every session has someone watching
+      unloaded.push_back(victim->second);
+      live_.erase(victim);  // journaled: it comes back on the next get()
     }
-    if (victim == live_.end()) return;  // every session has someone watching
-    live_.erase(victim);                // journaled: it comes back on the next get()
   }
+  // Outside mu_ (an edit holds its session's lock while it queues a snapshot).
+  if (!options_.snapshot_on_unload) return;
+  for (const auto& s : unloaded) {
+    std::lock_guard<std::mutex> lock(s->mu_);
+    s->maybeSnapshot(/*unloading=*/true);
+  }
+}
+
+void SessionManager::queueSnapshot(SnapshotJob job) {
+  {
+    std::lock_guard<std::mutex> lock(snap_mu_);
+    bool queued = false;
+    for (SnapshotJob& waiting : snap_queue_)
+      if (waiting.id == job.id) {  // not written yet: the newer one replaces it
+        if (job.history->revision() > waiting.history->revision()) waiting = job;
+        queued = true;
+      }
+    if (!queued) snap_queue_.push_back(std::move(job));
+  }
+  snap_cv_.notify_all();
+}
+
+void SessionManager::snapshotLoop() {
+  std::unique_lock<std::mutex> lock(snap_mu_);
+  for (;;) {
+    snap_cv_.wait(lock, [&] { return snap_stopping_ || !snap_queue_.empty(); });
+    if (snap_queue_.empty()) return;  // stopping, and everything queued is written
+    SnapshotJob job = std::move(snap_queue_.front());
+    snap_queue_.pop_front();
+    snap_busy_ = true;
+    lock.unlock();
+    writeSnapshot(job);
+    job = {};  // the history's states go here, not under the lock
+    lock.lock();
+    snap_busy_ = false;
+    snap_cv_.notify_all();  // flushSnapshots
+  }
+}
+
+void SessionManager::writeSnapshot(const SnapshotJob& job) {
+  const std::string& id = job.id;
+  const EditHistory& history = *job.history;
+  const std::string text = history.toSnapshotJson().dump();
+  const Status put = store_->putSnapshot(id, history.revision(), text);
+  if (put.isOk())
+    if (auto s = job.session.lock()) s->snapshot_bytes_ = text.size();
+  // Deleted meanwhile, or a newer snapshot already stored (by a later load of the same session):
+  // nothing to do.
+  if (put.code() == StatusCode::kNotFound || put.code() == StatusCode::kFailedPrecondition) return;
+  Expected<uint64_t> compacted = put.isOk() ? store_->compactJournal(id, history.revision()) : put;
+  std::lock_guard<std::mutex> lock(snap_mu_);
+  if (put.isOk()) ++snap_stats_.written;
+  if (compacted) {
+    snap_stats_.compacted += *compacted;
+  } else if (compacted.status().code() != StatusCode::kNotFound) {
+    // The journal stays as it is (longer than it needs to be); the next snapshot compacts it.
+    ++snap_stats_.failed;
+  }
+}
+
+void SessionManager::flushSnapshots() {
+  std::unique_lock<std::mutex> lock(snap_mu_);
+  snap_cv_.wait(lock, [&] { return snap_queue_.empty() && !snap_busy_; });
+}
+
+SessionManager::SnapshotStats SessionManager::snapshotStats() const {
+  std::lock_guard<std::mutex> lock(snap_mu_);
+  return snap_stats_;
 }
 
 void SessionManager::pin(const std::string& id) {
@@ -528,60 +634,55 @@ void SessionManager::renderLoop() {
 
 // ---------------------------------------------------------------------------------------------
 
-void LiveSession::rememberRequest(const std::string& request, const EditAck& ack) {
-  if (request.empty() || !requests_.emplace(request, ack).second) return;
-  request_order_.push_back(request);
-  if (request_order_.size() > kRememberedRequests) {
-    requests_.erase(request_order_.front());
-    request_order_.pop_front();
-  }
-}
-
 Expected<LiveSession::EditAck> LiveSession::edit(const json& original, const json& by,
                                                  const std::function<void(const EditAck&)>& acknowledge) {
   std::lock_guard<std::mutex> lock(mu_);
   if (removed_) return notFound("session " + id_ + " was deleted");
   touch();
-  json edit = original;
-  std::string request;
-  FLEXI_RETURN_IF_ERROR(takeRequestId(edit, &request));
-  if (auto seen = requests_.find(request); !request.empty() && seen != requests_.end()) {
-    EditAck again = seen->second;
-    again.repeated = true;
-    return again;
-  }
-  if (!edit.is_object() || !edit.contains("op") || !edit["op"].is_string())
-    return invalidArgument("an edit is a JSON object with a string \"op\"");
-  const std::string op = edit["op"].get<std::string>();
-  SessionStore& store = manager_->store();
-  EditAck ack;
-  if (op == "undo" || op == "redo") {
-    if (edit.size() != 1) return invalidArgument(op + " takes no fields");
-    if (op == "undo" ? !history_.canUndo() : !history_.canRedo()) return failedPrecondition("nothing to " + op);
-    json journaled = {{"op", op}};
-    if (!request.empty()) journaled["request"] = request;
-    FLEXI_ASSIGN_OR_RETURN(ack.revision, store.append(id_, history_.revision(), journaled.dump()));
-    op == "undo" ? history_.undo() : history_.redo();
-  } else {
-    FLEXI_ASSIGN_OR_RETURN(EditOutcome out,
-                           applyEdit(history_.current(), edit, engine_->meshSize(), manager_->options().limits));
-    // Before the journal: once the edit is acknowledged, deleting another session that uses the
-    // same photo must not take it away.
-    FLEXI_RETURN_IF_ERROR(referenceAssets(out.state));
-    // The journal keeps the request id, so that it is remembered after a restart.
-    FLEXI_ASSIGN_OR_RETURN(ack.revision, store.append(id_, history_.revision(), original.dump()));
-    history_.push(std::move(out.state), out.merge_key);
-    ack.created = out.created;
-    if (isDrag(edit)) last_drag_ = Clock::now();
-  }
-  FLEXI_ASSERT(ack.revision == history_.revision(), "journal and history revisions diverged");
-  rememberRequest(request, ack);
+  // The one edit path (the journal's replay in SessionManager::load takes it too).
+  FLEXI_ASSIGN_OR_RETURN(PreparedEdit prepared,
+                         history_.prepare(original, engine_->meshSize(), manager_->options().limits));
+  if (prepared.kind == PreparedEdit::Kind::kRepeat) return EditAck{prepared.first.revision, prepared.first.created, true};
+  // Before the journal: once the edit is acknowledged, deleting another session that uses the
+  // same photo must not take it away.
+  if (prepared.kind == PreparedEdit::Kind::kApply) FLEXI_RETURN_IF_ERROR(referenceAssets(prepared.outcome.state));
+  FLEXI_ASSIGN_OR_RETURN(const uint64_t journaled,
+                         manager_->store().append(id_, history_.revision(), prepared.journal_json));
+  const bool drag = prepared.drag;
+  tail_bytes_ += prepared.journal_json.size();
+  const EditAnswer answer = history_.commit(std::move(prepared));
+  FLEXI_ASSERT(answer.revision == journaled, "journal and history revisions diverged");
+  if (drag) last_drag_ = Clock::now();
+  const EditAck ack{answer.revision, answer.created, false};
   // Still under mu_: edits are serialized here, so their broadcasts are in revision order, and the
   // state is this revision's, not a later one's.
   if (acknowledge) acknowledge(ack);
   broadcast({{"op", "state"}, {"revision", ack.revision}, {"state", toJson(history_.current())}, {"by", by}});
   manager_->requestRender(shared_from_this());
+  maybeSnapshot(/*unloading=*/false);  // after the ack: the copy is cheap, the write is not here
   return ack;
+}
+
+void LiveSession::maybeSnapshot(bool unloading) {
+  if (removed_) return;
+  const ManagerOptions& o = manager_->options();
+  const uint64_t since = history_.revision() - snapshot_revision_;
+  if (since == 0) return;
+  const double relative = o.snapshot_tail_fraction * static_cast<double>(snapshot_bytes_.load());
+  const bool due =
+      (unloading && o.snapshot_on_unload) || (o.snapshot_every_revisions > 0 && since >= o.snapshot_every_revisions) ||
+      (o.snapshot_tail_bytes > 0 && tail_bytes_ >= o.snapshot_tail_bytes) ||
+      (o.snapshot_tail_fraction > 0 && tail_bytes_ >= o.snapshot_min_tail_bytes &&
+       static_cast<double>(tail_bytes_) >= relative);
+  if (!due) return;
+  snapshot_revision_ = history_.revision();
+  tail_bytes_ = 0;
+  manager_->queueSnapshot({id_, weak_from_this(), std::make_shared<const EditHistory>(history_)});
+}
+
+EditHistory LiveSession::history() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return history_;
 }
 
 Status LiveSession::referenceAssets(const SessionState& state) {
@@ -609,6 +710,9 @@ SessionState LiveSession::state() const {
 }
 
 json LiveSession::describe() const {
+  // What each mapping mode needs, so that clients keep no copy of the engine's rules.
+  json modes = json::object();
+  for (const MappingMode m : kAllMappingModes) modes[toString(m)] = {{"min_constraints", minimumConstraints(m)}};
   std::lock_guard<std::mutex> lock(mu_);
   const Atlas& atlas = engine_->atlas();
   return {
@@ -624,7 +728,8 @@ json LiveSession::describe() const {
         {"height", atlas.height},
         {"charts", atlas.stats.charts},
         {"generated", atlas.stats.generated}}},
-      {"renderer", engine_->rendererName()}};
+      {"renderer", engine_->rendererName()},
+      {"modes", std::move(modes)}};
 }
 
 void LiveSession::requestFrame() {

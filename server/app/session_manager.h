@@ -1,11 +1,22 @@
 #pragma once
 // The live sessions of a server: created from an uploaded mesh, kept in memory while used,
-// journaled in the store (server/store/session_store.h) edit by edit, reloaded by replaying the
-// journal after a restart or once idle ones were unloaded.
+// journaled in the store (server/store/session_store.h) edit by edit, reloaded from the newest
+// snapshot plus the journal entries after it, after a restart or once idle ones were unloaded.
 //
 // Edits. An edit is validated against the current state (session_state.h), appended to the store
 // as revision r + 1, and only then applied and acknowledged: an acknowledged edit survives kill -9.
-// Undo and redo are edits too ({"op": "undo"}): replaying the journal gives the same states.
+// Undo and redo are edits too ({"op": "undo"}): replaying the journal gives the same states. The
+// live edit and the replay go through the same two calls (EditHistory::prepare, then commit), so
+// they cannot disagree.
+//
+// Snapshots (bounded journals). Every snapshot_every_revisions revisions (or snapshot_tail_bytes
+// of journal), and when a session leaves memory or the manager stops, the session's history
+// (EditHistory::toSnapshotJson: undo/redo states, cursor, merge key, remembered request ids) is
+// stored as its snapshot and the journal entries it covers are deleted (compactJournal). The
+// history is copied under the session's lock after the edit's append committed and its ack went
+// out; serializing and writing happen on the manager's snapshot thread, off the edit's path. A
+// crash at any point loses nothing acknowledged: the entries go only after the snapshot that
+// covers them is durable, and a reload replays whatever the snapshot does not cover.
 //
 // Frames. Painting runs on the manager's own render threads, never in the edit's call: an edit
 // marks its session dirty and returns; a render thread paints the newest state and hands the
@@ -55,6 +66,21 @@ struct ManagerOptions {
   // DELETE /v1/sessions/{id} does, by a sweep every session_ttl / 10 (at most every minute).
   // 0 keeps sessions forever.
   std::chrono::seconds session_ttl{0};
+  // Snapshots and journal compaction (see the top of this file). A snapshot is written once this
+  // many revisions were journaled since the last one; 0: never by count.
+  uint64_t snapshot_every_revisions = 1000;
+  // ... or once the journal entries since the last snapshot hold this many bytes (edit JSON); 0:
+  // never by size. 1 MiB: about 7,000 drag steps.
+  size_t snapshot_tail_bytes = size_t{1} << 20;
+  // ... or once they hold this fraction of the last snapshot's size, and at least
+  // snapshot_min_tail_bytes: the journal left beside a snapshot then never outgrows it, so the
+  // store stays within about twice what the snapshot alone takes, and each snapshot written is paid
+  // for by at least half its size in edits. 0: off.
+  double snapshot_tail_fraction = 0.5;
+  size_t snapshot_min_tail_bytes = size_t{64} << 10;  // 64 KiB: about 450 drag steps
+  // Also when a session leaves memory (idle, or evicted for max_live_sessions) and when the manager
+  // stops, if anything was journaled since its last snapshot: its next load replays nothing.
+  bool snapshot_on_unload = true;
 };
 
 /// What a subscriber receives: one painted frame, encoded once for every subscriber. Immutable once
@@ -145,6 +171,14 @@ class SessionManager {
   uint64_t framesRendered() const { return frames_.load(); }
   /// Seconds each paint took (for /metrics), drained by the caller.
   std::vector<double> takeRenderSeconds();
+  /// Waits until every snapshot queued so far is stored and its journal compacted (tests, benchmarks).
+  void flushSnapshots();
+  struct SnapshotStats {
+    uint64_t written = 0;    // snapshots stored
+    uint64_t compacted = 0;  // journal entries deleted after them
+    uint64_t failed = 0;     // store errors (the journal then stays longer; nothing is lost)
+  };
+  SnapshotStats snapshotStats() const;
 
  private:
   friend class LiveSession;
@@ -159,6 +193,15 @@ class SessionManager {
                                                const std::string& id, TexturingSession::SetupProgress progress);
   void evictIfNeeded();
   void sweepLoop();
+  /// Queues `history` to be stored as the snapshot of session `id` (replacing a queued older one).
+  struct SnapshotJob {
+    std::string id;
+    std::weak_ptr<LiveSession> session;  // told the snapshot's size, if still alive
+    std::shared_ptr<const EditHistory> history;
+  };
+  void queueSnapshot(SnapshotJob job);
+  void snapshotLoop();
+  void writeSnapshot(const SnapshotJob& job);  // snapshot thread
 
   std::shared_ptr<SessionStore> store_;
   ManagerOptions options_;
@@ -186,6 +229,13 @@ class SessionManager {
   std::thread sweeper_;                         // session_ttl > 0
   std::condition_variable sweep_cv_;            // under queue_mu_ with stopping_
   std::atomic<uint64_t> frames_{0};
+  // The snapshot thread and its queue (under snap_mu_), each session at most once.
+  mutable std::mutex snap_mu_;
+  std::condition_variable snap_cv_;
+  std::deque<SnapshotJob> snap_queue_;
+  bool snap_busy_ = false, snap_stopping_ = false;
+  std::thread snapshotter_;
+  SnapshotStats snap_stats_;  // under snap_mu_
   std::mutex seconds_mu_;
   std::vector<double> render_seconds_;
 };
@@ -218,9 +268,12 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   /// ack before the state its edit made).
   Expected<EditAck> edit(const nlohmann::json& edit, const nlohmann::json& by = "rest",
                          const std::function<void(const EditAck&)>& acknowledge = {});
-  static constexpr size_t kRememberedRequests = 4096;
+  static constexpr size_t kRememberedRequests = EditHistory::kRememberedRequests;
   uint64_t revision() const;
   SessionState state() const;
+  /// A copy of the whole history (states, cursor, merge key, remembered requests), e.g. to compare
+  /// a reloaded session with one that never left memory.
+  EditHistory history() const;
   nlohmann::json describe() const;  // id, revision, state, mesh size, atlas size, renderer, undo/redo
 
   /// Paints the current state now, on the calling thread (REST downloads), full resolution.
@@ -251,12 +304,18 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   /// Records the assets of `state` this session has not recorded yet (SessionStore::addAssetRefs);
   /// under mu_.
   Status referenceAssets(const SessionState& state);
+  /// Queues a snapshot of the history when the policy asks for one (ManagerOptions::snapshot_*), or
+  /// with `unloading` when anything was journaled since the last one; under mu_.
+  void maybeSnapshot(bool unloading);
 
   SessionManager* manager_;
   std::string id_;
   std::string mesh_asset_;
-  mutable std::mutex mu_;  // history_, painted_*, last_drag_
-  EditHistory history_;
+  mutable std::mutex mu_;  // history_, painted_*, last_drag_, snapshot_revision_, tail_bytes_
+  EditHistory history_;    // also remembers the accepted request ids
+  uint64_t snapshot_revision_ = 0;  // of the last snapshot stored or queued (0: none)
+  size_t tail_bytes_ = 0;           // bytes journaled since then
+  std::atomic<size_t> snapshot_bytes_{0};  // size of the last snapshot stored (set by the snapshot thread)
   // The engine paints under engine_mu_ alone, so that edits (mu_) go on while a frame is painted
   // and are coalesced into the next one. Its mesh, atlas and renderer name never change after
   // creation and are read without the lock.
@@ -268,10 +327,6 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   std::atomic<bool> removed_{false};  // SessionManager::remove() deleted it (set under mu_)
   bool queued_ = false;
   std::chrono::steady_clock::time_point last_drag_{};
-  // Accepted request ids (under mu_), oldest first in request_order_.
-  void rememberRequest(const std::string& request, const EditAck& ack);
-  std::unordered_map<std::string, EditAck> requests_;
-  std::deque<std::string> request_order_;
   std::mutex sub_mu_;
   std::map<uint64_t, Subscriber> subscribers_;
   std::shared_ptr<const FrameEvent> latest_frame_;  // under sub_mu_

@@ -23,6 +23,13 @@
 //    revision r cannot both become r + 1.
 //  - A snapshot is the application's own serialized state at some revision, stored to make reloads
 //    fast: replay the journal entries after the snapshot's revision on top of it.
+//  - Compaction bounds the journal: once a snapshot at revision r is stored, compactJournal(r)
+//    deletes the entries it covers (revision <= r). The journal is then the entries after some
+//    revision c <= snapshot revision, still without gaps; revisions keep counting from
+//    last_revision (an append after compaction is last_revision + 1, as before). Never can an
+//    entry go that no snapshot covers, so the snapshot plus the stored entries always give the
+//    state at last_revision. A crash between putSnapshot and compactJournal leaves the covered
+//    entries in place (harmless: the next compaction takes them).
 //
 // Durability (the contract the application builds "acknowledged means durable" on): when a
 // mutating method returns OK, its effect survives a crash of the process (kill -9) and of the
@@ -40,8 +47,11 @@
 //    session included);
 //  - kFailedPrecondition: the session already exists (createSession), the expected revision is not
 //    the current one (append; the message states the current revision), a snapshot past the end
-//    of the journal or older than the stored one (putSnapshot);
-//  - kResourceExhausted: a configured size limit was exceeded, or the disk is full;
+//    of the journal or older than the stored one (putSnapshot), a compaction past the stored
+//    snapshot or without one (compactJournal);
+//  - kResourceExhausted: a configured size limit was exceeded;
+//  - kStorageFull: the disk (or quota) is full; kUnavailable: the storage refuses writes for now
+//    (a read-only file system, an unreachable or read-only database). Nothing was stored;
 //  - kIoError / kParseError: the storage failed or is corrupt (the message says what was being
 //    done and what the storage layer said).
 //
@@ -91,9 +101,11 @@ struct SessionRecord {
   std::int64_t created_ms = 0;        ///< creation time (ms since the Unix epoch)
   std::int64_t last_activity_ms = 0;  ///< last create / append / snapshot / touch (ms since the epoch)
   std::uint64_t last_revision = 0;    ///< revision of the last journal entry; 0 when the journal is empty
-  /// Every journal entry, in revision order (1..last_revision). The whole journal is returned even
-  /// when there is a snapshot; an application that restores from `snapshot` needs only the entries
-  /// with revision > snapshot->revision.
+  /// Every journal entry still stored, in revision order, without gaps, ending at last_revision:
+  /// 1..last_revision when the journal was never compacted, else c + 1..last_revision after
+  /// compactJournal(c) (c <= snapshot->revision). Entries a snapshot covers are returned too while
+  /// they are stored; an application that restores from `snapshot` needs only the entries with
+  /// revision > snapshot->revision.
   std::vector<JournalEntry> journal;
   /// The latest snapshot (highest revision), if any was stored.
   std::optional<SessionSnapshot> snapshot;
@@ -139,6 +151,11 @@ class SessionStore {
   virtual Status deleteSession(const std::string& id) = 0;
   /// Sets the session's last activity to now (e.g. when a client joins without editing); kNotFound.
   virtual Status touch(const std::string& id) = 0;
+  /// Whether the store can take writes now: a small write that reaches the disk (and is then
+  /// undone or harmless), without changing any session. OK, or why not: kStorageFull (no room),
+  /// kUnavailable (read-only, unreachable), kIoError. For readiness checks (/readyz); cheap enough
+  /// to call about once a second.
+  virtual Status checkWritable() = 0;
 
   // ---- Asset references --------------------------------------------------------------------------
 
@@ -165,6 +182,14 @@ class SessionStore {
   /// replacing older ones. Putting a snapshot at the stored snapshot's revision replaces it; at an
   /// older revision, or past the last revision, is kFailedPrecondition. Durable on return.
   virtual Status putSnapshot(const std::string& session_id, std::uint64_t revision, std::string_view state_json) = 0;
+  /// Deletes the session's journal entries with revision <= `through_revision` and returns how many
+  /// were deleted. The stored snapshot must cover them: `through_revision` <= its revision, else
+  /// kFailedPrecondition and nothing is deleted (also when there is no snapshot; 0 is always
+  /// allowed and deletes nothing). Idempotent: entries compacted before are not an error.
+  /// last_revision and the snapshot stay; append() goes on from last_revision. kNotFound for an
+  /// unknown session. Atomic and durable on return; a crash before it returns deletes all of
+  /// them or none.
+  virtual Expected<std::uint64_t> compactJournal(const std::string& session_id, std::uint64_t through_revision) = 0;
 };
 
 }  // namespace flexi::server

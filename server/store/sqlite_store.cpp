@@ -30,6 +30,8 @@ namespace fs = std::filesystem;
 
 constexpr const char* kAssetsDirName = "assets";
 constexpr const char* kTempPrefix = ".tmp-";
+// checkWritable() writes this much into the assets folder: a store that cannot hold it is not ready.
+constexpr std::size_t kWritableProbeBytes = 64 * 1024;
 constexpr std::size_t kMaxMediaTypeBytes = 255;
 
 std::int64_t nowMs() {
@@ -49,20 +51,35 @@ std::string quoteId(std::string_view s) {
 
 // ---- Errors -----------------------------------------------------------------------------------------
 
-StatusCode codeForSqlite(int rc) {
+// What a failed write says about the disk, from errno: the phrase the message ends with and the
+// code (a full disk and a read-only one are the operator's to fix, and retried by the client).
+struct DiskCondition {
+  StatusCode code;
+  const char* phrase;  // nullptr: nothing to add
+};
+DiskCondition diskCondition(int err, StatusCode otherwise) {
+  if (err == ENOSPC || err == EDQUOT) return {StatusCode::kStorageFull, "the data directory's disk is full"};
+  if (err == EROFS) return {StatusCode::kUnavailable, "the data directory is read-only"};
+  return {otherwise, nullptr};
+}
+
+DiskCondition conditionForSqlite(int rc, int system_errno) {
   switch (rc & 0xff) {
     case SQLITE_CORRUPT:
     case SQLITE_NOTADB:
-      return StatusCode::kParseError;
+      return {StatusCode::kParseError, nullptr};
     case SQLITE_FULL:
+      return {StatusCode::kStorageFull, "the data directory's disk is full"};
     case SQLITE_TOOBIG:
-      return StatusCode::kResourceExhausted;
-    default:
-      return StatusCode::kIoError;
+      return {StatusCode::kResourceExhausted, nullptr};
+    case SQLITE_READONLY:
+      return {StatusCode::kUnavailable, "the data directory is read-only"};
+    default:  // SQLITE_IOERR_*, SQLITE_CANTOPEN, ...: what the system said decides
+      return diskCondition(system_errno, StatusCode::kIoError);
   }
 }
 
-/// "<what>: <SQLite's message> (<name of the code>, code <n>)".
+/// "<what>: <SQLite's message> (<name of the code>, code <n>)[: <the disk's condition>]".
 Status sqliteError(sqlite3* db, int rc, std::string_view what) {
   std::string msg(what);
   msg += ": ";
@@ -71,13 +88,16 @@ Status sqliteError(sqlite3* db, int rc, std::string_view what) {
   msg += " (";
   msg += sqlite3_errstr(rc);
   msg += ", SQLite code " + std::to_string(rc) + ")";
-  return {codeForSqlite(rc), std::move(msg)};
+  const DiskCondition c = conditionForSqlite(rc, db ? sqlite3_system_errno(db) : 0);
+  if (c.phrase) msg += std::string(": ") + c.phrase;
+  return {c.code, std::move(msg)};
 }
 
 Status errnoError(std::string_view what, const fs::path& path, int err) {
   std::string msg = std::string(what) + " " + path.string() + ": " + std::strerror(err);
-  if (err == ENOSPC || err == EDQUOT) return resourceExhausted(std::move(msg));
-  return ioError(std::move(msg));
+  const DiskCondition c = diskCondition(err, StatusCode::kIoError);
+  if (c.phrase) msg += std::string(": ") + c.phrase;
+  return {c.code, std::move(msg)};
 }
 
 // ---- Connections and statements ---------------------------------------------------------------------
@@ -619,7 +639,7 @@ class SqliteStore final : public SessionStore {
           Stmt s,
           db.prepare("SELECT revision, edit_json, unix_ms FROM journal WHERE session_id = ?1 ORDER BY revision", what));
       s.bind(1, std::string_view(id));
-      rec.journal.reserve(static_cast<std::size_t>(rec.last_revision));
+      // Compaction may have left far fewer entries than last_revision: no reserve by revision.
       while (true) {
         FLEXI_ASSIGN_OR_RETURN(const bool row, s.step(what));
         if (!row) break;
@@ -757,6 +777,36 @@ class SqliteStore final : public SessionStore {
     return Status::ok();
   }
 
+  Status checkWritable() override {
+    // The asset files: room for a small file, written and synced as an asset is, then removed (a
+    // crash in between leaves a temp file, which open() cleans up).
+    const fs::path probe = assets_dir_ / (std::string(kTempPrefix) + std::to_string(::getpid()) + "-writable-probe");
+    {
+      const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+      if (fd < 0) return errnoError("checking that the store can write: creating", probe, errno);
+      const std::string zeros(kWritableProbeBytes, '\0');
+      std::size_t left = zeros.size();
+      int err = 0;
+      while (left > 0 && err == 0) {
+        const ssize_t n = ::write(fd, zeros.data() + (zeros.size() - left), left);
+        if (n < 0 && errno != EINTR) err = errno;
+        if (n > 0) left -= static_cast<std::size_t>(n);
+      }
+      if (err == 0 && ::fsync(fd) != 0) err = errno;
+      ::close(fd);
+      ::unlink(probe.c_str());
+      if (err != 0) return errnoError("checking that the store can write: writing", probe, err);
+    }
+    // The database: a committed write of the header (the schema version, set to what it is).
+    const std::string what = "checking that the store can write to its database";
+    std::lock_guard lock(write_mu_);
+    Transaction txn(*writer_);
+    FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
+    const std::string pragma = "PRAGMA user_version = " + std::to_string(kSqliteSchemaVersion);
+    FLEXI_RETURN_IF_ERROR(writer_->exec(pragma.c_str(), what));
+    return txn.commit(what);
+  }
+
   Expected<std::uint64_t> append(const std::string& session_id, std::uint64_t expected_revision,
                                  std::string_view edit_json) override {
     FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
@@ -814,11 +864,16 @@ class SqliteStore final : public SessionStore {
     }
     const std::int64_t now = nowMs();
     {
+      // Delete, then insert (in this one transaction): the old snapshot's pages go to the free list
+      // first and the new one reuses them. An in-place update writes the new record before it frees
+      // the old one, so every database would grow to hold two snapshots of each session.
+      FLEXI_ASSIGN_OR_RETURN(Stmt del, writer_->prepare("DELETE FROM snapshots WHERE session_id = ?1", what));
+      FLEXI_RETURN_IF_ERROR(del.bind(1, std::string_view(session_id)).run(what));
+    }
+    {
       FLEXI_ASSIGN_OR_RETURN(Stmt up,
                              writer_->prepare("INSERT INTO snapshots(session_id, revision, state_json, unix_ms) "
-                                              "VALUES(?1, ?2, ?3, ?4) ON CONFLICT(session_id) DO UPDATE SET "
-                                              "revision = excluded.revision, state_json = excluded.state_json, "
-                                              "unix_ms = excluded.unix_ms",
+                                              "VALUES(?1, ?2, ?3, ?4)",
                                               what));
       FLEXI_RETURN_IF_ERROR(up.bind(1, std::string_view(session_id))
                                 .bind(2, static_cast<std::int64_t>(revision))
@@ -832,6 +887,41 @@ class SqliteStore final : public SessionStore {
       FLEXI_RETURN_IF_ERROR(upd.bind(1, std::string_view(session_id)).bind(2, now).run(what));
     }
     return txn.commit(what);
+  }
+
+  Expected<std::uint64_t> compactJournal(const std::string& session_id, std::uint64_t through_revision) override {
+    FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
+    if (through_revision >= kMaxRevision) return invalidArgument("compaction revision out of range");
+    const std::string what = "compacting the journal of session " + quoteId(session_id);
+    std::lock_guard lock(write_mu_);
+    Transaction txn(*writer_);
+    FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
+    FLEXI_RETURN_IF_ERROR(lastRevision(session_id, what).status());  // kNotFound for an unknown session
+    if (through_revision == 0) return std::uint64_t{0};              // rolls back the empty transaction
+    {
+      // Checked under the write lock, in this transaction: no entry goes that the stored snapshot
+      // does not cover, whatever runs concurrently.
+      FLEXI_ASSIGN_OR_RETURN(Stmt s, writer_->prepare("SELECT revision FROM snapshots WHERE session_id = ?1", what));
+      s.bind(1, std::string_view(session_id));
+      FLEXI_ASSIGN_OR_RETURN(const bool row, s.step(what));
+      if (!row)
+        return failedPrecondition("journal of session " + quoteId(session_id) + " compacted through revision " +
+                                  std::to_string(through_revision) + ": there is no snapshot to cover it");
+      if (static_cast<std::uint64_t>(s.int64(0)) < through_revision)
+        return failedPrecondition("journal of session " + quoteId(session_id) + " compacted through revision " +
+                                  std::to_string(through_revision) + ": the snapshot covers only revisions up to " +
+                                  std::to_string(s.int64(0)));
+    }
+    {
+      FLEXI_ASSIGN_OR_RETURN(Stmt del,
+                             writer_->prepare("DELETE FROM journal WHERE session_id = ?1 AND revision <= ?2", what));
+      FLEXI_RETURN_IF_ERROR(
+          del.bind(1, std::string_view(session_id)).bind(2, static_cast<std::int64_t>(through_revision)).run(what));
+    }
+    const auto deleted = static_cast<std::uint64_t>(sqlite3_changes(writer_->handle()));
+    // synchronous=FULL: durable once COMMIT returns, like every other write.
+    FLEXI_RETURN_IF_ERROR(txn.commit(what));
+    return deleted;
   }
 
  private:

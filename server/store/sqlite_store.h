@@ -48,6 +48,17 @@
 // asset shared by an old session and a new one survives the deletion of the new one (and of the
 // old one). Only assets first stored by this version can be collected.
 //
+// Snapshots and compaction: putSnapshot deletes the session's old snapshot row and inserts the new
+// one in one transaction (rather than updating it in place, which writes the new record before
+// freeing the old and so keeps room for two snapshots per session). compactJournal deletes the
+// covered journal rows in one transaction, after checking under the write lock that the stored
+// snapshot covers them. Deleted rows' pages go to SQLite's free list and are reused by the next
+// appends and snapshots, so a session that snapshots and compacts periodically keeps the database
+// at about its snapshot plus one period of journal, however many edits it took (the file never
+// shrinks on its own: a journal that grew without compaction keeps its pages until VACUUM). A
+// kill -9 at any point leaves either the old or the new snapshot and either all or none of the
+// compacted rows (tests/server/store/sqlite_store_crash_test.cpp).
+//
 // Durability settings (fixed, not options, because the server's contract depends on them):
 //  - journal_mode=WAL: readers never block the writer and vice versa, and a commit is one
 //    sequential append to the WAL.

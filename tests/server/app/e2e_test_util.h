@@ -144,6 +144,7 @@ struct FixtureOptions {
   std::uint64_t max_body_bytes = 4ull * 1024 * 1024;
   std::chrono::milliseconds body_timeout{1000};
   std::string demo_session;  // ApiOptions::demo_session
+  std::filesystem::path data_dir;  // the store's directory; empty = "data" in the fixture's temp dir
   // Last word on the options (limits of the hardening tests), applied after the defaults above.
   std::function<void(ServerOptions&)> server;
   std::function<void(ManagerOptions&)> manager;
@@ -154,7 +155,7 @@ struct FixtureOptions {
 class ServerFixture {
  public:
   explicit ServerFixture(const FixtureOptions& fo = {}) : dir_("server") {
-    auto store = openSqliteStore((dir_.path() / "data").string());
+    auto store = openSqliteStore((fo.data_dir.empty() ? dir_.path() / "data" : fo.data_dir).string());
     if (!store) throw std::runtime_error("store: " + store.status().toString());
     store_ = std::shared_ptr<SessionStore>(std::move(store).value());
     ManagerOptions mo;

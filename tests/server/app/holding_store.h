@@ -54,6 +54,7 @@ class HoldingStore final : public SessionStore {
   Expected<std::vector<SessionSummary>> listSessions() override { return inner_->listSessions(); }
   Status deleteSession(const std::string& id) override { return inner_->deleteSession(id); }
   Status touch(const std::string& id) override { return inner_->touch(id); }
+  Status checkWritable() override { return inner_->checkWritable(); }
   Status addAssetRefs(const std::string& id, const std::vector<std::string>& assets) override {
     return inner_->addAssetRefs(id, assets);
   }

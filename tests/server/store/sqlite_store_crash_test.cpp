@@ -234,5 +234,77 @@ TEST(SqliteStoreCrash, DeletedSessionsAssetsNeitherDangleNorComeBackAfterKill9) 
   EXPECT_LE(sessions->size(), 2u);
 }
 
+
+// Bounded journals (issue 16): the child appends, and every few revisions stores a large snapshot
+// and compacts the journal it covers, so that most of its time is spent inside those two
+// transactions; the parent kills it at a random point. Nothing acknowledged is lost: the snapshot
+// and the journal left together reach at least the last acknowledged revision, the journal is a
+// gap-free suffix that starts no later than just after the snapshot, and the snapshot is whole.
+std::string snapshotFor(std::uint64_t revision) {
+  std::string s = cat({"snapshot@", std::to_string(revision), ":"});
+  s.append(256 * 1024, static_cast<char>('a' + revision % 26));
+  return s;
+}
+
+TEST(SqliteStoreCrash, SnapshotsAndCompactionLoseNoAcknowledgedAppendUnderKill9) {
+  TempDir dir;
+  {
+    auto store = openSqliteStore(dir.str());
+    ASSERT_TRUE(store) << store.status().toString();
+    ASSERT_TRUE((*store)->createSession("s", "{}"));
+  }
+  std::random_device rd;
+  const unsigned seed = rd();
+  SCOPED_TRACE(cat({"seed ", std::to_string(seed)}));
+  std::mt19937 rng(seed);
+  std::uniform_int_distribution<std::size_t> kill_after(10, 120);
+  constexpr std::uint64_t kEvery = 3;  // a snapshot and a compaction after every third append
+
+  std::uint64_t start = 0;
+  for (int round = 0; round < 4; ++round) {
+    const std::size_t n = kill_after(rng);
+    SCOPED_TRACE(cat({"round ", std::to_string(round)}) + cat({", kill after ", std::to_string(n)}));
+    const std::vector<std::uint64_t> acked = runAndKill(n, [&](int out) {
+      auto store = openSqliteStore(dir.str());
+      if (!store) return 2;
+      for (std::uint64_t r = start;; ++r) {
+        Expected<std::uint64_t> rev = (*store)->append("s", r, editFor(r + 1));
+        if (!rev || *rev != r + 1) return 3;
+        if (!writeAll(out, &*rev, sizeof(*rev))) return 4;  // acknowledged only now
+        if (*rev % kEvery != 0) continue;
+        if (!(*store)->putSnapshot("s", *rev, snapshotFor(*rev))) return 5;
+        if (!(*store)->compactJournal("s", *rev)) return 6;
+      }
+    });
+    ASSERT_GE(acked.size(), n);
+    for (std::size_t i = 0; i < acked.size(); ++i) ASSERT_EQ(acked[i], start + i + 1);
+
+    auto store = openSqliteStore(dir.str());
+    ASSERT_TRUE(store) << store.status().toString();
+    Expected<SessionRecord> rec = (*store)->loadSession("s");
+    ASSERT_TRUE(rec) << rec.status().toString();
+    ASSERT_GE(rec->last_revision, acked.back());
+    EXPECT_LE(rec->last_revision, acked.back() + 1);
+    const std::uint64_t snap = rec->snapshot ? rec->snapshot->revision : 0;
+    if (rec->snapshot) {
+      EXPECT_EQ(rec->snapshot->state_json, snapshotFor(snap)) << "a torn or foreign snapshot";
+      EXPECT_EQ(snap % kEvery, 0u);
+      EXPECT_LE(snap, rec->last_revision);
+    }
+    // The journal: snap + 1 .. last_revision at least (entries the snapshot covers may remain, when
+    // the kill came between the snapshot and its compaction), without gaps.
+    const std::uint64_t first = rec->journal.empty() ? rec->last_revision + 1 : rec->journal.front().revision;
+    ASSERT_LE(first, snap + 1) << "entries neither in the snapshot nor in the journal";
+    ASSERT_EQ(rec->journal.size(), rec->last_revision + 1 - first);
+    for (std::size_t i = 0; i < rec->journal.size(); ++i) {
+      ASSERT_EQ(rec->journal[i].revision, first + i);
+      ASSERT_EQ(rec->journal[i].edit_json, editFor(first + i));
+    }
+    // Compaction ran whenever it could: at most the entries of the last interval are covered twice.
+    EXPECT_GE(first + kEvery, snap + 1);
+    start = rec->last_revision;
+  }
+}
+
 }  // namespace
 }  // namespace flexi::server
