@@ -52,6 +52,8 @@ set(FLEXI_INSTALL_DATADIR ${CMAKE_INSTALL_DATADIR}/flexistickers)
 # Where the modules opened on first use go (libflexi_image_oiio.so, libflexi_render_egl.so:
 # core/common/module_loader.h); the executable finds them relative to itself, like the data files.
 set(FLEXI_INSTALL_MODULEDIR ${CMAKE_INSTALL_LIBDIR}/flexistickers)
+# ... and where they are built (core/ and server/ add theirs): <build>/lib/flexistickers.
+set(FLEXI_MODULE_OUTPUT_DIR ${PROJECT_BINARY_DIR}/lib/flexistickers)
 
 add_subdirectory(core)
 add_subdirectory(protocol)

@@ -238,6 +238,11 @@ int main(int argc, char** argv) {
       ->envname("FLEXI_DATA")
       ->capture_default_str();
   serve_cmd
+      ->add_option("--store", serve.store,
+                   "Shared session store instead of SQLite in --data: a PostgreSQL connection URI, "
+                   "postgresql://user@host:port/db (password: ~/.pgpass or PGPASSFILE)")
+      ->envname("FLEXI_STORE");
+  serve_cmd
       ->add_option("--web", serve.web, "Directory of the web client's files (default: the build's web_client/dist)")
       ->envname("FLEXI_WEB");
   serve_cmd->add_option("--token", serve.token, "Bearer token required by the REST API (default: none)")

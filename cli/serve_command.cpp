@@ -7,6 +7,7 @@
 
 #include "server/app/api.h"
 #include "server/app/demo_session.h"
+#include "server/store/postgres_store.h"
 #include "server/store/sqlite_store.h"
 #include "server/transport/server.h"
 
@@ -54,9 +55,22 @@ int runServe(const ServeArgs& a) {
   if (a.port < 0 || a.port > 65535) return fail("--port must be 0..65535");
   auto kind = render::parseRendererKind(a.renderer);
   if (!kind) return fail("--renderer: " + kind.status().message());
-  auto opened = server::openSqliteStore(a.data);
-  if (!opened) return fail("--data " + a.data + ": " + opened.status().message());
-  std::shared_ptr<server::SessionStore> store = std::move(opened).value();
+  // --store postgresql://... selects the shared store; without it, SQLite in --data.
+  std::shared_ptr<server::SessionStore> store;
+  std::string store_description;
+  if (!a.store.empty()) {
+    if (!server::isPostgresConninfo(a.store))
+      return fail("--store: expected a PostgreSQL URI, postgresql://user@host:port/db (or none for SQLite in --data)");
+    store_description = server::describeConninfo(a.store);
+    auto opened = server::openPostgresStore(a.store);
+    if (!opened) return fail("--store " + store_description + ": " + opened.status().message());
+    store = std::move(opened).value();
+  } else {
+    store_description = a.data;
+    auto opened = server::openSqliteStore(a.data);
+    if (!opened) return fail("--data " + a.data + ": " + opened.status().message());
+    store = std::move(opened).value();
+  }
 
   server::ManagerOptions mo;
   mo.texturing.atlas_size = a.atlas_size;
@@ -122,7 +136,7 @@ int runServe(const ServeArgs& a) {
   const std::string base = "http://" + (a.host.find(':') != std::string::npos ? "[" + a.host + "]" : a.host) + ":" +
                            std::to_string(srv.port());
   std::fprintf(stderr, "flexistickers: serving on %s (store %s, renderer %s, web %s)\n", base.c_str(),
-               a.data.c_str(), a.renderer.c_str(), ao.web_root.empty() ? "none" : ao.web_root.c_str());
+               store_description.c_str(), a.renderer.c_str(), ao.web_root.empty() ? "none" : ao.web_root.c_str());
   if (!demo.empty())
     std::fprintf(stderr, "demo session: %s/?session=%s  (REST: %s/v1/sessions/%s)\n", base.c_str(), demo.c_str(),
                  base.c_str(), demo.c_str());

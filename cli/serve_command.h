@@ -1,7 +1,8 @@
 #pragma once
 // `flexistickers serve`: the product's main job. One process, one port: the REST API, the
 // WebSocket protocol and the web client's files (server/app/api.h), sessions journaled in the
-// embedded SQLite store under --data (server/store), a demo session on the first start.
+// embedded SQLite store under --data or in PostgreSQL with --store (server/store), a demo session
+// on the first start.
 
 #include <optional>
 #include <string>
@@ -13,6 +14,7 @@ struct ServeArgs {
   std::string host = "127.0.0.1";
   int port = 8080;
   std::string data = "flexistickers-data";  // the store's directory
+  std::string store;                        // "" = SQLite in `data`; postgresql://... = PostgreSQL
   std::string web;                          // web client files ("" = the build's web_client/dist if any)
   std::string token;                        // bearer token for /v1 ("" = none)
   std::vector<std::string> origins;         // allowed WebSocket Origins ("" = any)

@@ -17,7 +17,6 @@ target_link_libraries(flexi_core
 # ---- Modules opened on first use (core/common/module_loader.h) ----------------------------------
 # Built into <build>/lib/flexistickers and installed into <prefix>/${FLEXI_INSTALL_MODULEDIR};
 # the loader finds them relative to the running executable, in either tree.
-set(FLEXI_MODULE_OUTPUT_DIR ${PROJECT_BINARY_DIR}/lib/flexistickers)
 file(RELATIVE_PATH FLEXI_MODULEDIR_FROM_BINDIR ${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_BINDIR}
      ${CMAKE_INSTALL_PREFIX}/${FLEXI_INSTALL_MODULEDIR})
 set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/common/module_loader.cpp APPEND PROPERTY

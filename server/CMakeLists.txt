@@ -38,11 +38,15 @@ target_link_libraries(flexi_server_app
 
 # flexi::server_store — the durable sessions: the SessionStore interface (assets by content hash,
 # append-only session journals, snapshots) and its embedded implementation on SQLite (WAL,
-# synchronous=FULL) with assets as files. Stores bytes and JSON strings; knows nothing of meshes
-# or HTTP. SQLite and libcrypto (SHA-256) stay private: the interface exposes neither.
+# synchronous=FULL) with assets as files, and its shared implementation on PostgreSQL (libpq,
+# synchronous_commit=on, assets as bytea) for several nodes. Stores bytes and JSON strings; knows
+# nothing of meshes or HTTP. SQLite, libpq and libcrypto (SHA-256) stay private: the interface
+# exposes none of them.
 find_package(SQLite3 REQUIRED)
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)
+pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)
 add_library(flexi_server_store STATIC
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/postgres_store_loader.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/store/sha256.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/store/sqlite_store.cpp)
 add_library(flexi::server_store ALIAS flexi_server_store)
@@ -51,3 +55,20 @@ target_include_directories(flexi_server_store PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(flexi_server_store
   PUBLIC flexi::core Threads::Threads
   PRIVATE SQLite::SQLite3 OpenSSL::Crypto flexi_warnings)
+# libflexi_store_postgres.so — the PostgreSQL store (postgres_store.cpp) with libpq, opened by
+# postgres_store_loader.cpp on the first --store postgresql://... (server/store/postgres_module.h):
+# libpq's 21 libraries stay out of every other run. Only its entry point is exported.
+add_library(flexi_store_postgres MODULE
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/postgres_store.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/store/sha256.cpp
+  ${PROJECT_SOURCE_DIR}/core/common/status.cpp)
+target_compile_features(flexi_store_postgres PRIVATE cxx_std_20)
+target_include_directories(flexi_store_postgres PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(flexi_store_postgres PRIVATE PkgConfig::LIBPQ OpenSSL::Crypto Threads::Threads flexi_warnings)
+set(FLEXI_STORE_POSTGRES_MAP ${CMAKE_CURRENT_SOURCE_DIR}/store/postgres_module.map)
+target_link_options(flexi_store_postgres PRIVATE LINKER:-z,defs LINKER:--version-script=${FLEXI_STORE_POSTGRES_MAP})
+set_target_properties(flexi_store_postgres PROPERTIES
+  LIBRARY_OUTPUT_DIRECTORY ${FLEXI_MODULE_OUTPUT_DIR} LINK_DEPENDS ${FLEXI_STORE_POSTGRES_MAP}
+  CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+add_dependencies(flexi_server_store flexi_store_postgres)
+install(TARGETS flexi_store_postgres LIBRARY DESTINATION ${FLEXI_INSTALL_MODULEDIR})

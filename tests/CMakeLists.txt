@@ -132,7 +132,17 @@ endif()
 # builds or other programs would leave (newer schema version, foreign tables).
 if(TARGET flexi_server_tests)
   find_package(SQLite3 REQUIRED)
-  target_link_libraries(flexi_server_tests PRIVATE flexi::server_store SQLite::SQLite3)
+  # libpq too: the PostgreSQL store's tests look at and tamper with its schema beside it.
+  pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)
+  target_link_libraries(flexi_server_tests PRIVATE flexi::server_store SQLite::SQLite3 PkgConfig::LIBPQ)
+  # The store tests' PostgreSQL cases (the contract's */postgresql, PostgresStore*) against a
+  # throwaway server that with_postgres.sh initdb's, starts on a free port and removes again; the
+  # discovered copies of those cases skip without it. 77 (skipped) without PostgreSQL's server
+  # binaries; tools.installed makes that a failure where tools/install_deps.sh ran.
+  add_test(NAME store.postgresql
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/server/store/with_postgres.sh $<TARGET_FILE:flexi_server_tests>
+                   --gtest_filter=*/postgresql:PostgresStore*)
+  set_tests_properties(store.postgresql PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 180)
 endif()
 
 # The message parser fuzz target (tests/fuzz): under clang with FLEXI_BUILD_FUZZ, a libFuzzer

@@ -34,6 +34,9 @@ need "node 20 or newer (playwright-core needs it)" "bash tools/node20.sh, then r
 need "draco_decoder (found at configure time: '${draco}')" "apt-get install draco, then re-run cmake" \
   test -n "$draco" -a -x "$draco"
 need "chromium at $chromium" "apt-get install chromium" test -x "$chromium"
+# The PostgreSQL store's tests start their own server (tests/server/store/with_postgres.sh).
+need "PostgreSQL server binaries (initdb, pg_ctl in /usr/lib/postgresql/*/bin)" "apt-get install postgresql" \
+  bash -c 'for d in /usr/lib/postgresql/*/bin; do [ -x "$d/initdb" ] && [ -x "$d/pg_ctl" ] && exit 0; done; exit 1'
 # The npm packages: every `npm ci --prefix DIR` of tools/test.sh, each dependency of DIR/package.json
 # present in DIR/node_modules (ajv for the schema check, gltf-validator, ws, playwright-core, ...).
 while read -r dir; do

@@ -16,6 +16,8 @@ packages=(
   libegl-dev libopengl-dev libegl-mesa0 libgl1-mesa-dri  # headless OpenGL 4.5 (EGL surfaceless, llvmpipe)
   libboost1.74-dev libboost-system1.74-dev  # Beast/Asio: HTTP and WebSocket server
   libsqlite3-dev           # the server's embedded session store (WAL, one file per data directory)
+  libpq-dev                # libpq: the shared session store on PostgreSQL (--store postgresql://...)
+  postgresql               # PostgreSQL 15 server: its store tests start one (tests/server/store/with_postgres.sh)
   libssl-dev               # libcrypto's SHA-256: content ids of the stored assets
   libgtest-dev libgmock-dev libbenchmark-dev  # tests and benchmarks
   nodejs npm               # the JSON Schema reference validator (ajv) used by the protocol tests
@@ -35,8 +37,14 @@ for p in "${missing[@]}"; do [ -n "$p" ] && todo+=("$p"); done
 if [ ${#todo[@]} -gt 0 ]; then
   echo "installing: ${todo[*]}"
   export DEBIAN_FRONTEND=noninteractive
+  # Debian's postgresql package creates and starts a cluster of its own on port 5432; the tests
+  # start their own throwaway one and the server is pointed at an existing database, so none here.
+  if [[ " ${todo[*]} " == *" postgresql "* ]] && [ ! -e /etc/postgresql-common/createcluster.conf ]; then
+    mkdir -p /etc/postgresql-common
+    echo "create_main_cluster = false" > /etc/postgresql-common/createcluster.conf
+  fi
   apt-get update -q
-  apt-get install -y -q --no-install-recommends "${todo[@]}"
+  apt-get install -y -q --no-install-recommends -o Dpkg::Options::=--force-confdef -o Dpkg::Options::=--force-confold "${todo[@]}"
 fi
 
 # Node.js 20 or newer for the browser tests (playwright-core needs it). Debian 12's own nodejs is

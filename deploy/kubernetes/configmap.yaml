@@ -15,6 +15,10 @@ data:
   FLEXI_PORT: "8080"
   # The PersistentVolumeClaim `data`, mounted here by the StatefulSet.
   FLEXI_DATA: /var/lib/flexistickers
+  # The shared PostgreSQL store instead of SQLite in FLEXI_DATA, postgresql://user@host:port/db;
+  # empty: SQLite. Credentials do not belong here: a password file from a Secret (PGPASSFILE), or
+  # the whole variable from a Secret like the token.
+  FLEXI_STORE: ""
   # Empty: the image's installed editor, /usr/share/flexistickers/web.
   FLEXI_WEB: ""
   # Origins allowed to open a WebSocket (comma-separated); empty: any. Set it to the public origin.

@@ -74,6 +74,8 @@ TracedRun runTraced(const fs::path& scratch, const std::string& args, const std:
 const char* const kImageLibraries[] = {"libflexi_image_oiio", "libOpenImageIO", "libopencv", "libavcodec", "libgdal",
                                        "libpoppler",          "libhdf5",        "libopenvdb"};
 const char* const kEglLibraries[] = {"libflexi_render_egl", "libEGL", "libOpenGL", "libgbm"};
+// What only the PostgreSQL store's module brings (libpq and its Kerberos, LDAP, GnuTLS, SASL).
+const char* const kPostgresLibraries[] = {"libflexi_store_postgres", "libpq", "libgssapi_krb5", "libldap"};
 // GLVND's GLX and dispatch libraries: OpenImageIO's OpenCV needs them too, so only a process with
 // neither module is free of them.
 const char* const kGlxLibraries[] = {"libGLX", "libGLdispatch"};
@@ -128,6 +130,8 @@ TEST_F(Startup, HelpMapsNeitherOpenImageIONorEgl) {
     EXPECT_FALSE(r.loadedAny(lib)) << lib << " loaded by --help:\n" << r.loadedList();
   for (const char* lib : kGlxLibraries)
     EXPECT_FALSE(r.loadedAny(lib)) << lib << " loaded by --help:\n" << r.loadedList();
+  for (const char* lib : kPostgresLibraries)
+    EXPECT_FALSE(r.loadedAny(lib)) << lib << " loaded by --help:\n" << r.loadedList();
 }
 
 TEST_F(Startup, MapMapsNeitherOpenImageIONorEgl) {
@@ -139,6 +143,8 @@ TEST_F(Startup, MapMapsNeitherOpenImageIONorEgl) {
     EXPECT_FALSE(r.loadedAny(lib)) << lib << " loaded by map:\n" << r.loadedList();
   for (const char* lib : kEglLibraries) EXPECT_FALSE(r.loadedAny(lib)) << lib << " loaded by map:\n" << r.loadedList();
   for (const char* lib : kGlxLibraries) EXPECT_FALSE(r.loadedAny(lib)) << lib << " loaded by map:\n" << r.loadedList();
+  for (const char* lib : kPostgresLibraries)
+    EXPECT_FALSE(r.loadedAny(lib)) << lib << " loaded by map:\n" << r.loadedList();
 }
 
 TEST_F(Startup, TextureOnTheCpuBackendLoadsTheImageModuleAndNoEgl) {
@@ -168,6 +174,20 @@ TEST_F(Startup, WithoutTheImageModuleImageCommandsFailClearlyAndMapStillWorks) {
                                     path("constraints.json") + " --out " + path("mapping2.json"),
                                 env);
   EXPECT_EQ(m.exit_code, 0) << m.stderr_text;
+}
+
+// --store postgresql://... opens the PostgreSQL module (and libpq) on demand: without the module
+// serve refuses to start with one line saying so (no password echoed), and nothing else needs it.
+TEST_F(Startup, WithoutThePostgresModuleServeOnPostgresFailsClearly) {
+  const fs::path empty = moduleDirWith("no_postgres", {"libflexi_image_oiio.so"});
+  const std::string env = "FLEXI_MODULE_DIR='" + empty.string() + "'";
+  const TracedRun r = runTraced(
+      *dir_, "serve --port 0 --no-demo --store postgresql://flexi:s3cret@127.0.0.1:1/flexi --data " + path("pgdata"), env);
+  EXPECT_NE(r.exit_code, 0) << r.stderr_text;
+  EXPECT_NE(r.stderr_text.find("no PostgreSQL support: libflexi_store_postgres.so not found"), std::string::npos)
+      << r.stderr_text;
+  EXPECT_EQ(r.stderr_text.find("s3cret"), std::string::npos) << "the password was printed: " << r.stderr_text;
+  for (const char* lib : {"libpq", "libgssapi_krb5"}) EXPECT_FALSE(r.loadedAny(lib)) << lib << "\n" << r.loadedList();
 }
 
 TEST_F(Startup, WithoutTheEglModuleAutoPaintsOnTheCpuAndEglSaysWhy) {
