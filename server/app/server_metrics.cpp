@@ -18,6 +18,11 @@ Response ServerMetrics::render(const Request& req, SessionManager& sessions,
   counter("flexi_edits_total", "edits applied through REST", edits.load());
   counter("flexi_frames_total", "atlas frames painted for WebSocket clients", sessions.framesRendered());
   gauge("flexi_live_sessions", "sessions in memory", double(sessions.liveSessions()));
+  const SessionManager::SnapshotStats snapshots = sessions.snapshotStats();
+  counter("flexi_snapshots_written_total", "session snapshots stored (bounded journals)", snapshots.written);
+  counter("flexi_journal_entries_compacted_total", "journal entries deleted after a snapshot", snapshots.compacted);
+  counter("flexi_snapshot_failures_total", "snapshots or compactions the store refused (nothing lost)",
+          snapshots.failed);
   // Paint latency histogram (seconds): the frames since the last scrape join the cumulative buckets.
   const double bounds[8] = {0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0};
   {

@@ -9,6 +9,7 @@
 #include <memory>
 #include <string>
 
+#include "server/app/api.h"
 #include "server/app/session_manager.h"
 #include "server/app/session_state.h"
 #include "server/store/sqlite_store.h"
@@ -260,6 +261,17 @@ TEST(SessionReload, AReloadedSessionIsIndistinguishableFromOneThatNeverRestarted
     EXPECT_EQ(rec->journal.front().revision, rec->snapshot->revision + 1);
     EXPECT_EQ(stats.compacted, rec->snapshot->revision);
     EXPECT_EQ(rec->journal.back().revision, rec->last_revision);
+    // An operator sees the same in /metrics.
+    Api api(*sessions, {});
+    const auto metrics = std::get<Response>(api.handle(Request{http::verb::get, "/metrics", 11}));
+    ASSERT_EQ(metrics.result_int(), 200u);
+    EXPECT_NE(metrics.body().find("\nflexi_snapshots_written_total " + std::to_string(stats.written) + "\n"),
+              std::string::npos)
+        << metrics.body();
+    EXPECT_NE(metrics.body().find("\nflexi_journal_entries_compacted_total " + std::to_string(stats.compacted) + "\n"),
+              std::string::npos)
+        << metrics.body();
+    EXPECT_NE(metrics.body().find("\nflexi_snapshot_failures_total 0\n"), std::string::npos) << metrics.body();
     // The twin's journal is whole.
     EXPECT_EQ(twins->store().loadSession((*twin)->id())->journal.size(), (*twin)->revision());
   }
