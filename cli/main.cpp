@@ -285,6 +285,17 @@ int main(int argc, char** argv) {
       ->envname("FLEXI_SESSION_TTL")
       ->capture_default_str();
   serve_cmd
+      ->add_option("--snapshot-every", serve.snapshot_every,
+                   "Snapshot a session (and compact its journal) every this many edits, so that a reload replays "
+                   "at most that many; 0: not by count")
+      ->envname("FLEXI_SNAPSHOT_EVERY")
+      ->capture_default_str();
+  serve_cmd
+      ->add_option("--snapshot-tail-bytes", serve.snapshot_tail_bytes,
+                   "... or once the edits journaled since the last snapshot hold this many bytes; 0: not by size")
+      ->envname("FLEXI_SNAPSHOT_TAIL_BYTES")
+      ->capture_default_str();
+  serve_cmd
       ->add_option("--max-connections-per-address", serve.max_connections_per_address,
                    "Open connections from one client address (0 = unlimited; trusted proxies are exempt)")
       ->envname("FLEXI_MAX_CONNECTIONS_PER_ADDRESS")

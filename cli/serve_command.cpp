@@ -81,6 +81,9 @@ int runServe(const ServeArgs& a) {
   const auto ttl = parseDurationSeconds(a.session_ttl);
   if (!ttl) return fail("--session-ttl: expected seconds or a duration like 90s, 15m, 12h, 30d; got \"" + a.session_ttl + "\"");
   mo.session_ttl = std::chrono::seconds(*ttl);
+  if (a.snapshot_every < 0 || a.snapshot_tail_bytes < 0) return fail("--snapshot-every and --snapshot-tail-bytes must be >= 0");
+  mo.snapshot_every_revisions = static_cast<uint64_t>(a.snapshot_every);
+  mo.snapshot_tail_bytes = static_cast<size_t>(a.snapshot_tail_bytes);
   if (a.max_connections_per_address < 0 || a.max_websockets_per_address < 0 || a.max_ws_queued_bytes < 0)
     return fail("the per-address limits and --max-ws-queued-bytes must be >= 0");
   server::SessionManager sessions(store, mo);

@@ -28,6 +28,8 @@ struct ServeArgs {
   double messages_per_second = 200;
   bool no_demo = false;
   std::string session_ttl = "0";               // idle sessions older than this are deleted ("0" = never)
+  long long snapshot_every = 1000;             // a session snapshot every this many revisions (0 = not by count)
+  long long snapshot_tail_bytes = 1LL << 20;   // ... or once the journal since the last one is this big (0 = not by size)
   int max_connections_per_address = 256;       // 0 = unlimited
   int max_websockets_per_address = 128;        // 0 = unlimited
   std::vector<std::string> trusted_proxies;    // balancer addresses (X-Forwarded-For trusted from them)

@@ -36,6 +36,10 @@ data:
   FLEXI_NO_DEMO: ""
   # Delete sessions idle for longer than this (90s, 15m, 12h, 30d); "0" keeps them forever.
   FLEXI_SESSION_TTL: "0"
+  # A session snapshot (and journal compaction) every this many edits, or once the journal since
+  # the last one holds this many bytes ("0": not by that measure).
+  FLEXI_SNAPSHOT_EVERY: "1000"
+  FLEXI_SNAPSHOT_TAIL_BYTES: "1048576"
   FLEXI_MAX_CONNECTIONS_PER_ADDRESS: "256"
   FLEXI_MAX_WEBSOCKETS_PER_ADDRESS: "128"
   # The ingress controller's pod addresses when they are stable (comma-separated IP literals):

@@ -185,6 +185,54 @@ TEST(DurabilityE2E, WebSocketEditsInFlightAtKill9) {
   EXPECT_TRUE(second.process->waitExit(5000ms));
 }
 
+// --snapshot-every bounds what a restart replays: with a snapshot every 5 edits, 12 edits and a
+// kill -9 (no snapshot at a clean stop) leave a snapshot at revision 10 or later and only the
+// journal after it; with the default (1000) the same run leaves no snapshot at all.
+TEST(DurabilityE2E, SnapshotEveryBoundsTheJournalARestartReplays) {
+  for (const bool every5 : {true, false}) {
+    SCOPED_TRACE(every5 ? "--snapshot-every 5" : "the default");
+    const TempDir dir("snapshot_every");
+    const std::filesystem::path data = dir.path() / "data";
+    Serve serve;
+    ASSERT_NO_FATAL_FAILURE(startServe(data, &serve, every5 ? std::vector<std::string>{"--snapshot-every", "5"}
+                                                           : std::vector<std::string>{}));
+    const std::string base = "/v1/sessions/" + serve.demo;
+    const json session = jsonBody(httpCall(serve.port, http::verb::get, base));
+    const uint64_t start = session["revision"];
+    const std::string c = session["state"]["stickers"][0]["constraints"][0]["id"];
+    for (int k = 0; k < 12; ++k) {
+      const HttpRes r = httpCall(serve.port, http::verb::patch, base + "/stickers/s1/constraints/" + c,
+                                 json{{"image", {100.0 + k, 200.0}}}.dump());
+      ASSERT_EQ(r.result_int(), 200u) << describe(r);
+    }
+    // The snapshot thread writes after the acks: wait until the store shows it (bounded), then crash.
+    const uint64_t last = start + 12;
+    const auto deadline = std::chrono::steady_clock::now() + 10s;
+    auto snapshotted = [&] {
+      const HttpRes m = httpCall(serve.port, http::verb::get, "/metrics");
+      return m.body().find("\nflexi_snapshots_written_total 0\n") == std::string::npos;
+    };
+    if (every5)
+      while (!snapshotted() && std::chrono::steady_clock::now() < deadline) std::this_thread::sleep_for(20ms);
+    serve.process->kill(SIGKILL);
+    ASSERT_TRUE(serve.process->waitExit(5000ms));
+    auto store = openSqliteStore(data.string());
+    ASSERT_TRUE(store) << store.status().toString();
+    auto record = (*store)->loadSession(serve.demo);
+    ASSERT_TRUE(record) << record.status().toString();
+    EXPECT_EQ(record->last_revision, last);
+    if (every5) {
+      ASSERT_TRUE(record->snapshot) << "no snapshot after 12 edits with --snapshot-every 5";
+      EXPECT_GE(record->snapshot->revision, start + 10);
+      ASSERT_FALSE(record->journal.empty());
+      EXPECT_EQ(record->journal.front().revision, record->snapshot->revision + 1) << "not compacted";
+    } else {
+      EXPECT_FALSE(record->snapshot) << "a snapshot at the default of 1000 after 12 edits";
+      EXPECT_EQ(record->journal.size(), last);
+    }
+  }
+}
+
 TEST(DurabilityE2E, SigtermStopsGracefully) {
   const TempDir dir("sigterm");
   Serve serve;
