@@ -186,8 +186,8 @@ TEST(DurabilityE2E, WebSocketEditsInFlightAtKill9) {
 }
 
 // --snapshot-every bounds what a restart replays: with a snapshot every 5 edits, 12 edits and a
-// kill -9 (no snapshot at a clean stop) leave a snapshot at revision 10 or later and only the
-// journal after it; with the default (1000) the same run leaves no snapshot at all.
+// kill -9 (no snapshot at a clean stop) leave a snapshot within 4 revisions of the last and only
+// the journal after it; with the default (1000) the same run leaves no snapshot at all.
 TEST(DurabilityE2E, SnapshotEveryBoundsTheJournalARestartReplays) {
   for (const bool every5 : {true, false}) {
     SCOPED_TRACE(every5 ? "--snapshot-every 5" : "the default");
@@ -208,9 +208,13 @@ TEST(DurabilityE2E, SnapshotEveryBoundsTheJournalARestartReplays) {
     // The snapshot thread writes after the acks: wait until the store shows it (bounded), then crash.
     const uint64_t last = start + 12;
     const auto deadline = std::chrono::steady_clock::now() + 10s;
+    // Snapshots are written after the acks, on the manager's snapshot thread (coalescing what is
+    // pending): wait until the compacted journal reaches within 4 of the last revision.
     auto snapshotted = [&] {
-      const HttpRes m = httpCall(serve.port, http::verb::get, "/metrics");
-      return m.body().find("\nflexi_snapshots_written_total 0\n") == std::string::npos;
+      const std::string body = httpCall(serve.port, http::verb::get, "/metrics").body();
+      const std::string key = "\nflexi_journal_entries_compacted_total ";
+      const size_t at = body.find(key);
+      return at != std::string::npos && std::strtoull(body.c_str() + at + key.size(), nullptr, 10) + 4 >= last;
     };
     if (every5)
       while (!snapshotted() && std::chrono::steady_clock::now() < deadline) std::this_thread::sleep_for(20ms);
@@ -223,7 +227,7 @@ TEST(DurabilityE2E, SnapshotEveryBoundsTheJournalARestartReplays) {
     EXPECT_EQ(record->last_revision, last);
     if (every5) {
       ASSERT_TRUE(record->snapshot) << "no snapshot after 12 edits with --snapshot-every 5";
-      EXPECT_GE(record->snapshot->revision, start + 10);
+      EXPECT_GE(record->snapshot->revision + 4, last) << "the last snapshot is more than 4 edits old";
       ASSERT_FALSE(record->journal.empty());
       EXPECT_EQ(record->journal.front().revision, record->snapshot->revision + 1) << "not compacted";
     } else {
