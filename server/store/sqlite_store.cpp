@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "server/store/sha256.h"
+#include "server/store/store_validation.h"
 
 namespace flexi::server {
 namespace {
@@ -32,22 +33,19 @@ constexpr const char* kAssetsDirName = "assets";
 constexpr const char* kTempPrefix = ".tmp-";
 // checkWritable() writes this much into the assets folder: a store that cannot hold it is not ready.
 constexpr std::size_t kWritableProbeBytes = 64 * 1024;
-constexpr std::size_t kMaxMediaTypeBytes = 255;
 
 std::int64_t nowMs() {
   return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
       .count();
 }
 
-std::string quoteId(std::string_view s) {
-  // Appended piecewise: `"'" + std::string(s)` trips GCC 12's false -Wrestrict positive.
-  std::string out;
-  out.reserve(s.size() + 2);
-  out.push_back('\'');
-  out.append(s);
-  out.push_back('\'');
-  return out;
-}
+// The argument rules both stores share (server/store/store_validation.h).
+using store_rules::checkAssetId;
+using store_rules::checkJsonSize;
+using store_rules::checkPutAsset;
+using store_rules::checkSessionId;
+using store_rules::kMaxRevision;
+using store_rules::quoteId;
 
 // ---- Errors -----------------------------------------------------------------------------------------
 
@@ -360,26 +358,6 @@ void removeDeadTempFiles(const fs::path& dir) {
   }
 }
 
-// ---- Validation -------------------------------------------------------------------------------------
-
-Status checkSessionId(const std::string& id) {
-  if (id.empty()) return invalidArgument("empty session id");
-  if (id.size() > kMaxSessionIdBytes)
-    return invalidArgument("session id of " + std::to_string(id.size()) + " bytes (at most " +
-                           std::to_string(kMaxSessionIdBytes) + ")");
-  return Status::ok();
-}
-
-Status checkJsonSize(std::string_view json, std::size_t limit, std::string_view what) {
-  if (json.size() > limit)
-    return resourceExhausted(std::string(what) + " of " + std::to_string(json.size()) +
-                             " bytes exceeds max_json_bytes (" + std::to_string(limit) + ")");
-  return Status::ok();
-}
-
-// Revisions are stored as SQLite INTEGER (int64).
-constexpr std::uint64_t kMaxRevision = static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
-
 // ---- Schema -----------------------------------------------------------------------------------------
 
 // kMigrations[v] takes the schema from version v to v + 1. Append, never edit a shipped one.
@@ -537,12 +515,7 @@ class SqliteStore final : public SessionStore {
   }
 
   Expected<std::string> putAsset(std::string_view bytes, std::string_view media_type) override {
-    if (media_type.empty()) return invalidArgument("putAsset: empty media type");
-    if (media_type.size() > kMaxMediaTypeBytes)
-      return invalidArgument("putAsset: media type longer than " + std::to_string(kMaxMediaTypeBytes) + " bytes");
-    if (bytes.size() > options_.max_asset_bytes)
-      return resourceExhausted("asset of " + std::to_string(bytes.size()) + " bytes exceeds max_asset_bytes (" +
-                               std::to_string(options_.max_asset_bytes) + ")");
+    FLEXI_RETURN_IF_ERROR(checkPutAsset(bytes, media_type, options_.max_asset_bytes));
     // Hashing and the file write hold no lock: concurrent uploads and journal appends go on.
     std::string id = sha256Hex(bytes);
     const std::string what = "storing asset " + id;
@@ -567,7 +540,7 @@ class SqliteStore final : public SessionStore {
   }
 
   Expected<Asset> getAsset(const std::string& id) override {
-    if (!isSha256Hex(id)) return invalidArgument("malformed asset id " + quoteId(id) + " (64 lowercase hex digits)");
+    FLEXI_RETURN_IF_ERROR(checkAssetId(id));
     const std::string what = "reading asset " + id;
     FLEXI_ASSIGN_OR_RETURN(const std::optional<AssetRow> row, findAsset(id, what));
     if (!row) return notFound("no asset " + id);
@@ -715,9 +688,7 @@ class SqliteStore final : public SessionStore {
 
   Status addAssetRefs(const std::string& session_id, const std::vector<std::string>& asset_ids) override {
     FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
-    for (const std::string& asset_id : asset_ids)
-      if (!isSha256Hex(asset_id))
-        return invalidArgument("malformed asset id " + quoteId(asset_id) + " (64 lowercase hex digits)");
+    for (const std::string& asset_id : asset_ids) FLEXI_RETURN_IF_ERROR(checkAssetId(asset_id));
     const std::string what = "recording the assets of session " + quoteId(session_id);
     std::lock_guard lock(write_mu_);
     Transaction txn(*writer_);

@@ -384,6 +384,7 @@ TEST_P(SessionStoreContract, CompactionDeletesOnlyWhatTheSnapshotCovers) {
   EXPECT_EQ(rec->last_revision, 10u);
   ASSERT_TRUE(rec->snapshot);
   EXPECT_EQ(rec->snapshot->revision, 6u);
+  EXPECT_EQ(rec->snapshot->state_json, "state@6");
   ASSERT_EQ(rec->journal.size(), 4u);
   for (std::size_t i = 0; i < rec->journal.size(); ++i) {
     EXPECT_EQ(rec->journal[i].revision, 7 + i);

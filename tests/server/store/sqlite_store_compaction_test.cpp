@@ -1,7 +1,7 @@
-// Journal compaction (SessionStore::compactJournal): only what a stored snapshot covers goes, the
-// journal stays a gap-free suffix ending at last_revision, appends go on where they were, and a
-// store that snapshots and compacts stays the size of one holding just the snapshot, however many
-// edits went through it.
+// Journal compaction on SQLite: a store that snapshots and compacts stays about the size of one
+// holding just the snapshot, however many edits went through it. (What compaction deletes and
+// keeps, across reopening and deletion, is in the contract tests for both backends:
+// session_store_contract_test.cpp.)
 #include <gtest/gtest.h>
 
 #include <unistd.h>
@@ -26,116 +26,11 @@ std::string editFor(std::uint64_t revision) {
               R"(.25,417.5],"drag":"g)", std::to_string(revision / 50), R"("})"});
 }
 
-std::unique_ptr<SessionStore> open(const TempDir& dir) {
-  auto store = openSqliteStore(dir.str());
-  EXPECT_TRUE(store) << store.status().toString();
-  return store ? std::move(store).value() : nullptr;
-}
-
 void appendN(SessionStore& store, const std::string& id, std::uint64_t from, std::uint64_t n) {
   for (std::uint64_t r = from; r < from + n; ++r) {
     auto rev = store.append(id, r, editFor(r + 1));
     ASSERT_TRUE(rev) << rev.status().toString();
     ASSERT_EQ(*rev, r + 1);
-  }
-}
-
-TEST(SqliteStoreCompaction, DeletesOnlyWhatTheSnapshotCovers) {
-  TempDir dir;
-  auto store = open(dir);
-  ASSERT_TRUE(store);
-  ASSERT_TRUE(store->createSession("s", "{}"));
-  ASSERT_NO_FATAL_FAILURE(appendN(*store, "s", 0, 10));
-
-  // No snapshot: nothing may go (0 is a no-op, allowed).
-  auto none = store->compactJournal("s", 3);
-  ASSERT_FALSE(none);
-  EXPECT_EQ(none.status().code(), StatusCode::kFailedPrecondition);
-  EXPECT_NE(none.status().message().find("no snapshot"), std::string::npos) << none.status().message();
-  ASSERT_TRUE(store->compactJournal("s", 0));
-  EXPECT_EQ(*store->compactJournal("s", 0), 0u);
-  EXPECT_EQ(store->loadSession("s")->journal.size(), 10u);
-
-  ASSERT_TRUE(store->putSnapshot("s", 6, "state@6"));
-  // Past the snapshot: refused, nothing deleted.
-  auto past = store->compactJournal("s", 7);
-  ASSERT_FALSE(past);
-  EXPECT_EQ(past.status().code(), StatusCode::kFailedPrecondition);
-  EXPECT_NE(past.status().message().find("up to 6"), std::string::npos) << past.status().message();
-  EXPECT_EQ(store->loadSession("s")->journal.size(), 10u);
-
-  auto n = store->compactJournal("s", 4);
-  ASSERT_TRUE(n) << n.status().toString();
-  EXPECT_EQ(*n, 4u);
-  n = store->compactJournal("s", 6);
-  ASSERT_TRUE(n) << n.status().toString();
-  EXPECT_EQ(*n, 2u);
-  EXPECT_EQ(*store->compactJournal("s", 6), 0u);  // idempotent
-  EXPECT_EQ(*store->compactJournal("s", 2), 0u);
-
-  auto rec = store->loadSession("s");
-  ASSERT_TRUE(rec) << rec.status().toString();
-  EXPECT_EQ(rec->last_revision, 10u);
-  ASSERT_TRUE(rec->snapshot);
-  EXPECT_EQ(rec->snapshot->revision, 6u);
-  EXPECT_EQ(rec->snapshot->state_json, "state@6");
-  ASSERT_EQ(rec->journal.size(), 4u);
-  for (std::size_t i = 0; i < rec->journal.size(); ++i) {
-    EXPECT_EQ(rec->journal[i].revision, 7 + i);
-    EXPECT_EQ(rec->journal[i].edit_json, editFor(7 + i));
-  }
-  // Appends go on from last_revision: the compare-and-set is on it, not on the stored entries.
-  EXPECT_EQ(store->append("s", 6, "late").status().code(), StatusCode::kFailedPrecondition);
-  ASSERT_NO_FATAL_FAILURE(appendN(*store, "s", 10, 2));
-  // A snapshot at the last revision covers everything: the journal may become empty.
-  ASSERT_TRUE(store->putSnapshot("s", 12, "state@12"));
-  EXPECT_EQ(*store->compactJournal("s", 12), 6u);
-  rec = store->loadSession("s");
-  EXPECT_TRUE(rec->journal.empty());
-  EXPECT_EQ(rec->last_revision, 12u);
-  EXPECT_EQ(rec->snapshot->revision, 12u);
-  // An older snapshot than the stored one is still refused; the journal goes on.
-  EXPECT_EQ(store->putSnapshot("s", 10, "old").code(), StatusCode::kFailedPrecondition);
-  ASSERT_NO_FATAL_FAILURE(appendN(*store, "s", 12, 1));
-  EXPECT_EQ(store->loadSession("s")->journal.at(0).revision, 13u);
-
-  // Errors.
-  EXPECT_EQ(store->compactJournal("nope", 1).status().code(), StatusCode::kNotFound);
-  EXPECT_EQ(store->compactJournal("", 1).status().code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(store->compactJournal("s", UINT64_MAX).status().code(), StatusCode::kInvalidArgument);
-  // Other sessions are untouched.
-  ASSERT_TRUE(store->createSession("t", "{}"));
-  ASSERT_NO_FATAL_FAILURE(appendN(*store, "t", 0, 3));
-  ASSERT_TRUE(store->putSnapshot("s", 13, "state@13"));
-  EXPECT_EQ(*store->compactJournal("s", 13), 1u);
-  EXPECT_EQ(store->loadSession("t")->journal.size(), 3u);
-}
-
-TEST(SqliteStoreCompaction, CompactedJournalSurvivesReopenAndDelete) {
-  TempDir dir;
-  {
-    auto store = open(dir);
-    ASSERT_TRUE(store);
-    ASSERT_TRUE(store->createSession("s", "{}"));
-    ASSERT_NO_FATAL_FAILURE(appendN(*store, "s", 0, 20));
-    ASSERT_TRUE(store->putSnapshot("s", 15, "state@15"));
-    ASSERT_EQ(*store->compactJournal("s", 15), 15u);
-  }
-  {
-    auto store = open(dir);
-    ASSERT_TRUE(store);
-    auto rec = store->loadSession("s");
-    ASSERT_TRUE(rec) << rec.status().toString();
-    EXPECT_EQ(rec->last_revision, 20u);
-    ASSERT_EQ(rec->journal.size(), 5u);
-    EXPECT_EQ(rec->journal.front().revision, 16u);
-    EXPECT_EQ(rec->snapshot->state_json, "state@15");
-    auto list = store->listSessions();
-    ASSERT_TRUE(list);
-    ASSERT_EQ(list->size(), 1u);
-    EXPECT_EQ((*list)[0].last_revision, 20u);
-    ASSERT_TRUE(store->deleteSession("s"));
-    EXPECT_EQ(store->compactJournal("s", 1).status().code(), StatusCode::kNotFound);
   }
 }
 
