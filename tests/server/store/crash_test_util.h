@@ -1,7 +1,7 @@
 #pragma once
 // kill -9 harness of the store crash tests: a forked child does the work and reports each
 // acknowledgement (a uint64) through a pipe; the parent SIGKILLs it after some of them and returns
-// every acknowledgement the child managed to send. (The same harness as sqlite_store_crash_test.cpp.)
+// every acknowledgement the child managed to send. Shared by the SQLite and PostgreSQL crash tests.
 
 #include <gtest/gtest.h>
 #include <signal.h>

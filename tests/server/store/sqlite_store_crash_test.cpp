@@ -17,6 +17,7 @@
 
 #include "server/store/sha256.h"
 #include "server/store/sqlite_store.h"
+#include "tests/server/store/crash_test_util.h"
 #include "tests/server/store/store_test_util.h"
 
 namespace flexi::server {
@@ -24,7 +25,10 @@ namespace {
 
 namespace fs = std::filesystem;
 using testing::cat;
+using testing::readValue;
+using testing::runAndKill;
 using testing::TempDir;
+using testing::writeAll;
 
 std::string editFor(std::uint64_t revision) { return cat({R"({"op":"move","rev":)", std::to_string(revision)}) + "}"; }
 
@@ -33,65 +37,6 @@ std::string assetBytes(std::uint64_t i) {
   std::string s(64 * 1024 + i, '\0');
   for (char& c : s) c = static_cast<char>(rng());
   return s;
-}
-
-bool writeAll(int fd, const void* data, std::size_t n) {
-  const char* p = static_cast<const char*>(data);
-  while (n > 0) {
-    const ssize_t w = ::write(fd, p, n);
-    if (w < 0 && errno == EINTR) continue;
-    if (w <= 0) return false;
-    p += w;
-    n -= static_cast<std::size_t>(w);
-  }
-  return true;
-}
-
-/// Reads one uint64; false at end of file.
-bool readValue(int fd, std::uint64_t* value) {
-  char* p = reinterpret_cast<char*>(value);
-  std::size_t got = 0;
-  while (got < sizeof(*value)) {
-    const ssize_t r = ::read(fd, p + got, sizeof(*value) - got);
-    if (r < 0 && errno == EINTR) continue;
-    if (r <= 0) return false;
-    got += static_cast<std::size_t>(r);
-  }
-  return true;
-}
-
-/// Forks a child that runs `work(write_fd)` and _exits with its result; the parent reads
-/// acknowledgements until `kill_after` of them arrived, SIGKILLs the child, then drains what the
-/// child had already written (those were acknowledged too). Returns every acknowledged value.
-template <typename Work>
-std::vector<std::uint64_t> runAndKill(std::size_t kill_after, Work work) {
-  int fds[2];
-  if (::pipe(fds) != 0) {
-    ADD_FAILURE() << "pipe failed";
-    return {};
-  }
-  const pid_t pid = ::fork();
-  if (pid < 0) {
-    ADD_FAILURE() << "fork failed";
-    return {};
-  }
-  if (pid == 0) {  // child: no gtest, no exit handlers
-    ::close(fds[0]);
-    ::_exit(work(fds[1]));
-  }
-  ::close(fds[1]);
-  std::vector<std::uint64_t> acked;
-  std::uint64_t v = 0;
-  while (acked.size() < kill_after && readValue(fds[0], &v)) acked.push_back(v);
-  ::kill(pid, SIGKILL);
-  while (readValue(fds[0], &v)) acked.push_back(v);  // EOF once the child is gone
-  ::close(fds[0]);
-  int wstatus = 0;
-  ::waitpid(pid, &wstatus, 0);
-  EXPECT_TRUE(WIFSIGNALED(wstatus) && WTERMSIG(wstatus) == SIGKILL)
-      << "the child ended on its own (exit code " << (WIFEXITED(wstatus) ? WEXITSTATUS(wstatus) : -1) << ") after "
-      << acked.size() << " acknowledgements";
-  return acked;
 }
 
 TEST(SqliteStoreCrash, AcknowledgedAppendsSurviveKill9) {
