@@ -1,7 +1,7 @@
 // Fuzz target for everything the server parses from clients (issue 4: "a libFuzzer target for the
 // message parser"): one input is tried as a WebSocket/REST edit message (JSON → applyEdit on a
-// session with stickers and constraints, and as a stored session state), as a constraint set, and
-// as a multipart/form-data body. Nothing may crash, hang, leak or trip a sanitizer; errors are
+// session with stickers and constraints, and as a stored session state), as a stored history
+// snapshot, as a constraint set, and as a multipart/form-data body. Nothing may crash, hang, leak or trip a sanitizer; errors are
 // fine. Invariant checked: an edit that is accepted gives a state that round-trips through JSON.
 //
 // With clang: cmake -DFLEXI_BUILD_FUZZ=ON -DCMAKE_CXX_COMPILER=clang++ builds `message_parser_fuzzer`
@@ -64,6 +64,14 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     }
     (void)sessionStateFromJson(j);
     (void)protocol::constraintSetFromJson(j);
+  }
+  // As a stored history snapshot (bounded journals: what a reload reads back from the store; seed
+  // tests/fuzz/seeds/json/history_snapshot.json, written by a real server). One that is accepted
+  // must write itself back exactly.
+  if (auto h = EditHistory::fromSnapshotJson(in, 16)) {
+    const std::string text = h->toSnapshotJson().dump();
+    auto again = EditHistory::fromSnapshotJson(text, 16);
+    check(again.hasValue() && again->toSnapshotJson().dump() == text);
   }
   (void)protocol::parseConstraintSet(in);
   (void)parseMultipart(in, "B", 16);
