@@ -205,20 +205,28 @@ Expected<EditOutcome> applyEdit(const SessionState& state, const json& edit, con
   return invalidArgument("op: unknown op \"" + op + "\"");
 }
 
+namespace {
+// A sticker's fields as the stored state spells them; `constraints` is what the caller makes of
+// its constraints (the constraints themselves in a state, their indexes in a snapshot's table).
+json stickerJson(const StickerSpec& s, json constraints) {
+  return {{"id", s.id},
+          {"name", s.name},
+          {"image", s.image},
+          {"mask", s.mask.empty() ? json(nullptr) : json(s.mask)},
+          {"mode", toString(s.mode)},
+          {"dbuffer", s.use_dbuffer},
+          {"local_cull", s.local.enabled},
+          {"cull_cos", s.local.min_cos},
+          {"constraints", std::move(constraints)}};
+}
+}  // namespace
+
 json toJson(const SessionState& state) {
   json stickers = json::array();
   for (const StickerSpec& s : state.stickers) {
     json cs = json::array();
     for (const ConstraintSpec& c : s.constraints) cs.push_back(protocol::toJson(c.constraint, c.id));
-    stickers.push_back({{"id", s.id},
-                        {"name", s.name},
-                        {"image", s.image},
-                        {"mask", s.mask.empty() ? json(nullptr) : json(s.mask)},
-                        {"mode", toString(s.mode)},
-                        {"dbuffer", s.use_dbuffer},
-                        {"local_cull", s.local.enabled},
-                        {"cull_cos", s.local.min_cos},
-                        {"constraints", std::move(cs)}});
+    stickers.push_back(stickerJson(s, std::move(cs)));
   }
   return {{"stickers", std::move(stickers)}, {"next_id", state.next_id}};
 }
@@ -427,16 +435,7 @@ json EditHistory::toSnapshotJson() const {
       json refs = json::array();
       for (const ConstraintSpec& c : s.constraints)
         refs.push_back(intern(constraint_index, constraints, protocol::toJson(c.constraint, c.id)));
-      json sticker = {{"id", s.id},
-                      {"name", s.name},
-                      {"image", s.image},
-                      {"mask", s.mask.empty() ? json(nullptr) : json(s.mask)},
-                      {"mode", toString(s.mode)},
-                      {"dbuffer", s.use_dbuffer},
-                      {"local_cull", s.local.enabled},
-                      {"cull_cos", s.local.min_cos},
-                      {"constraints", std::move(refs)}};
-      sticker_refs.push_back(intern(sticker_index, stickers, std::move(sticker)));
+      sticker_refs.push_back(intern(sticker_index, stickers, stickerJson(s, std::move(refs))));
     }
     states.push_back({{"next_id", state->next_id}, {"stickers", std::move(sticker_refs)}});
   }

@@ -52,27 +52,12 @@ void rawSql(const TempDir& dir, const char* sql) {
   sqlite3_close(db);
 }
 
-/// True when the store's database has a row for asset `id` (read directly, beside the store).
-bool assetRowExists(const TempDir& dir, const std::string& id) {
-  sqlite3* db = nullptr;
-  EXPECT_EQ(sqlite3_open_v2((dir.path() / kSqliteDatabaseFileName).c_str(), &db, SQLITE_OPEN_READONLY, nullptr),
-            SQLITE_OK);
-  sqlite3_stmt* st = nullptr;
-  EXPECT_EQ(sqlite3_prepare_v2(db, "SELECT 1 FROM assets WHERE id = ?1", -1, &st, nullptr), SQLITE_OK);
-  sqlite3_bind_text(st, 1, id.c_str(), -1, SQLITE_TRANSIENT);
-  const int rc = sqlite3_step(st);
-  EXPECT_TRUE(rc == SQLITE_ROW || rc == SQLITE_DONE) << sqlite3_errmsg(db);
-  sqlite3_finalize(st);
-  sqlite3_close(db);
-  return rc == SQLITE_ROW;
-}
-
 bool assetFileExists(const TempDir& dir, const std::string& id) { return fs::exists(dir.path() / "assets" / id); }
 
 /// Stored completely (row, file, bytes) or not at all (no row, no file); anything else fails.
 void expectAssetState(SessionStore& store, const TempDir& dir, const std::string& bytes, bool stored) {
   const std::string id = sha256Hex(bytes);
-  EXPECT_EQ(assetRowExists(dir, id), stored) << id;
+  EXPECT_EQ(testing::sqliteAssetRowExists(dir.path(), id), stored) << id;
   EXPECT_EQ(assetFileExists(dir, id), stored) << id;
   EXPECT_EQ(store.hasAsset(id), stored) << id;
   Expected<Asset> a = store.getAsset(id);

@@ -56,17 +56,7 @@ class SqliteHome final : public StoreHome {
     return openSqliteStore(dir_.str(), o);
   }
   void expectAssetStored(const std::string& id, bool stored) override {
-    sqlite3* db = nullptr;
-    EXPECT_EQ(sqlite3_open_v2((dir_.path() / kSqliteDatabaseFileName).c_str(), &db, SQLITE_OPEN_READONLY, nullptr),
-              SQLITE_OK);
-    sqlite3_stmt* st = nullptr;
-    EXPECT_EQ(sqlite3_prepare_v2(db, "SELECT 1 FROM assets WHERE id = ?1", -1, &st, nullptr), SQLITE_OK);
-    sqlite3_bind_text(st, 1, id.c_str(), -1, SQLITE_TRANSIENT);
-    const int rc = sqlite3_step(st);
-    EXPECT_TRUE(rc == SQLITE_ROW || rc == SQLITE_DONE) << sqlite3_errmsg(db);
-    sqlite3_finalize(st);
-    sqlite3_close(db);
-    EXPECT_EQ(rc == SQLITE_ROW, stored) << "asset row " << id;
+    EXPECT_EQ(sqliteAssetRowExists(dir_.path(), id), stored) << "asset row " << id;
     EXPECT_EQ(std::filesystem::exists(dir_.path() / "assets" / id), stored) << "asset file " << id;
   }
   std::size_t storedAssetCount() override {

@@ -1,6 +1,8 @@
 #pragma once
 // Helpers of the session store tests: a temp directory per test, string concatenation.
 
+#include <gtest/gtest.h>
+#include <sqlite3.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -9,6 +11,8 @@
 #include <random>
 #include <string>
 #include <string_view>
+
+#include "server/store/sqlite_store.h"
 
 namespace flexi::server::testing {
 
@@ -43,5 +47,21 @@ class TempDir {
  private:
   std::filesystem::path path_;
 };
+
+/// True when the SQLite store in `data_dir` has a row for asset `id` (read directly, beside the
+/// store, with a connection of its own).
+inline bool sqliteAssetRowExists(const std::filesystem::path& data_dir, const std::string& id) {
+  sqlite3* db = nullptr;
+  EXPECT_EQ(sqlite3_open_v2((data_dir / kSqliteDatabaseFileName).c_str(), &db, SQLITE_OPEN_READONLY, nullptr),
+            SQLITE_OK);
+  sqlite3_stmt* st = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(db, "SELECT 1 FROM assets WHERE id = ?1", -1, &st, nullptr), SQLITE_OK);
+  sqlite3_bind_text(st, 1, id.c_str(), -1, SQLITE_TRANSIENT);
+  const int rc = sqlite3_step(st);
+  EXPECT_TRUE(rc == SQLITE_ROW || rc == SQLITE_DONE) << sqlite3_errmsg(db);
+  sqlite3_finalize(st);
+  sqlite3_close(db);
+  return rc == SQLITE_ROW;
+}
 
 }  // namespace flexi::server::testing
