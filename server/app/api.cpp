@@ -34,12 +34,10 @@ std::string imageMediaType(std::string_view bytes) {
   return "application/octet-stream";
 }
 
-bool isReadOnly(http::verb v) { return v == http::verb::get || v == http::verb::head; }
-
-// The parameters of `path` for `pattern` ("/v1/sessions/{id}" and {"v1", "sessions", "x"} → {"x"}),
-// nullopt when it does not match.
-std::optional<std::vector<std::string>> matchPattern(std::string_view pattern, const std::vector<std::string>& path) {
-  const std::vector<std::string> want = splitPath(pattern);
+// The parameters of `path` for a pattern's segments ({"v1", "sessions", "{id}"} and {"v1",
+// "sessions", "x"} → {"x"}), nullopt when it does not match.
+std::optional<std::vector<std::string>> matchPattern(const std::vector<std::string>& want,
+                                                     const std::vector<std::string>& path) {
   if (want.size() != path.size()) return std::nullopt;
   std::vector<std::string> params;
   for (size_t k = 0; k < want.size(); ++k) {
@@ -114,8 +112,15 @@ HttpResponse Api::dispatch(const Request& req) {
   const Route* route = nullptr;
   std::vector<std::string> params;
   std::vector<http::verb> allowed;  // of the routes whose pattern matches
-  for (const Route& r : routes()) {
-    auto p = matchPattern(r.pattern, path);
+  // The patterns' segments, split once (routes() is a constant table).
+  static const std::vector<std::vector<std::string>> segments = [] {
+    std::vector<std::vector<std::string>> out;
+    for (const Route& r : routes()) out.push_back(splitPath(r.pattern));
+    return out;
+  }();
+  for (size_t k = 0; k < routes().size(); ++k) {
+    const Route& r = routes()[k];
+    auto p = matchPattern(segments[k], path);
     if (!p) continue;
     allowed.push_back(r.verb);
     if (r.verb == method && !route) {
