@@ -235,7 +235,9 @@ TEST(MugScene, AffineMlsMapsThePrintedSideWithinAFewPixels) {
     }
     mean /= n;
     std::printf("%-18s %8.2f %8.2f\n", toString(mode), mean, max);
-    if (mode == MappingMode::kAffine) EXPECT_LT(max, 45.0);
+    if (mode == MappingMode::kAffine) {
+      EXPECT_LT(max, 45.0);
+    }
     err[k++] = mean;
   }
   // Measured (defaults, 8 constraints): affine 9.8 mean / 36 max px, similarity 14.2 / 79, global
