@@ -28,26 +28,9 @@
 #include <vector>
 
 #include "core/common/status.h"
-#include "core/mapping/constraint.h"
-#include "core/visibility/local_culling.h"
+#include "core/texturing/sticker_spec.h"
 
 namespace flexi::server {
-
-struct ConstraintSpec {
-  std::string id;  // "cN"
-  Constraint constraint;
-};
-
-struct StickerSpec {
-  std::string id;     // "sN"
-  std::string name;   // for people; any text
-  std::string image;  // asset id of the photo
-  std::string mask;   // asset id of a mask image of the photo's size, or empty
-  MappingMode mode = kDefaultMappingMode;
-  bool use_dbuffer = true;
-  LocalCullOptions local;
-  std::vector<ConstraintSpec> constraints;
-};
 
 struct SessionState {
   std::vector<StickerSpec> stickers;  // paint order
