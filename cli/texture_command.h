@@ -4,6 +4,8 @@
 #include <string>
 #include <vector>
 
+#include "core/texturing/texturing_engine.h"
+
 namespace flexi::cli {
 
 struct TextureArgs {
@@ -15,13 +17,15 @@ struct TextureArgs {
   std::string mode;                   // overrides every constraint file's mode
   std::string renderer = "auto";
   std::string texture_format = "png";
-  int atlas_size = 1024;
-  int dbuffer_max_side = 2048;
+  // Defaults are the engine's (core/texturing/texturing_engine.h), but for the photo size: a local
+  // run reads the user's own files, so it accepts 4x the pixels a shared server does.
+  int atlas_size = TexturingOptions{}.atlas_size;
+  int dbuffer_max_side = PaintOptions{}.dbuffer_max_side;
   long long max_image_pixels = 1LL << 28;
   // masks[k]: the mask image of sticker k (the --image sticker first, then each --sticker), ""
   // for none; main.cpp fills it from the order of the --mask options on the command line.
   std::vector<std::string> masks;
-  double cull_cos = 0.1;  // local culling threshold (cosine of the grazing angle)
+  double cull_cos = LocalCullOptions{}.min_cos;  // local culling threshold (cosine of the grazing angle)
   bool no_local_cull = false;
   bool no_dbuffer = false;
   bool draco = false;

@@ -5,6 +5,7 @@ file(GLOB_RECURSE FLEXI_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DI
 list(FILTER FLEXI_CORE_SOURCES EXCLUDE REGEX "/render/egl/")
 list(FILTER FLEXI_CORE_SOURCES EXCLUDE REGEX "/image/oiio/")
 list(FILTER FLEXI_CORE_SOURCES EXCLUDE REGEX "/render/create_renderer\\.cpp$")
+list(FILTER FLEXI_CORE_SOURCES EXCLUDE REGEX "/texturing/")
 add_library(flexi_core STATIC ${FLEXI_CORE_SOURCES})
 add_library(flexi::core ALIAS flexi_core)
 target_compile_features(flexi_core PUBLIC cxx_std_20)
@@ -68,3 +69,10 @@ if(FLEXI_WITH_EGL)
   add_dependencies(flexi_render flexi_render_egl)
   target_compile_definitions(flexi_render PUBLIC FLEXI_WITH_EGL=1)
 endif()
+
+# flexi::texturing — the one texturing pipeline (core/texturing/texturing_engine.h) the CLI, the
+# one-shot REST route and the server's sessions run; above the renderer it creates.
+file(GLOB FLEXI_TEXTURING_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/texturing/*.cpp)
+add_library(flexi_texturing STATIC ${FLEXI_TEXTURING_SOURCES})
+add_library(flexi::texturing ALIAS flexi_texturing)
+target_link_libraries(flexi_texturing PUBLIC flexi_render PRIVATE flexi_warnings)

@@ -17,24 +17,24 @@ target_link_libraries(flexi_server_transport
 # Asio without the deprecated interfaces (io_context::work, ...).
 target_compile_definitions(flexi_server_transport PUBLIC BOOST_ASIO_NO_DEPRECATED)
 
-# flexi::server_app — the application: session state and edits, the engine per session. No sockets.
+# flexi::server_app — the application: session state and edits, a texturing engine per session. No sockets.
 add_library(flexi_server_app STATIC
   ${CMAKE_CURRENT_SOURCE_DIR}/app/api.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/demo_session.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/http_util.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/multipart.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/app/obj_zip.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/zip_writer.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/server_metrics.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/session_manager.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/session_socket.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/session_state.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/app/texture_route.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/app/texturing_session.cpp)
+  ${CMAKE_CURRENT_SOURCE_DIR}/app/texture_route.cpp)
 add_library(flexi::server_app ALIAS flexi_server_app)
 target_compile_features(flexi_server_app PUBLIC cxx_std_20)
 target_include_directories(flexi_server_app PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(flexi_server_app
-  PUBLIC flexi::render flexi::protocol flexi::server_store flexi::server_transport PRIVATE ZLIB::ZLIB flexi_warnings)
+  PUBLIC flexi::texturing flexi::protocol flexi::server_store flexi::server_transport PRIVATE ZLIB::ZLIB flexi_warnings)
 
 # flexi::server_store — the durable sessions: the SessionStore interface (assets by content hash,
 # append-only session journals, snapshots) and its embedded implementation on SQLite (WAL,

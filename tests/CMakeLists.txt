@@ -19,14 +19,14 @@ target_link_libraries(flexi_test_support INTERFACE GTest::gtest GTest::gtest_mai
 
 file(GLOB_RECURSE FLEXI_CORE_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/core/*_test.cpp)
 add_executable(flexi_core_tests ${FLEXI_CORE_TESTS})
-target_link_libraries(flexi_core_tests PRIVATE flexi::render flexi_test_support flexi_warnings PkgConfig::OIIO)
+target_link_libraries(flexi_core_tests PRIVATE flexi::texturing flexi_test_support flexi_warnings PkgConfig::OIIO)
 gtest_discover_tests(flexi_core_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 
 file(GLOB_RECURSE FLEXI_PROTOCOL_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/protocol/*_test.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/cli/*_test.cpp)
 if(FLEXI_PROTOCOL_TESTS)
   add_executable(flexi_protocol_tests ${FLEXI_PROTOCOL_TESTS})
-  target_link_libraries(flexi_protocol_tests PRIVATE flexi::protocol flexi_test_support flexi_warnings)
+  target_link_libraries(flexi_protocol_tests PRIVATE flexi::texturing flexi::protocol flexi_test_support flexi_warnings)
   add_dependencies(flexi_protocol_tests flexistickers)
   gtest_discover_tests(flexi_protocol_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endif()

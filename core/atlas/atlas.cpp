@@ -197,6 +197,11 @@ int32_t uvIslands(const Mesh& mesh, const WeldedMesh& welded, const std::vector<
 }  // namespace
 
 Expected<Atlas> atlasFromMeshUVs(const Mesh& mesh, int width, int height) {
+  FLEXI_RETURN_IF_ERROR(validateMesh(mesh));
+  return atlasFromMeshUVs(mesh, width, height, weldByPosition(mesh));
+}
+
+Expected<Atlas> atlasFromMeshUVs(const Mesh& mesh, int width, int height, const WeldedMesh& welded) {
   const Clock::time_point start = Clock::now();
   FLEXI_RETURN_IF_ERROR(validateMesh(mesh));
   FLEXI_RETURN_IF_ERROR(checkSize(width, height));
@@ -206,7 +211,6 @@ Expected<Atlas> atlasFromMeshUVs(const Mesh& mesh, int width, int height) {
   atlas.height = height;
   atlas.uvs = mesh.uvs;
   atlas.face_uvs = mesh.face_uvs;
-  const WeldedMesh welded = weldByPosition(mesh);
   const Eigen::Index nf = mesh.faces.rows();
   std::vector<uint8_t> degenerate(static_cast<size_t>(nf), 0), no_uv_area(static_cast<size_t>(nf), 0);
   for (Eigen::Index f = 0; f < nf; ++f) {
@@ -237,6 +241,11 @@ Expected<Atlas> atlasFromMeshUVs(const Mesh& mesh, int width, int height) {
 }
 
 Expected<Atlas> generateAtlas(const Mesh& mesh, const AtlasOptions& options) {
+  FLEXI_RETURN_IF_ERROR(validateMesh(mesh));
+  return generateAtlas(mesh, options, weldByPosition(mesh));
+}
+
+Expected<Atlas> generateAtlas(const Mesh& mesh, const AtlasOptions& options, const WeldedMesh& welded) {
   const Clock::time_point start = Clock::now();
   FLEXI_RETURN_IF_ERROR(validateMesh(mesh));
   FLEXI_RETURN_IF_ERROR(checkSize(options.size, options.size));
@@ -245,7 +254,6 @@ Expected<Atlas> generateAtlas(const Mesh& mesh, const AtlasOptions& options) {
   const ProgressRange progress(&options.progress, 0.0f, 1.0f);
   FLEXI_RETURN_IF_ERROR(progress.check(0.0f));
 
-  const WeldedMesh welded = weldByPosition(mesh);
   const ChartAdjacency adjacency = buildChartAdjacency(welded.positions, welded.faces);
   ChartSegmentationOptions seg_options;
   seg_options.max_cone_angle_deg = options.max_chart_cone_deg;
@@ -359,6 +367,11 @@ Expected<Atlas> generateAtlas(const Mesh& mesh, const AtlasOptions& options) {
 }
 
 Expected<Atlas> makeAtlas(const Mesh& mesh, const AtlasOptions& options) {
+  FLEXI_RETURN_IF_ERROR(validateMesh(mesh));
+  return makeAtlas(mesh, options, weldByPosition(mesh));
+}
+
+Expected<Atlas> makeAtlas(const Mesh& mesh, const AtlasOptions& options, const WeldedMesh& welded) {
   if (options.use_mesh_uvs && mesh.hasUVs()) {
     FLEXI_RETURN_IF_ERROR(validateMesh(mesh));
     bool inside = true;
@@ -368,12 +381,12 @@ Expected<Atlas> makeAtlas(const Mesh& mesh, const AtlasOptions& options) {
         inside = inside && uv.x() >= 0.0 && uv.x() <= 1.0 && uv.y() >= 0.0 && uv.y() <= 1.0;
       }
     if (inside) {
-      FLEXI_ASSIGN_OR_RETURN(Atlas atlas, atlasFromMeshUVs(mesh, options.size, options.size));
+      FLEXI_ASSIGN_OR_RETURN(Atlas atlas, atlasFromMeshUVs(mesh, options.size, options.size, welded));
       if (options.progress && !options.progress(1.0f)) return atlasCancelled();
       return atlas;
     }
   }
-  return generateAtlas(mesh, options);
+  return generateAtlas(mesh, options, welded);
 }
 
 }  // namespace flexi

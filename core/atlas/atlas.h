@@ -24,6 +24,7 @@
 #include "core/atlas/progress.h"
 #include "core/common/status.h"
 #include "core/mesh/mesh.h"
+#include "core/mesh/weld.h"
 
 namespace flexi {
 
@@ -93,5 +94,11 @@ Expected<Atlas> generateAtlas(const Mesh& mesh, const AtlasOptions& options = {}
 /// atlasFromMeshUVs(mesh, size, size) when `options.use_mesh_uvs` and the mesh has UVs, all of
 /// them used by its faces in [0, 1]; generateAtlas otherwise. Errors as those.
 Expected<Atlas> makeAtlas(const Mesh& mesh, const AtlasOptions& options = {});
+
+/// The three above with the mesh's welded view already computed (core/mesh/topology.h); `welded`
+/// must be weldByPosition(mesh).
+Expected<Atlas> atlasFromMeshUVs(const Mesh& mesh, int width, int height, const WeldedMesh& welded);
+Expected<Atlas> generateAtlas(const Mesh& mesh, const AtlasOptions& options, const WeldedMesh& welded);
+Expected<Atlas> makeAtlas(const Mesh& mesh, const AtlasOptions& options, const WeldedMesh& welded);
 
 }  // namespace flexi

@@ -16,6 +16,7 @@ namespace flexi {
 struct Constraint {
   SurfacePoint mesh;
   Eigen::Vector2d image = Eigen::Vector2d::Zero();
+  bool operator==(const Constraint&) const = default;
 };
 
 enum class MappingMode {

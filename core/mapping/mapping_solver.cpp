@@ -28,16 +28,23 @@ Status validateWeightOptions(const MlsWeightOptions& w) {
 
 Expected<MappingSolver> MappingSolver::create(const Mesh& mesh, const MappingOptions& options) {
   FLEXI_RETURN_IF_ERROR(validateMesh(mesh));
+  return create(mesh, options, computeTopology(mesh));
+}
+
+Expected<MappingSolver> MappingSolver::create(const Mesh& mesh, const MappingOptions& options,
+                                              std::shared_ptr<const MeshTopology> topology) {
+  FLEXI_RETURN_IF_ERROR(validateMesh(mesh));
   FLEXI_RETURN_IF_ERROR(validateWeightOptions(options.weights));
+  if (!topology || topology->welded.to_welded.size() != static_cast<size_t>(mesh.numVertices()))
+    return invalidArgument("the topology is not this mesh's");
   MappingSolver s;
   s.options_ = options;
   s.faces_ = mesh.faces;
-  auto welded = std::make_shared<WeldedMesh>(weldByPosition(mesh));
+  const WeldedMesh& welded = topology->welded;
   FLEXI_ASSIGN_OR_RETURN(HeatDistanceSolver heat,
-                         HeatDistanceSolver::create(welded->positions, welded->faces, options.geodesic));
-  s.adjacency_ = std::make_shared<VertexAdjacency>(vertexAdjacency(welded->numVertices(), welded->faces));
+                         HeatDistanceSolver::create(welded.positions, welded.faces, options.geodesic));
   s.heat_ = std::make_shared<HeatDistanceSolver>(std::move(heat));
-  s.welded_ = std::move(welded);
+  s.topology_ = std::move(topology);
   s.distances_ = std::make_unique<ConstraintDistances>(*s.heat_);
   s.points_.resize(0, 3);
   s.q_.resize(0, 2);
@@ -48,8 +55,7 @@ MappingSolver MappingSolver::fork() const {
   MappingSolver s;
   s.options_ = options_;
   s.faces_ = faces_;
-  s.welded_ = welded_;
-  s.adjacency_ = adjacency_;
+  s.topology_ = topology_;
   s.heat_ = heat_;
   s.distances_ = std::make_unique<ConstraintDistances>(*s.heat_);
   s.points_.resize(0, 3);
@@ -66,9 +72,9 @@ Status MappingSolver::checkIndex(int i) const {
 
 Status MappingSolver::validatePoint(const SurfacePoint& p, const std::string& where) const {
   if (p.isVertex()) {
-    if (p.vertex >= static_cast<int32_t>(welded_->to_welded.size()))
+    if (p.vertex >= static_cast<int32_t>(topology_->welded.to_welded.size()))
       return invalidArgument(where + ".vertex: vertex " + std::to_string(p.vertex) + " does not exist (the mesh has " +
-                             std::to_string(welded_->to_welded.size()) + " vertices)");
+                             std::to_string(topology_->welded.to_welded.size()) + " vertices)");
     return Status::ok();
   }
   if (p.face < 0 || p.face >= faces_.rows())
@@ -80,10 +86,10 @@ Status MappingSolver::validatePoint(const SurfacePoint& p, const std::string& wh
 }
 
 Eigen::Vector3d MappingSolver::position(const SurfacePoint& p) const {
-  const SurfacePoint w = welded_->toWelded(p);
-  if (w.isVertex()) return welded_->positions.row(w.vertex).transpose();
+  const SurfacePoint w = topology_->welded.toWelded(p);
+  if (w.isVertex()) return topology_->welded.positions.row(w.vertex).transpose();
   Eigen::Vector3d x = Eigen::Vector3d::Zero();
-  for (int k = 0; k < 3; ++k) x += w.bary[k] * welded_->positions.row(welded_->faces(w.face, k)).transpose();
+  for (int k = 0; k < 3; ++k) x += w.bary[k] * topology_->welded.positions.row(topology_->welded.faces(w.face, k)).transpose();
   return x;
 }
 
@@ -94,7 +100,7 @@ Status MappingSolver::setConstraints(const std::vector<Constraint>& constraints)
     const std::string where = "constraints[" + std::to_string(i) + "]";
     FLEXI_RETURN_IF_ERROR(validatePoint(constraints[i].mesh, where + ".mesh"));
     if (!constraints[i].image.allFinite()) return invalidArgument(where + ".image: expected finite numbers");
-    sources.push_back(welded_->toWelded(constraints[i].mesh));
+    sources.push_back(topology_->welded.toWelded(constraints[i].mesh));
   }
   FLEXI_RETURN_IF_ERROR(distances_->setSources(sources));
   constraints_ = constraints;
@@ -121,7 +127,7 @@ Status MappingSolver::moveImagePoint(int i, const Eigen::Vector2d& image) {
 Status MappingSolver::moveMeshPoint(int i, const SurfacePoint& p) {
   FLEXI_RETURN_IF_ERROR(checkIndex(i));
   FLEXI_RETURN_IF_ERROR(validatePoint(p, "constraints[" + std::to_string(i) + "].mesh"));
-  FLEXI_RETURN_IF_ERROR(distances_->moveSource(i, welded_->toWelded(p)));
+  FLEXI_RETURN_IF_ERROR(distances_->moveSource(i, topology_->welded.toWelded(p)));
   constraints_[i].mesh = p;
   points_.row(i) = position(p).transpose();
   weights_valid_ = false;
@@ -132,7 +138,7 @@ Status MappingSolver::addConstraint(const Constraint& c) {
   const std::string where = "constraints[" + std::to_string(numConstraints()) + "]";
   FLEXI_RETURN_IF_ERROR(validatePoint(c.mesh, where + ".mesh"));
   if (!c.image.allFinite()) return invalidArgument(where + ".image: expected finite numbers");
-  FLEXI_RETURN_IF_ERROR(distances_->addSource(welded_->toWelded(c.mesh)));
+  FLEXI_RETURN_IF_ERROR(distances_->addSource(topology_->welded.toWelded(c.mesh)));
   constraints_.push_back(c);
   const Eigen::Index n = numConstraints();
   points_.conservativeResize(n, 3);
@@ -175,13 +181,13 @@ void MappingSolver::refreshWeights() {
   const auto n = static_cast<Eigen::Index>(constraints_.size());
   Eigen::MatrixXd between(n, n);
   for (Eigen::Index i = 0; i < n; ++i) {
-    const SurfacePoint w = welded_->toWelded(constraints_[i].mesh);
+    const SurfacePoint w = topology_->welded.toWelded(constraints_[i].mesh);
     for (Eigen::Index j = 0; j < n; ++j) {
       if (w.isVertex()) {
         between(i, j) = D(w.vertex, j);
       } else {
         between(i, j) = 0;
-        for (int k = 0; k < 3; ++k) between(i, j) += w.bary[k] * D(welded_->faces(w.face, k), j);
+        for (int k = 0; k < 3; ++k) between(i, j) += w.bary[k] * D(topology_->welded.faces(w.face, k), j);
       }
     }
   }
@@ -265,7 +271,7 @@ std::optional<ProjectionMatrix> MappingSolver::perspectiveCamera(std::string* wh
 
 Status MappingSolver::solveInto(MappingMode mode, MappingMode requested, MappingStats* stats, const ImagePoints** T,
                                 const std::vector<LocalCamera>** cams) {
-  const Positions& V = welded_->positions;
+  const Positions& V = topology_->welded.positions;
   *T = &T_;
   *cams = &cams_;
   switch (mode) {
@@ -310,9 +316,9 @@ Status MappingSolver::solveInto(MappingMode mode, MappingMode requested, Mapping
       return Status::ok();
     }
     case MappingMode::kSimilarity:
-      similarity_.solve(V, points_, weights_, q_, *adjacency_, heat_->components(), distance_sum_, options_.similarity,
+      similarity_.solve(V, points_, weights_, q_, topology_->adjacency, heat_->components(), distance_sum_, options_.similarity,
                         &T_, &cams_, stats);
-      stats->seed_vertex = stats->seed_vertex >= 0 ? welded_->from_welded[stats->seed_vertex] : -1;
+      stats->seed_vertex = stats->seed_vertex >= 0 ? topology_->welded.from_welded[stats->seed_vertex] : -1;
       break;
     case MappingMode::kGlobalAffine: {
       LocalCamera cam;
@@ -359,7 +365,7 @@ Status MappingSolver::checkSolvable(MappingMode mode) const {
 }
 
 void MappingSolver::expand(MappingMode mode, const ImagePoints& T, const std::vector<LocalCamera>& cams) {
-  const auto& to_welded = welded_->to_welded;
+  const auto& to_welded = topology_->welded.to_welded;
   const auto nv = static_cast<Eigen::Index>(to_welded.size());
   mapping_.mode = mode;
   mapping_.image.resize(nv, 2);

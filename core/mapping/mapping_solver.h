@@ -46,6 +46,9 @@ class MappingSolver {
  public:
   /// Validates the mesh, welds it by position and factors the heat-method systems.
   static Expected<MappingSolver> create(const Mesh& mesh, const MappingOptions& options = {});
+  /// The same on the mesh's topology, already computed (computeTopology(mesh); shared, not copied).
+  static Expected<MappingSolver> create(const Mesh& mesh, const MappingOptions& options,
+                                        std::shared_ptr<const MeshTopology> topology);
 
   /// A solver for the same mesh and options, with no constraints, sharing this one's welded mesh
   /// and heat-method factorization (no refactoring): one per sticker of a session. The two must
@@ -80,7 +83,8 @@ class MappingSolver {
 
   const std::vector<Constraint>& constraints() const { return constraints_; }
   int numConstraints() const { return static_cast<int>(constraints_.size()); }
-  const WeldedMesh& welded() const { return *welded_; }
+  const WeldedMesh& welded() const { return topology_->welded; }
+  const std::shared_ptr<const MeshTopology>& topology() const { return topology_; }
   const Triangles& faces() const { return faces_; }
   const HeatDistanceSolver& geodesics() const { return *heat_; }
   /// #W by n distance columns over the welded vertices (normalized, +inf where unreachable).
@@ -121,8 +125,7 @@ class MappingSolver {
 
   MappingOptions options_;
   Triangles faces_;  // input face table (for mapPoint)
-  std::shared_ptr<const WeldedMesh> welded_;
-  std::shared_ptr<const VertexAdjacency> adjacency_;
+  std::shared_ptr<const MeshTopology> topology_;  // the welded view and its adjacency
   std::shared_ptr<const HeatDistanceSolver> heat_;
   std::unique_ptr<ConstraintDistances> distances_;
 

@@ -7,8 +7,9 @@
 
 namespace flexi {
 
-Normals smoothVertexNormals(const Mesh& mesh) {
-  const WeldedMesh welded = weldByPosition(mesh);
+Normals smoothVertexNormals(const Mesh& mesh) { return smoothVertexNormals(mesh, weldByPosition(mesh)); }
+
+Normals smoothVertexNormals(const Mesh& mesh, const WeldedMesh& welded) {
   Normals sum = Normals::Zero(welded.numVertices(), 3);
   for (Eigen::Index f = 0; f < welded.faces.rows(); ++f) {
     const Eigen::RowVector3d a = welded.positions.row(welded.faces(f, 0));

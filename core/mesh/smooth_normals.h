@@ -2,6 +2,7 @@
 // Smooth vertex normals for meshes that come without any, as exporters write them.
 
 #include "core/mesh/mesh.h"
+#include "core/mesh/weld.h"
 
 namespace flexi {
 
@@ -15,5 +16,7 @@ namespace flexi {
 /// faces' cross products sum to zero (degenerate or cancelling faces), gets (0, 0, 1) so every
 /// row is a valid unit normal. Precondition: validateMesh(mesh) is OK. O(V + F).
 Normals smoothVertexNormals(const Mesh& mesh);
+/// The same over the mesh's welded view, already computed (core/mesh/topology.h).
+Normals smoothVertexNormals(const Mesh& mesh, const WeldedMesh& welded);
 
 }  // namespace flexi

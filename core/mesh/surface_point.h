@@ -14,6 +14,8 @@ struct SurfacePoint {
   static SurfacePoint atVertex(int32_t v) { return SurfacePoint{v, -1, Eigen::Vector3d(1, 0, 0)}; }
   static SurfacePoint inFace(int32_t f, const Eigen::Vector3d& b) { return SurfacePoint{-1, f, b}; }
   bool isVertex() const { return vertex >= 0; }
+  /// Field by field (a vertex point with another face or bary is another value).
+  bool operator==(const SurfacePoint&) const = default;
 };
 
 }  // namespace flexi

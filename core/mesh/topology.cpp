@@ -59,4 +59,11 @@ Components connectedComponents(const VertexAdjacency& adjacency) {
   return c;
 }
 
+std::shared_ptr<const MeshTopology> computeTopology(const Mesh& mesh) {
+  auto t = std::make_shared<MeshTopology>();
+  t->welded = weldByPosition(mesh);
+  t->adjacency = vertexAdjacency(t->welded.numVertices(), t->welded.faces);
+  return t;
+}
+
 }  // namespace flexi

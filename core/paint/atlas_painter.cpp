@@ -9,7 +9,8 @@
 namespace flexi {
 
 Expected<AtlasPainter> AtlasPainter::create(const Mesh& mesh, const AtlasLayout& atlas, std::optional<LinearImage> base,
-                                            const PaintOptions& options) {
+                                            const PaintOptions& options,
+                                           std::shared_ptr<const MeshTopology> topology) {
   FLEXI_RETURN_IF_ERROR(validateMesh(mesh));
   if (!atlas.uvs || !atlas.face_uvs || atlas.face_uvs->rows() != mesh.faces.rows())
     return invalidArgument("atlas layout must have one UV triple per mesh face");
@@ -38,8 +39,11 @@ Expected<AtlasPainter> AtlasPainter::create(const Mesh& mesh, const AtlasLayout&
   p.base_ = std::move(base);
   p.coverage_ = atlasCoverage(p.layout());
   p.dilation_ = dilationMap(p.coverage_, p.width_, p.height_);
-  p.feather_ = std::make_unique<FeatherSolver>(mesh);
-  const Normals normals = smoothVertexNormals(mesh);
+  if (!topology) topology = computeTopology(mesh);
+  if (topology->welded.to_welded.size() != static_cast<size_t>(mesh.numVertices()))
+    return invalidArgument("the topology is not this mesh's");
+  const Normals normals = smoothVertexNormals(mesh, topology->welded);
+  p.feather_ = std::make_unique<FeatherSolver>(mesh, std::move(topology));
   p.vertex_normals_.resize(3 * static_cast<size_t>(normals.rows()));
   for (Eigen::Index v = 0; v < normals.rows(); ++v)
     for (int k = 0; k < 3; ++k) p.vertex_normals_[3 * v + k] = static_cast<float>(normals(v, k));

@@ -47,8 +47,10 @@ class AtlasPainter {
  public:
   /// `base`: the input mesh's texture resampled to the atlas size, or nullopt for base_color.
   /// Errors: layout without one UV triple per face, bad sizes, base of another size.
+  /// `topology`: computeTopology(mesh) when the caller has it (shared, not copied), else computed.
   static Expected<AtlasPainter> create(const Mesh& mesh, const AtlasLayout& atlas, std::optional<LinearImage> base,
-                                       const PaintOptions& options = {});
+                                       const PaintOptions& options = {},
+                                       std::shared_ptr<const MeshTopology> topology = nullptr);
 
   /// Paints the atlas from `stickers` (in order; order does not change the blend). Errors: a
   /// sticker without image or mapping, a mapping for another vertex count, renderer errors.

@@ -8,12 +8,15 @@
 
 namespace flexi {
 
-FeatherSolver::FeatherSolver(const Mesh& mesh)
-    : welded_(weldByPosition(mesh)),
-      adjacency_(vertexAdjacency(welded_.numVertices(), welded_.faces)),
+FeatherSolver::FeatherSolver(const Mesh& mesh) : FeatherSolver(mesh, computeTopology(mesh)) {}
+
+FeatherSolver::FeatherSolver(const Mesh& mesh, std::shared_ptr<const MeshTopology> topology)
+    : topology_(std::move(topology)),
       diagonal_(std::max(boundingBoxDiagonal(mesh.positions, mesh.faces), 1e-300)) {}
 
 std::vector<float> FeatherSolver::weights(const std::vector<uint8_t>& covered, const FeatherOptions& options) {
+  const WeldedMesh& welded_ = topology_->welded;
+  const VertexAdjacency& adjacency_ = topology_->adjacency;
   const int32_t nw = welded_.numVertices();
   const double inf = std::numeric_limits<double>::infinity();
   distance_.assign(static_cast<size_t>(nw), inf);

@@ -5,6 +5,7 @@
 // vertex (interpolated over faces by the renderer), hence continuous across atlas chart seams.
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "core/mesh/mesh.h"
@@ -23,6 +24,8 @@ struct FeatherOptions {
 class FeatherSolver {
  public:
   explicit FeatherSolver(const Mesh& mesh);
+  /// On the mesh's topology, already computed (computeTopology(mesh); shared, not copied).
+  FeatherSolver(const Mesh& mesh, std::shared_ptr<const MeshTopology> topology);
 
   /// Per input vertex: floor + (1 - floor) · smoothstep(d / (radius · diagonal)), d the shortest
   /// edge-path distance to a vertex that is not covered (`covered`: #V flags, input order).
@@ -30,8 +33,7 @@ class FeatherSolver {
   std::vector<float> weights(const std::vector<uint8_t>& covered, const FeatherOptions& options = {});
 
  private:
-  WeldedMesh welded_;
-  VertexAdjacency adjacency_;
+  std::shared_ptr<const MeshTopology> topology_;  // the welded edge graph
   double diagonal_ = 1.0;
   std::vector<double> distance_;  // scratch, per welded vertex
 };

@@ -13,19 +13,21 @@
 namespace flexi {
 
 struct ConstraintSpec {
-  std::string id;  // "cN" in a session; any unique text elsewhere
-  Constraint constraint;
+  std::string id = {};  // "cN" in a session; any unique text elsewhere
+  Constraint constraint = {};
+  bool operator==(const ConstraintSpec&) const = default;
 };
 
 struct StickerSpec {
-  std::string id;     // "sN" in a session; any unique text elsewhere
-  std::string name;   // for people; any text
-  std::string image;  // asset id of the photo
-  std::string mask;   // asset id of a mask image of the photo's size, or empty
+  std::string id = {};     // "sN" in a session; any unique text elsewhere
+  std::string name = {};   // for people; any text
+  std::string image = {};  // asset id of the photo
+  std::string mask = {};   // asset id of a mask image of the photo's size, or empty
   MappingMode mode = kDefaultMappingMode;
   bool use_dbuffer = true;
-  LocalCullOptions local;
-  std::vector<ConstraintSpec> constraints;
+  LocalCullOptions local = {};
+  std::vector<ConstraintSpec> constraints = {};
+  bool operator==(const StickerSpec&) const = default;
 };
 
 }  // namespace flexi

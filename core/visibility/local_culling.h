@@ -39,6 +39,7 @@ struct LocalCullOptions {
   bool enabled = true;      // paint only texels whose surface faces the sticker's local camera
   double min_cos = 0.1;     // grazing threshold on c (above); in [-1, 1)
   bool view_weight = true;  // where stickers overlap, weight each by facingWeight (how head-on it sees the texel)
+  bool operator==(const LocalCullOptions&) const = default;
 };
 
 /// u = -(m1 x m2) / |m1 x m2| of a local camera, in mesh coordinates; zero when m1 and m2 are

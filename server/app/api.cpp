@@ -356,12 +356,12 @@ Response Api::deleteConstraint(Call& call) {
 // ---- What a session produces ---------------------------------------------------------------------
 
 Response Api::atlas(Call& call) {
-  auto frame = call.session->renderNow();
-  if (!frame) return problemResponse(call.req, frame.status());
+  auto rendered = call.session->renderNow();
+  if (!rendered) return problemResponse(call.req, rendered.status());
   const std::string format = call.query("format");
   if (!format.empty() && format != "png" && format != "jpeg")
     return problemResponse(call.req, http::status::bad_request, "format: expected png or jpeg");
-  Image8 atlas = std::move(frame->atlas);
+  Image8 atlas = std::move(rendered->frame.atlas);
   if (const std::string size = call.query("size"); !size.empty()) {
     const int n = std::atoi(size.c_str());
     if (n < 1 || n > atlas.width || size.find_first_not_of("0123456789") != std::string::npos)
@@ -374,7 +374,7 @@ Response Api::atlas(Call& call) {
   if (!bytes) return problemResponse(call.req, bytes.status());
   Response r = binaryResponse(call.req, std::string(bytes->begin(), bytes->end()),
                               format == "jpeg" ? "image/jpeg" : "image/png");
-  r.set("X-Revision", std::to_string(call.session->revision()));
+  r.set("X-Revision", std::to_string(rendered->revision));
   return r;
 }
 

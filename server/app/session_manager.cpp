@@ -13,6 +13,7 @@
 #include "core/image/image_io.h"
 #include "core/io/mesh_reader.h"
 #include "protocol/mapping_json.h"
+#include "server/app/obj_zip.h"
 
 namespace flexi::server {
 namespace {
@@ -27,6 +28,8 @@ AssetLoader loaderFor(std::shared_ptr<SessionStore> store) {
     return std::move(asset->bytes);
   };
 }
+
+MeshSize meshSizeOf(const Mesh& mesh) { return {mesh.numVertices(), mesh.numFaces()}; }
 
 }  // namespace
 
@@ -233,10 +236,10 @@ std::optional<SessionManager::BuildStatus> SessionManager::buildStatus(const std
 
 Expected<std::shared_ptr<LiveSession>> SessionManager::build(Mesh mesh, std::string_view mesh_bytes,
                                                              const std::string& format_hint, const std::string& id,
-                                                             TexturingSession::SetupProgress progress) {
+                                                             TexturingEngine::SetupProgress progress) {
   std::shared_ptr<LiveSession> s(new LiveSession(this, id));
   // The engine first: a mesh it cannot work with is not stored at all.
-  auto engine = TexturingSession::create(std::move(mesh), options_.texturing, loaderFor(store_), progress);
+  auto engine = TexturingEngine::create(std::move(mesh), options_.texturing, loaderFor(store_), std::nullopt, progress);
   if (!engine && engine.status().code() == StatusCode::kFailedPrecondition)  // e.g. every face degenerate
     return invalidArgument("the mesh cannot be textured: " + engine.status().message());
   FLEXI_ASSIGN_OR_RETURN(s->engine_, std::move(engine));
@@ -305,10 +308,10 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& i
   s->mesh_asset_ = mesh_asset.id;
   TexturingOptions to = options_.texturing;
   to.atlas_size = meta.value("atlas_size", to.atlas_size);
-  FLEXI_ASSIGN_OR_RETURN(s->engine_, TexturingSession::create(std::move(mesh), to, loaderFor(store_)));
+  FLEXI_ASSIGN_OR_RETURN(s->engine_, TexturingEngine::create(std::move(mesh), to, loaderFor(store_)));
   // The newest snapshot, then the entries after it, through the live edit's own path
   // (EditHistory::prepare / commit): the same edits on the same states give the same states.
-  const MeshSize size = s->engine_->meshSize();
+  const MeshSize size = meshSizeOf(s->engine_->mesh());
   std::set<std::string> used = {mesh_asset.id};
   auto use = [&](const SessionState& state) {
     for (const StickerSpec& sticker : state.stickers)
@@ -641,7 +644,7 @@ Expected<LiveSession::EditAck> LiveSession::edit(const json& original, const jso
   touch();
   // The one edit path (the journal's replay in SessionManager::load takes it too).
   FLEXI_ASSIGN_OR_RETURN(PreparedEdit prepared,
-                         history_.prepare(original, engine_->meshSize(), manager_->options().limits));
+                         history_.prepare(original, meshSizeOf(engine_->mesh()), manager_->options().limits));
   if (prepared.kind == PreparedEdit::Kind::kRepeat) return EditAck{prepared.first.revision, prepared.first.created, true};
   // Before the journal: once the edit is acknowledged, deleting another session that uses the
   // same photo must not take it away.
@@ -763,7 +766,7 @@ void LiveSession::paintPending() {
   lock.unlock();
   Expected<AtlasFrame> frame = [&] {
     std::lock_guard<std::mutex> engine(engine_mu_);
-    return engine_->render(state, dragging);
+    return engine_->render(state.stickers, dragging);
   }();
   lock.lock();
   painted_any_ = rev;
@@ -810,22 +813,30 @@ void LiveSession::paintPending() {
   if (dragging) manager_->requestRender(shared_from_this(), Clock::now() + manager_->options().settle);
 }
 
-Expected<AtlasFrame> LiveSession::renderNow() {
-  const SessionState s = state();
+Expected<RenderedAtlas> LiveSession::renderNow() {
+  RenderedAtlas out;
+  SessionState s;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    out.revision = history_.revision();
+    s = history_.current();
+  }
   std::lock_guard<std::mutex> engine(engine_mu_);
-  return engine_->render(s, false);
+  FLEXI_ASSIGN_OR_RETURN(out.frame, engine_->render(s.stickers, false));
+  return out;
 }
 
 Expected<std::vector<uint8_t>> LiveSession::exportGlb(bool draco) {
   const SessionState s = state();
   std::lock_guard<std::mutex> engine(engine_mu_);
-  return engine_->exportGlb(s, draco);
+  return engine_->exportGlb(s.stickers, {.draco = draco});
 }
 
 Expected<std::string> LiveSession::exportObjZip() {
   const SessionState s = state();
   std::lock_guard<std::mutex> engine(engine_mu_);
-  return engine_->exportObjZip(s);
+  FLEXI_ASSIGN_OR_RETURN(Image8 image, engine_->fullAtlas(s.stickers));
+  return texturedObjZip(engine_->mesh(), engine_->atlas(), image);
 }
 
 std::shared_ptr<const FrameEvent> LiveSession::latestFrame() {
@@ -863,7 +874,7 @@ Expected<json> LiveSession::mappingJson(const std::string& sticker) {
   if (!known) return notFound("no sticker \"" + sticker + "\" in this session");
   std::lock_guard<std::mutex> engine(engine_mu_);
   // The engine's mappings are those of the last state it painted: bring it to this one.
-  FLEXI_RETURN_IF_ERROR(engine_->render(s, true).status());
+  FLEXI_RETURN_IF_ERROR(engine_->render(s.stickers, true).status());
   const Mapping* m = engine_->mapping(sticker);
   if (!m) return failedPrecondition("sticker \"" + sticker + "\" has no mapping yet (too few constraints?)");
   json out = json::parse(protocol::toJson(*m).dump());

@@ -45,7 +45,7 @@
 
 #include "core/io/mesh_reader.h"
 #include "server/app/session_state.h"
-#include "server/app/texturing_session.h"
+#include "core/texturing/texturing_engine.h"
 #include "server/store/session_store.h"
 
 namespace flexi::server {
@@ -101,6 +101,12 @@ struct Subscriber {
   std::function<void(const FrameEvent&)> on_frame;
   std::function<void(const nlohmann::json&)> on_event;  // state changes, errors of the painter
   std::function<void(const std::string& reason)> on_removed;  // the session was deleted
+};
+
+/// A frame painted on request (LiveSession::renderNow) and the revision whose state it shows.
+struct RenderedAtlas {
+  uint64_t revision = 0;
+  AtlasFrame frame;
 };
 
 class LiveSession;
@@ -190,7 +196,7 @@ class SessionManager {
   /// limit, a readable mesh within max_mesh_faces.
   Expected<Mesh> readUpload(std::string_view mesh_bytes, const std::string& format_hint);
   Expected<std::shared_ptr<LiveSession>> build(Mesh mesh, std::string_view mesh_bytes, const std::string& format_hint,
-                                               const std::string& id, TexturingSession::SetupProgress progress);
+                                               const std::string& id, TexturingEngine::SetupProgress progress);
   void evictIfNeeded();
   void sweepLoop();
   /// Queues `history` to be stored as the snapshot of session `id` (replacing a queued older one).
@@ -276,8 +282,9 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   EditHistory history() const;
   nlohmann::json describe() const;  // id, revision, state, mesh size, atlas size, renderer, undo/redo
 
-  /// Paints the current state now, on the calling thread (REST downloads), full resolution.
-  Expected<AtlasFrame> renderNow();
+  /// Paints the current state now, on the calling thread (REST downloads), full resolution; with
+  /// the revision of the state it painted (a later edit may be in by the time it returns).
+  Expected<RenderedAtlas> renderNow();
   Expected<std::vector<uint8_t>> exportGlb(bool draco);
   Expected<std::string> exportObjZip();
   /// The mesh with the atlas UVs and an empty texture, Draco-compressed GLB (what a client joining
@@ -320,7 +327,7 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   // and are coalesced into the next one. Its mesh, atlas and renderer name never change after
   // creation and are read without the lock.
   std::mutex engine_mu_;
-  std::unique_ptr<TexturingSession> engine_;
+  std::unique_ptr<TexturingEngine> engine_;
   // Painting state (under mu_): the revision last painted at full and at preview resolution.
   uint64_t painted_full_ = UINT64_MAX, painted_any_ = UINT64_MAX;
   std::set<std::string> referenced_;  // assets recorded as used by this session (under mu_)

@@ -6,13 +6,12 @@
 #include <vector>
 
 #include "core/io/mesh_reader.h"
+#include "core/texturing/texturing_engine.h"
 #include "protocol/constraints_json.h"
 #include "server/app/http_util.h"
 #include "server/app/multipart.h"
 
 namespace flexi::server {
-
-using nlohmann::json;
 
 Response textureOneShot(const Request& req, const SessionManager& sessions) {
   auto boundary = multipartBoundary(sv(req[http::field::content_type]));
@@ -73,44 +72,39 @@ Response textureOneShot(const Request& req, const SessionManager& sessions) {
         req, http::status::payload_too_large,
         "the mesh has " + std::to_string(mesh->numFaces()) + " faces; at most " + std::to_string(mo.max_mesh_faces));
   std::map<std::string, std::string> assets;
-  for (size_t k = 0; k < images.size(); ++k) assets["image" + std::to_string(k)] = std::string(images[k]->body);
-  const MeshSize size{mesh->numVertices(), mesh->numFaces()};
-  SessionState state;
+  std::vector<StickerSpec> stickers;
   for (size_t k = 0; k < images.size(); ++k) {
-    const std::string where = "constraints " + std::to_string(k + 1) + ": ";
+    const std::string n = std::to_string(k + 1), where = "constraints " + n + ": ";
     auto set = protocol::parseConstraintSet(constraint_parts[k]->body);
     if (!set) return problemResponse(req, Status(set.status().code(), where + set.status().message()));
-    const MappingMode m = mode_override.value_or(set->mode.value_or(kDefaultMappingMode));
-    auto added = applyEdit(
-        state, {{"op", "add_sticker"}, {"image", "image" + std::to_string(k)}, {"mode", toString(m)}}, size, mo.limits);
-    if (!added) return problemResponse(req, added.status());
-    state = std::move(added->state);
-    for (const Constraint& c : set->constraints) {
-      json edit = protocol::toJson(c);
-      edit["op"] = "add_constraint";
-      edit["sticker"] = added->created;
-      auto r = applyEdit(state, edit, size, mo.limits);
-      if (!r) return problemResponse(req, Status(r.status().code(), where + r.status().message()));
-      state = std::move(r->state);
-    }
+    if (Status st = protocol::validateAgainstMesh(*set, mesh->numVertices(), mesh->numFaces()); !st)
+      return problemResponse(req, Status(st.code(), where + st.message()));
+    if (static_cast<int>(set->constraints.size()) > mo.limits.max_constraints_per_sticker)
+      return problemResponse(req, http::status::payload_too_large,
+                             where + "a sticker holds at most " + std::to_string(mo.limits.max_constraints_per_sticker) +
+                                 " constraints");
+    StickerSpec sticker{.id = "s" + n, .image = "image" + n};
+    sticker.mode = mode_override.value_or(set->mode.value_or(kDefaultMappingMode));
+    for (size_t i = 0; i < set->constraints.size(); ++i)
+      sticker.constraints.push_back({"c" + std::to_string(i + 1), set->constraints[i]});
+    stickers.push_back(std::move(sticker));
+    assets["image" + n] = std::string(images[k]->body);
   }
   auto loader = [&assets](const std::string& id) -> Expected<std::string> {
     auto it = assets.find(id);
     if (it == assets.end()) return notFound("no image " + id);
     return it->second;
   };
-  auto session = TexturingSession::create(std::move(mesh).value(), to, loader);
-  if (!session) return problemResponse(req, session.status());
-  auto frame = (*session)->render(state);
-  if (!frame) return problemResponse(req, frame.status());
-  for (size_t k = 0; k < frame->stickers.size(); ++k)
-    if (!frame->stickers[k].painted)
+  auto model = paintModel(std::move(mesh).value(), stickers, loader, to);
+  if (!model) return problemResponse(req, model.status());
+  for (size_t k = 0; k < model->frame.stickers.size(); ++k)
+    if (!model->frame.stickers[k].painted)
       return problemResponse(req, http::status::unprocessable_entity,
-                             "image " + std::to_string(k + 1) + ": " + frame->stickers[k].problem);
-  auto glb = (*session)->exportGlb(state, draco == "1" || draco == "true");
+                             "image " + std::to_string(k + 1) + ": " + model->frame.stickers[k].problem);
+  auto glb = texturedGlb(model->mesh, model->atlas, model->frame.atlas, {.draco = draco == "1" || draco == "true"});
   if (!glb) return problemResponse(req, glb.status());
   Response r = binaryResponse(req, std::string(glb->begin(), glb->end()), "model/gltf-binary");
-  r.set("X-Painted-Texels", std::to_string(frame->painted_texels));
+  r.set("X-Painted-Texels", std::to_string(model->frame.painted_texels));
   return r;
 }
 

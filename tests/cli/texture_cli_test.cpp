@@ -16,6 +16,8 @@
 #include "core/image/image_convert.h"
 #include "core/image/image_io.h"
 #include "core/io/mesh_reader.h"
+#include "core/texturing/texturing_engine.h"
+#include "protocol/constraints_json.h"
 #include "tests/cli/cli_test_util.h"
 
 namespace {
@@ -61,6 +63,45 @@ TEST_F(TextureCli, WritesAGlbTheReaderLoadsAndAnAtlasWithCoverage) {
   // The photo shows one side of the object: some but far from all of the atlas is painted.
   EXPECT_GT(covered, total / 20);
   EXPECT_LT(covered, total * 9 / 10);
+}
+
+// One pipeline: the command paints exactly what the engine's one-shot paints with its default
+// options (the same atlas, mode, D-Buffer and culling defaults; POST /v1/texture is held to the
+// same in ServerE2E.TextureRoutePaintsWhatTheEnginePaints).
+TEST_F(TextureCli, PaintsWhatTheEnginesOneShotPaints) {
+  const CliRun r = run(base() + " --out " + path("model.glb") + " --atlas-out " + path("atlas.png"));
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  auto mesh = readMesh(path("model.obj"));
+  ASSERT_TRUE(mesh.hasValue());
+  auto set = protocol::readConstraintSet(path("constraints.json"));
+  ASSERT_TRUE(set.hasValue());
+  StickerSpec sticker{.id = "s1", .image = path("photo.png")};
+  sticker.mode = set->mode.value_or(kDefaultMappingMode);
+  for (const Constraint& c : set->constraints) sticker.constraints.push_back({"c", c});
+  auto files = [](const std::string& file) -> Expected<std::string> {
+    std::ifstream in(file, std::ios::binary);
+    std::ostringstream bytes;
+    bytes << in.rdbuf();
+    return bytes.str();
+  };
+  TexturingOptions options;
+  options.atlas_size = 256;
+  options.renderer.kind = render::RendererKind::kCpu;
+  auto model = paintModel(std::move(mesh).value(), {&sticker, 1}, files, options);
+  ASSERT_TRUE(model.hasValue()) << model.status().toString();
+  ASSERT_TRUE(model->frame.stickers[0].painted) << model->frame.stickers[0].problem;
+  // Byte for byte: the PNG the command wrote is the engine's atlas encoded (decoding would fold
+  // the colour of uncovered texels into premultiplied zeros).
+  auto png = encodeImage(model->frame.atlas);
+  ASSERT_TRUE(png.hasValue());
+  std::ifstream written(path("atlas.png"), std::ios::binary);
+  const std::string written_bytes((std::istreambuf_iterator<char>(written)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(written_bytes, std::string(png->begin(), png->end()));
+  // A different default on either side shows: the CLI without local culling paints otherwise.
+  ASSERT_EQ(run(base() + " --no-local-cull --out " + path("b.glb") + " --atlas-out " + path("b.png")).exit_code, 0);
+  std::ifstream other(path("b.png"), std::ios::binary);
+  EXPECT_NE(std::string((std::istreambuf_iterator<char>(other)), std::istreambuf_iterator<char>()),
+            std::string(png->begin(), png->end()));
 }
 
 TEST_F(TextureCli, NoDBufferPaintsMore) {

@@ -95,13 +95,13 @@ TEST(DemoSession, TheStickerHasASilhouetteMaskAndPaintsNoBackdrop) {
   const uint8_t* backdrop = photo8.pixel(0, 0);
   auto frame = (*session)->renderNow();
   ASSERT_TRUE(frame.hasValue()) << frame.status().toString();
-  ASSERT_GT(frame->painted_texels, 0);
+  ASSERT_GT(frame->frame.painted_texels, 0);
   // Measured on the 1024² atlas (CPU renderer): without the mask 40104 painted texels lie within
   // 4 levels per channel of the backdrop (the model's edges that the straight-vs-flared mapping
   // puts outside the photographed mug), with the mask 0 (erosion 1 or 2 alike). The tolerance of
   // 4 levels keeps the print's light blue dots, (171, 198, 199): 8 levels away, out of the count;
   // the bound of 100 leaves room for rounding in another renderer and is far below 40104.
-  const int64_t with_mask = texelsNear(frame->atlas, backdrop, 4);
+  const int64_t with_mask = texelsNear(frame->frame.atlas, backdrop, 4);
   EXPECT_LT(with_mask, 100) << "backdrop-coloured texels painted with the mask";
 
   // Control: the same sticker without its mask paints the backdrop on many texels, so that the
@@ -109,7 +109,8 @@ TEST(DemoSession, TheStickerHasASilhouetteMaskAndPaintsNoBackdrop) {
   ASSERT_TRUE((*session)->edit({{"op", "update_sticker"}, {"sticker", sticker.id}, {"mask", nullptr}}).hasValue());
   auto unmasked = (*session)->renderNow();
   ASSERT_TRUE(unmasked.hasValue()) << unmasked.status().toString();
-  const int64_t without_mask = texelsNear(unmasked->atlas, backdrop, 4);
+  const int64_t without_mask = texelsNear(unmasked->frame.atlas, backdrop, 4);
+  EXPECT_EQ(unmasked->revision, frame->revision + 1);  // the state it painted: the edit's
   EXPECT_GT(without_mask, 10000) << "the unmasked demo no longer paints the backdrop: recheck the bound";
   EXPECT_GT(without_mask, 100 * std::max<int64_t>(with_mask, 1));
 }

@@ -6,6 +6,7 @@
 // and the server unharmed afterwards.
 #include <gtest/gtest.h>
 
+#include "core/texturing/texturing_engine.h"
 #include "tests/server/app/e2e_test_util.h"
 
 namespace flexi::server::e2e {
@@ -184,6 +185,46 @@ TEST(ServerE2E, RestFlowFromUploadToGlb) {
 
 // The session's GLBs, plain and Draco, pass the Khronos glTF Validator with no errors. Skips
 // without node or the validator (ctest's tools.installed fails then).
+// One pipeline: POST /v1/texture paints exactly what the engine's one-shot paints with the
+// server's options (TextureCli.PaintsWhatTheEnginesOneShotPaints holds the CLI to the same).
+TEST(ServerE2E, TextureRoutePaintsWhatTheEnginePaints) {
+  ServerFixture f;
+  const SceneData& scene = sceneData();
+  json constraints = {{"constraints", json::array()}};
+  for (int k = 0; k < 12; ++k) constraints["constraints"].push_back(constraintBody(k));
+  auto part = [](const std::string& name, const std::string& filename, const std::string& body) {
+    return "--B\r\nContent-Disposition: form-data; name=\"" + name + "\"" +
+           (filename.empty() ? "" : "; filename=\"" + filename + "\"") + "\r\n\r\n" + body + "\r\n";
+  };
+  const std::string form = part("mesh", "scene.obj", scene.obj) + part("image", "photo.png", scene.photo) +
+                           part("constraints", "", constraints.dump()) + "--B--\r\n";
+  const HttpRes res = httpCall(f.port(), http::verb::post, "/v1/texture", form,
+                               {{"Content-Type", "multipart/form-data; boundary=B"}});
+  ASSERT_EQ(res.result_int(), 200u) << describe(res);
+  const GlbChunks glb = parseGlb(res.body());
+  ASSERT_TRUE(glb.gltf.is_object());
+  const json& view = glb.gltf.at("bufferViews").at(glb.gltf.at("images").at(0).at("bufferView").get<size_t>());
+  const std::string served = glb.bin.substr(view.value("byteOffset", size_t{0}), view.at("byteLength").get<size_t>());
+
+  StickerSpec sticker{.id = "s1", .image = "photo"};
+  for (int k = 0; k < 12; ++k) {
+    Constraint c = scene.scene.constraints[static_cast<size_t>(k)];
+    c.image /= 2;
+    sticker.constraints.push_back({"c" + std::to_string(k + 1), c});
+  }
+  auto photo = [&](const std::string&) -> Expected<std::string> { return scene.photo; };
+  auto mesh = readMeshFromMemory(scene.obj, "scene.obj");
+  ASSERT_TRUE(mesh.hasValue());
+  auto model = paintModel(std::move(mesh).value(), {&sticker, 1}, photo, f.manager().options().texturing);
+  ASSERT_TRUE(model.hasValue()) << model.status().toString();
+  // Byte for byte: the embedded PNG is the engine's atlas encoded (decoding would fold the colour
+  // of uncovered texels into premultiplied zeros).
+  auto png = encodeTexture(model->frame.atlas);
+  ASSERT_TRUE(png.hasValue());
+  EXPECT_EQ(served, std::string(png->bytes.begin(), png->bytes.end()));
+  EXPECT_EQ(res["X-Painted-Texels"], std::to_string(model->frame.painted_texels));
+}
+
 TEST(ServerE2E, ModelGlbsPassTheKhronosGltfValidator) {
   if (const std::string missing = flexi::test::missingGltfValidator(); !missing.empty()) GTEST_SKIP() << missing;
   ServerFixture f;

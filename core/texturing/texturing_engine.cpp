@@ -1,21 +1,11 @@
-#include "server/app/texturing_session.h"
+#include "core/texturing/texturing_engine.h"
 
-#include <atomic>
+#include <algorithm>
 #include <chrono>
-#include <filesystem>
-#include <span>
 
-#include <fstream>
-#include <sstream>
-#include <unistd.h>
-
-#include "core/export/glb_writer.h"
-#include "core/export/textured_obj_writer.h"
-#include "server/app/zip_writer.h"
 #include "core/image/image_convert.h"
-#include "core/image/image_io.h"
 
-namespace flexi::server {
+namespace flexi {
 namespace {
 
 bool samePoint(const SurfacePoint& a, const SurfacePoint& b) {
@@ -30,17 +20,45 @@ Expected<LinearImage> decodeAsset(const AssetLoader& assets, const std::string& 
   ImageReadOptions ro;
   ro.max_pixels = max_pixels;
   const auto* data = reinterpret_cast<const uint8_t*>(bytes->data());
-  auto image = readImageFromMemory(std::span<const uint8_t>(data, bytes->size()), what, ro);
-  if (!image) return invalidArgument(what + ": " + image.status().message());
+  auto image = readImageFromMemory(std::span<const uint8_t>(data, bytes->size()), what + " " + id, ro);
+  if (!image) return invalidArgument(what + " " + id + ": " + image.status().message());
   return image;
+}
+
+// a without its element skip_a (skip_a >= a.size(): none) has b's ids in b's order
+bool sameIds(const std::vector<ConstraintSpec>& a, const std::vector<ConstraintSpec>& b, size_t skip_a) {
+  if (a.size() - (skip_a < a.size() ? 1 : 0) != b.size()) return false;
+  for (size_t i = 0, j = 0; i < a.size(); ++i) {
+    if (i == skip_a) continue;
+    if (a[i].id != b[j++].id) return false;
+  }
+  return true;
 }
 
 }  // namespace
 
-Expected<std::unique_ptr<TexturingSession>> TexturingSession::create(Mesh mesh, const TexturingOptions& options,
-                                                                     AssetLoader assets, SetupProgress progress) {
+Expected<EncodedImage> encodeTexture(const Image8& atlas, const TextureExportOptions& options) {
+  ImageWriteOptions wo;
+  wo.format = options.format;
+  wo.jpeg_quality = options.jpeg_quality;
+  FLEXI_ASSIGN_OR_RETURN(std::vector<uint8_t> bytes, encodeImage(atlas, wo));
+  return EncodedImage{std::move(bytes), options.format == ImageFileFormat::kPng ? "image/png" : "image/jpeg"};
+}
+
+Expected<std::vector<uint8_t>> texturedGlb(const Mesh& mesh, const Atlas& atlas, const Image8& image,
+                                           const TextureExportOptions& options) {
+  FLEXI_ASSIGN_OR_RETURN(EncodedImage texture, encodeTexture(image, options));
+  GlbOptions go;
+  go.draco = options.draco;
+  return writeTexturedGlb(mesh, atlas.uvs, atlas.face_uvs, texture, go);
+}
+
+Expected<std::unique_ptr<TexturingEngine>> TexturingEngine::create(Mesh mesh, const TexturingOptions& options,
+                                                                   AssetLoader assets,
+                                                                   std::optional<LinearImage> base_texture,
+                                                                   SetupProgress progress) {
   FLEXI_RETURN_IF_ERROR(validateMesh(mesh));
-  std::unique_ptr<TexturingSession> s(new TexturingSession());
+  std::unique_ptr<TexturingEngine> s(new TexturingEngine());
   s->options_ = options;
   s->assets_ = std::move(assets);
   auto report = [&](const char* stage, double f) {
@@ -49,20 +67,31 @@ Expected<std::unique_ptr<TexturingSession>> TexturingSession::create(Mesh mesh, 
   // Shares of the setup, roughly as they weigh on a large generated atlas.
   AtlasOptions ao;
   ao.size = options.atlas_size;
+  ao.use_mesh_uvs = options.keep_mesh_uvs;
   if (progress) ao.progress = [&](float f) {
     report("atlas", 0.6 * f);
     return true;
   };
   report("atlas", 0.0);
-  FLEXI_ASSIGN_OR_RETURN(s->atlas_, makeAtlas(mesh, ao));
+  // The mesh's topology once, for the atlas, the solvers and both painters.
+  s->topology_ = computeTopology(mesh);
+  FLEXI_ASSIGN_OR_RETURN(s->atlas_, makeAtlas(mesh, ao, s->topology_->welded));
   report("geodesics", 0.6);
-  FLEXI_ASSIGN_OR_RETURN(MappingSolver solver, MappingSolver::create(mesh, options.mapping));
+  FLEXI_ASSIGN_OR_RETURN(MappingSolver solver, MappingSolver::create(mesh, options.mapping, s->topology_));
   report("painter", 0.85);
   s->base_solver_.emplace(std::move(solver));
   FLEXI_ASSIGN_OR_RETURN(s->renderer_, options.make_renderer ? options.make_renderer(options.renderer)
-                                                              : render::createRenderer(options.renderer));
+                                                              : render::createRenderer(options.renderer, &s->renderer_note_));
+  // The mesh's own texture lies in the mesh's UV layout: it can be painted under only an atlas
+  // that keeps that layout.
+  std::optional<LinearImage> base, half_base;
+  if (base_texture && !s->atlas_.stats.generated) {
+    base = resizeLinear(*base_texture, s->atlas_.width, s->atlas_.height);
+    if (options.preview_half)
+      half_base = resizeLinear(*base_texture, std::max(1, s->atlas_.width / 2), std::max(1, s->atlas_.height / 2));
+  }
   const AtlasLayout full{s->atlas_.width, s->atlas_.height, &s->atlas_.uvs, &s->atlas_.face_uvs};
-  FLEXI_ASSIGN_OR_RETURN(AtlasPainter painter, AtlasPainter::create(mesh, full, std::nullopt, options.paint));
+  FLEXI_ASSIGN_OR_RETURN(AtlasPainter painter, AtlasPainter::create(mesh, full, std::move(base), options.paint, s->topology_));
   s->full_.emplace(std::move(painter));
   if (options.preview_half) {
     const AtlasLayout half{std::max(1, s->atlas_.width / 2), std::max(1, s->atlas_.height / 2), &s->atlas_.uvs,
@@ -72,7 +101,7 @@ Expected<std::unique_ptr<TexturingSession>> TexturingSession::create(Mesh mesh, 
       preview.dbuffer_max_side = preview.dbuffer_max_side > 0
                                      ? std::min(preview.dbuffer_max_side, options.preview_dbuffer_max_side)
                                      : options.preview_dbuffer_max_side;
-    FLEXI_ASSIGN_OR_RETURN(AtlasPainter small, AtlasPainter::create(mesh, half, std::nullopt, preview));
+    FLEXI_ASSIGN_OR_RETURN(AtlasPainter small, AtlasPainter::create(mesh, half, std::move(half_base), preview, s->topology_));
     s->half_.emplace(std::move(small));
   }
   s->mesh_ = std::move(mesh);
@@ -80,7 +109,7 @@ Expected<std::unique_ptr<TexturingSession>> TexturingSession::create(Mesh mesh, 
   return s;
 }
 
-Status TexturingSession::syncSticker(const StickerSpec& spec, Engine& e, std::string& problem) {
+void TexturingEngine::syncSticker(const StickerSpec& spec, Engine& e, std::string& problem) {
   // The photo (and its mask): only when they changed.
   if (spec.image != e.image || spec.mask != e.mask || (!e.photo && e.photo_problem.empty())) {
     e.image = spec.image;
@@ -93,7 +122,7 @@ Status TexturingSession::syncSticker(const StickerSpec& spec, Engine& e, std::st
       if (!mask) {
         photo = mask.status();
       } else if (Status st = applyMask(*photo, *mask); !st) {
-        photo = st;
+        photo = invalidArgument("mask " + spec.mask + ": " + st.message());
       }
     }
     if (photo) {
@@ -104,22 +133,13 @@ Status TexturingSession::syncSticker(const StickerSpec& spec, Engine& e, std::st
   }
   if (!e.photo_problem.empty()) {
     problem = e.photo_problem;
-    return Status::ok();
+    return;
   }
   // The constraints: the smallest solver edit that turns what it holds into what the spec says.
   if (!e.solver) e.solver.emplace(base_solver_->fork());
   const std::vector<ConstraintSpec>& want = spec.constraints;
   std::vector<ConstraintSpec>& have = e.constraints;
   Status st;
-  auto sameIds = [](const std::vector<ConstraintSpec>& a, const std::vector<ConstraintSpec>& b, size_t skip_a) {
-    // a without its element skip_a (skip_a >= a.size(): none) has b's ids in b's order
-    if (a.size() - (skip_a < a.size() ? 1 : 0) != b.size()) return false;
-    for (size_t i = 0, j = 0; i < a.size(); ++i) {
-      if (i == skip_a) continue;
-      if (a[i].id != b[j++].id) return false;
-    }
-    return true;
-  };
   if (sameIds(have, want, have.size())) {
     for (size_t k = 0; k < want.size() && st; ++k) {
       if (!samePoint(have[k].constraint.mesh, want[k].constraint.mesh)) {
@@ -150,40 +170,38 @@ Status TexturingSession::syncSticker(const StickerSpec& spec, Engine& e, std::st
     e.solver.reset();
     have.clear();
     problem = st.message();
-    return Status::ok();
+    return;
   }
   have = want;
-  e.mode = spec.mode;
   const int need = minimumConstraints(spec.mode);
   if (static_cast<int>(want.size()) < need) {
-    problem = std::string(toString(spec.mode)) + " needs at least " + std::to_string(need) + " constraints, the sticker has " +
-              std::to_string(want.size());
-    return Status::ok();
+    problem = std::string(toString(spec.mode)) + " needs at least " + std::to_string(need) +
+              " constraints, the sticker has " + std::to_string(want.size());
+    return;
   }
   auto mapping = e.solver->solve(spec.mode);
   if (!mapping) {
     problem = mapping.status().message();
-    return Status::ok();
+    return;
   }
   e.mapping = *mapping;
-  return Status::ok();
 }
 
-Expected<AtlasFrame> TexturingSession::render(const SessionState& state, bool preview) {
+Expected<AtlasFrame> TexturingEngine::render(std::span<const StickerSpec> stickers, bool preview) {
   const auto t0 = std::chrono::steady_clock::now();
   // Stickers that are gone take their engines with them.
   for (auto it = engines_.begin(); it != engines_.end();) {
-    bool present = false;
-    for (const StickerSpec& s : state.stickers) present = present || s.id == it->first;
+    const bool present =
+        std::any_of(stickers.begin(), stickers.end(), [&](const StickerSpec& s) { return s.id == it->first; });
     it = present ? std::next(it) : engines_.erase(it);
   }
   AtlasFrame frame;
   std::vector<StickerLayerInput> inputs;
-  for (const StickerSpec& spec : state.stickers) {
+  for (const StickerSpec& spec : stickers) {
     Engine& e = engines_[spec.id];
     e.mapping = nullptr;
-    StickerStatus status{spec.id, false, {}};
-    FLEXI_RETURN_IF_ERROR(syncSticker(spec, e, status.problem));
+    StickerStatus status{spec.id};
+    syncSticker(spec, e, status.problem);
     if (e.mapping) {
       status.mode_used = toString(e.mapping->stats.mode_used);
       const std::vector<double>& r = e.mapping->stats.constraint_residuals;
@@ -191,8 +209,7 @@ Expected<AtlasFrame> TexturingSession::render(const SessionState& state, bool pr
         status.residuals.emplace_back(spec.constraints[i].id, r[i]);
     }
     if (status.problem.empty() && e.mapping && e.photo) {
-      StickerLayerInput in{&*e.photo, e.mapping, spec.use_dbuffer, spec.local};
-      inputs.push_back(in);
+      inputs.push_back(StickerLayerInput{&*e.photo, e.mapping, spec.use_dbuffer, spec.local});
       status.painted = true;
     }
     frame.stickers.push_back(std::move(status));
@@ -206,51 +223,45 @@ Expected<AtlasFrame> TexturingSession::render(const SessionState& state, bool pr
   frame.atlas = std::move(painted.atlas);
   if (!frame.preview) {
     last_full_ = frame.atlas;
-    last_full_state_ = toJson(state);
+    last_full_specs_.assign(stickers.begin(), stickers.end());
   }
   frame.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return frame;
 }
 
-Expected<std::vector<uint8_t>> TexturingSession::exportGlb(const SessionState& state, bool draco) {
-  if (!last_full_ || last_full_state_ != toJson(state)) FLEXI_RETURN_IF_ERROR(render(state, false).status());
-  FLEXI_ASSIGN_OR_RETURN(std::vector<uint8_t> png, encodeImage(*last_full_));
-  EncodedImage texture{std::move(png), "image/png"};
-  GlbOptions go;
-  go.draco = draco;
-  return writeTexturedGlb(mesh_, atlas_.uvs, atlas_.face_uvs, texture, go);
+Expected<Image8> TexturingEngine::fullAtlas(std::span<const StickerSpec> stickers) {
+  if (!last_full_ || !std::equal(stickers.begin(), stickers.end(), last_full_specs_.begin(), last_full_specs_.end()))
+    FLEXI_RETURN_IF_ERROR(render(stickers, false).status());
+  return *last_full_;
 }
 
-Expected<std::string> TexturingSession::exportObjZip(const SessionState& state) {
-  if (!last_full_ || last_full_state_ != toJson(state)) FLEXI_RETURN_IF_ERROR(render(state, false).status());
-  FLEXI_ASSIGN_OR_RETURN(std::vector<uint8_t> png, encodeImage(*last_full_));
-  // The OBJ writer writes files: into a private temporary directory, read back, removed.
-  static std::atomic<uint64_t> counter{0};
-  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
-                                    ("flexistickers_obj_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
-  std::error_code ec;
-  std::filesystem::create_directories(dir, ec);
-  if (ec) return ioError("OBJ export: cannot create a temporary directory: " + ec.message());
-  Status st = writeTexturedObj((dir / "model.obj").string(), mesh_, atlas_.uvs, atlas_.face_uvs,
-                               EncodedImage{std::move(png), "image/png"});
-  std::string files[3];
-  const char* names[3] = {"model.obj", "model.mtl", "model.png"};
-  for (int k = 0; k < 3 && st; ++k) {
-    std::ifstream in(dir / names[k], std::ios::binary);
-    std::ostringstream text;
-    text << in.rdbuf();
-    files[k] = text.str();
-    if (!in) st = ioError(std::string("OBJ export: cannot read back ") + names[k]);
-  }
-  std::filesystem::remove_all(dir, ec);
-  FLEXI_RETURN_IF_ERROR(st);
-  const ZipEntry entries[3] = {{names[0], files[0]}, {names[1], files[1]}, {names[2], files[2]}};
-  return writeZip(entries);
+Expected<std::vector<uint8_t>> TexturingEngine::exportGlb(std::span<const StickerSpec> stickers,
+                                                          const TextureExportOptions& options) {
+  FLEXI_ASSIGN_OR_RETURN(Image8 image, fullAtlas(stickers));
+  return texturedGlb(mesh_, atlas_, image, options);
 }
 
-const Mapping* TexturingSession::mapping(const std::string& sticker_id) const {
+const Mapping* TexturingEngine::mapping(const std::string& sticker_id) const {
   auto it = engines_.find(sticker_id);
   return it == engines_.end() ? nullptr : it->second.mapping;
 }
 
-}  // namespace flexi::server
+Expected<PaintedModel> paintModel(Mesh mesh, std::span<const StickerSpec> stickers, AssetLoader assets,
+                                  const TexturingOptions& options, std::optional<LinearImage> base_texture) {
+  TexturingOptions one_shot = options;
+  one_shot.preview_half = false;  // one full frame: no preview painter to set up
+  FLEXI_ASSIGN_OR_RETURN(std::unique_ptr<TexturingEngine> engine,
+                         TexturingEngine::create(std::move(mesh), one_shot, std::move(assets), std::move(base_texture)));
+  PaintedModel out;
+  FLEXI_ASSIGN_OR_RETURN(out.frame, engine->render(stickers, false));
+  for (const StickerSpec& s : stickers) {
+    const Mapping* m = engine->mapping(s.id);
+    out.mappings.push_back(m ? *m : Mapping{});
+  }
+  out.renderer = engine->rendererName();
+  out.mesh = std::move(engine->mesh_);
+  out.atlas = std::move(engine->atlas_);
+  return out;
+}
+
+}  // namespace flexi
