@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "core/common/json_parse.h"
+#include "protocol/edit.h"
 
 namespace flexi::protocol {
 
@@ -74,8 +75,7 @@ Expected<SurfacePoint> meshPointFromJson(const json& m, const std::string& where
     os << "must sum to 1 (within 1e-6), got " << sum;
     return fieldError(where + ".bary", os.str());
   }
-  bary = bary.cwiseMax(0.0) / bary.cwiseMax(0.0).sum();
-  return SurfacePoint::inFace(f, bary);
+  return SurfacePoint::inFace(f, normalizedBary(bary));
 }
 
 }  // namespace
@@ -144,6 +144,8 @@ Expected<ConstraintSet> readConstraintSet(const std::string& path) {
   if (!set) return Status(set.status().code(), path + ": " + set.status().message());
   return set;
 }
+
+Eigen::Vector3d normalizedBary(const Eigen::Vector3d& bary) { return bary.cwiseMax(0.0) / bary.cwiseMax(0.0).sum(); }
 
 Status validateAgainstMesh(const ConstraintSet& set, int32_t num_vertices, int32_t num_faces) {
   for (size_t i = 0; i < set.constraints.size(); ++i) {
