@@ -9,13 +9,12 @@
 // the edit renormalizes them), so that the journal, which keeps edits in this form, writes what
 // was sent and replays to the same states.
 
+#include <Eigen/Core>
 #include <cstddef>
 #include <cstdint>
 #include <optional>
 #include <string>
 #include <variant>
-
-#include <Eigen/Core>
 
 #include "core/mapping/constraint.h"
 #include "core/mesh/surface_point.h"
@@ -74,7 +73,7 @@ struct AddConstraint {
 };
 struct MoveConstraint {
   std::string sticker, constraint;
-  std::optional<SurfacePoint> mesh;      // at least one of mesh and image
+  std::optional<SurfacePoint> mesh;  // at least one of mesh and image
   std::optional<Eigen::Vector2d> image;
   std::string drag;  // the gesture this move belongs to (1 to kMaxDragIdBytes), empty when none
   /// A move of the image point alone: the painter previews at half resolution during drags.

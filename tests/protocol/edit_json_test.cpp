@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include "tests/protocol/earlier_journal.h"
+
 namespace flexi::protocol {
 namespace {
 
@@ -90,9 +92,10 @@ TEST(EditJson, EveryOpDecodesToItsFields) {
   EXPECT_EQ(decoded({{"op", "move_sticker"}, {"sticker", "s2"}, {"index", -3}}).op, EditOp(MoveSticker{"s2", -3}));
 
   // A point in a face keeps its coordinates as sent (applying renormalizes them).
-  const Edit ac =
-      decoded({{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"face", 4}, {"bary", {0.2, 0.3, 0.5000001}}}},
-               {"image", {10, 20.5}}});
+  const Edit ac = decoded({{"op", "add_constraint"},
+                           {"sticker", "s1"},
+                           {"mesh", {{"face", 4}, {"bary", {0.2, 0.3, 0.5000001}}}},
+                           {"image", {10, 20.5}}});
   ASSERT_TRUE(std::holds_alternative<AddConstraint>(ac.op));
   const AddConstraint& c = std::get<AddConstraint>(ac.op);
   EXPECT_EQ(c.sticker, "s1");
@@ -102,8 +105,8 @@ TEST(EditJson, EveryOpDecodesToItsFields) {
   EXPECT_EQ(c.image, Eigen::Vector2d(10, 20.5));
   EXPECT_EQ(normalizedBary(c.mesh.bary).sum(), 1.0);
 
-  const Edit drag = decoded(
-      {{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", "c3"}, {"image", {1.5, 2}}, {"drag", "g"}});
+  const Edit drag =
+      decoded({{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", "c3"}, {"image", {1.5, 2}}, {"drag", "g"}});
   ASSERT_TRUE(std::holds_alternative<MoveConstraint>(drag.op));
   const MoveConstraint& m = std::get<MoveConstraint>(drag.op);
   EXPECT_EQ(m.constraint, "c3");
@@ -111,7 +114,8 @@ TEST(EditJson, EveryOpDecodesToItsFields) {
   EXPECT_EQ(m.image, Eigen::Vector2d(1.5, 2));
   EXPECT_EQ(m.drag, "g");
   EXPECT_TRUE(m.isDrag());
-  const Edit on_mesh = decoded({{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", "c3"}, {"mesh", {{"vertex", 9}}}});
+  const Edit on_mesh =
+      decoded({{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", "c3"}, {"mesh", {{"vertex", 9}}}});
   const MoveConstraint& mm = std::get<MoveConstraint>(on_mesh.op);
   ASSERT_TRUE(mm.mesh.has_value());
   EXPECT_EQ(mm.mesh->vertex, 9);
@@ -162,14 +166,17 @@ TEST(EditJson, ErrorsNameTheField) {
       {{{"op", "update_sticker"}, {"sticker", "s1"}, {"cull_cos", "0.5"}}, "cull_cos: expected a number in [-1, 1)"},
       {{{"op", "update_sticker"}, {"sticker", "s1"}, {"cull_cos", 1}},
        "cull_cos: local culling threshold (cosine) must be in [-1, 1), got 1.000000"},
-      {{{"op", "update_sticker"}, {"sticker", "s1"}, {"image", "p"}}, "unknown field \"image\" for op \"update_sticker\""},
+      {{{"op", "update_sticker"}, {"sticker", "s1"}, {"image", "p"}},
+       "unknown field \"image\" for op \"update_sticker\""},
       {{{"op", "update_sticker"}}, "sticker: required field missing"},
       {{{"op", "remove_sticker"}, {"sticker", 1}}, "sticker: expected a string"},
-      {{{"op", "remove_sticker"}, {"sticker", "s1"}, {"index", 0}}, "unknown field \"index\" for op \"remove_sticker\""},
+      {{{"op", "remove_sticker"}, {"sticker", "s1"}, {"index", 0}},
+       "unknown field \"index\" for op \"remove_sticker\""},
       {{{"op", "move_sticker"}, {"sticker", "s1"}}, "index: expected an integer"},
       {{{"op", "move_sticker"}, {"sticker", "s1"}, {"index", 1.5}}, "index: expected an integer"},
       {{{"op", "move_sticker"}, {"sticker", "s1"}, {"index", 1.0}}, "index: expected an integer"},
-      {{{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", 1}}}}, "a constraint needs \"mesh\" and \"image\""},
+      {{{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", 1}}}},
+       "a constraint needs \"mesh\" and \"image\""},
       {{{"op", "add_constraint"}, {"sticker", "s1"}, {"image", {1, 2}}}, "a constraint needs \"mesh\" and \"image\""},
       {{{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", 1}}}, {"image", {1, 2}}, {"id", "c9"}},
        "unknown field \"id\" for op \"add_constraint\""},
@@ -177,12 +184,16 @@ TEST(EditJson, ErrorsNameTheField) {
        "constraint.mesh.vertex: expected a non-negative integer, got -1"},
       {{{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", 1}, {"face", 2}}}, {"image", {1, 2}}},
        "constraint.mesh: expected either {\"vertex\"} or {\"face\", \"bary\"}"},
-      {{{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"face", 2}, {"bary", {0.5, 0.5, 0.5}}}}, {"image", {1, 2}}},
+      {{{"op", "add_constraint"},
+        {"sticker", "s1"},
+        {"mesh", {{"face", 2}, {"bary", {0.5, 0.5, 0.5}}}},
+        {"image", {1, 2}}},
        "constraint.mesh.bary: must sum to 1 (within 1e-6), got 1.5"},
       {{{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", 1}}}, {"image", {1, 2, 3}}},
        "constraint.image: expected an array [x, y] of 2 numbers, got [1,2,3]"},
       {{{"op", "move_constraint"}, {"sticker", "s1"}}, "constraint: required field missing"},
-      {{{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", "c3"}}, "move_constraint needs \"mesh\" or \"image\""},
+      {{{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", "c3"}},
+       "move_constraint needs \"mesh\" or \"image\""},
       {{{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", "c3"}, {"mesh", nullptr}},
        "constraint.mesh: expected either {\"vertex\"} or {\"face\", \"bary\"}"},
       {{{"op", "move_constraint"}, {"sticker", "s1"}, {"constraint", "c3"}, {"image", {1, "y"}}},
@@ -219,47 +230,31 @@ TEST(EditJson, TheLimitsAreInclusive) {
   EXPECT_EQ(std::get<AddSticker>(decoded({{"op", "add_sticker"}, {"image", "p"}, {"name", name}}).op).options.name,
             name);
   EXPECT_EQ(errorOf({{"op", "add_sticker"}, {"image", "p"}, {"name", name + "x"}}), "name: longer than 200 bytes");
-  EXPECT_EQ(std::get<AddSticker>(decoded({{"op", "add_sticker"}, {"image", "p"}, {"cull_cos", -1}}).op).options.cull_cos,
-            -1.0);
+  EXPECT_EQ(
+      std::get<AddSticker>(decoded({{"op", "add_sticker"}, {"image", "p"}, {"cull_cos", -1}}).op).options.cull_cos,
+      -1.0);
 }
 
-// Journal lines as the server before typed edits wrote them (the message as parsed and dumped by
-// nlohmann::json: keys sorted, numbers as parsed), captured from that code running the sequence
-// in session_state_test's JournalsOfEarlierServersReplay. The journal form writes each back byte
-// for byte.
+// The journal form writes back, byte for byte, every line a server before typed edits stored.
 TEST(EditJson, TheJournalFormIsTheTextEarlierServersStored) {
-  const std::vector<std::string> lines = {
-      R"({"image":"photo-a","op":"add_sticker","request":"k0"})",
-      R"({"cull_cos":0.25,"dbuffer":false,"image":"photo-b","local_cull":true,"mask":"mask-b","mode":"similarity","name":"back","op":"add_sticker"})",
-      R"({"image":[120.5,64],"mesh":{"vertex":7},"op":"add_constraint","request":"k3j9x2.14","sticker":"s1"})",
-      R"({"image":[40,61.5],"mesh":{"bary":[0.2,0.3,0.5],"face":17},"op":"add_constraint","sticker":"s1"})",
-      R"({"image":[10.25,3],"mesh":{"bary":[0.1,0.7,0.2000000001],"face":5},"op":"add_constraint","sticker":"s2"})",
-      R"({"constraint":"c3","drag":"d7","image":[300.5,91],"op":"move_constraint","sticker":"s1"})",
-      R"({"constraint":"c3","drag":"d7","image":[301.125,92.5],"op":"move_constraint","sticker":"s1"})",
-      R"({"constraint":"c5","image":[11,4],"op":"move_constraint","sticker":"s2"})",
-      R"({"constraint":"c4","mesh":{"bary":[0,0.5,0.5],"face":9},"op":"move_constraint","sticker":"s1"})",
-      R"({"op":"undo","request":"u1"})",
-      R"({"op":"redo"})",
-      R"({"cull_cos":-1,"mask":null,"mode":"global-perspective","op":"update_sticker","sticker":"s2"})",
-      R"({"index":0,"op":"move_sticker","sticker":"s2"})",
-      R"({"constraint":"c4","op":"delete_constraint","sticker":"s1"})",
-      R"({"op":"remove_sticker","sticker":"s1"})",
-  };
-  for (const std::string& line : lines) {
+  for (const std::string& line : flexi::test::kEarlierJournal) {
     const Edit e = decoded(json::parse(line));
     EXPECT_EQ(toJson(e).dump(), line);
   }
+  EXPECT_EQ(flexi::test::kEarlierJournal.size(), 15u);
 }
 
 TEST(EditJson, IntegralNumbersAreWrittenAsIntegers) {
   // 300.0 from a client that spells it so is stored as 300: the same double when read back.
   const Edit e = decoded(json::parse(
       R"({"op": "move_constraint", "sticker": "s1", "constraint": "c3", "image": [300.0, -0.0], "mesh": {"face": 1, "bary": [1.0, 0, 0]}})"));
-  EXPECT_EQ(toJson(e).dump(),
-            R"({"constraint":"c3","image":[300,0],"mesh":{"bary":[1,0,0],"face":1},"op":"move_constraint","sticker":"s1"})");
+  EXPECT_EQ(
+      toJson(e).dump(),
+      R"({"constraint":"c3","image":[300,0],"mesh":{"bary":[1,0,0],"face":1},"op":"move_constraint","sticker":"s1"})");
   EXPECT_EQ(decoded(toJson(e)), e);
   // Beyond 2^53 a double is written as a double, which reads back exactly.
-  const Edit far = decoded({{"op", "add_constraint"}, {"sticker", "s"}, {"mesh", {{"vertex", 0}}}, {"image", {1e300, 0.1}}});
+  const Edit far =
+      decoded({{"op", "add_constraint"}, {"sticker", "s"}, {"mesh", {{"vertex", 0}}}, {"image", {1e300, 0.1}}});
   EXPECT_EQ(toJson(far)["image"][0].dump(), "1e+300");
   EXPECT_EQ(decoded(toJson(far)), far);
 }
