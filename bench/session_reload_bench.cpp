@@ -10,11 +10,11 @@
 // (on /dev/shm when there is one: building the session is fsync-bound and not what is measured).
 //
 //   BM_Reload/1 (snapshots), BM_Reload/0 (journal): SessionManager::get() of the session in a fresh
-//     manager: loadSession, restoring the snapshot (EditHistory::fromSnapshotJson), replaying the
+//     manager: loadSession, restoring the snapshot (historyFromSnapshotJson), replaying the
 //     tail, recording assets, the engine's setup for the grid. Counters: store_bytes (database
 //     + WAL, at rest), journal_entries, snapshot_bytes; fresh_bytes is a fresh store holding one
 //     session with the same snapshot and no journal (the size target: store_bytes <= 2 x that).
-//   BM_RestoreSnapshot: EditHistory::fromSnapshotJson of that snapshot alone.
+//   BM_RestoreSnapshot: historyFromSnapshotJson of that snapshot alone.
 //   BM_WriteSnapshot: copying the history and serializing it (the snapshot thread's work).
 //   BM_CopyHistory: the copy alone, the only part on the edit's path.
 //
@@ -230,7 +230,7 @@ void BM_RestoreSnapshot(benchmark::State& state) {
   if (!b.error.empty()) return state.SkipWithError(b.error.c_str());
   if (b.snapshot.empty()) return state.SkipWithError("no snapshot was written");
   for (auto _ : state) {
-    auto h = EditHistory::fromSnapshotJson(b.snapshot);
+    auto h = historyFromSnapshotJson(b.snapshot);
     if (!h) return state.SkipWithError(h.status().toString().c_str());
     benchmark::DoNotOptimize(h->revision());
   }
@@ -240,12 +240,12 @@ void BM_RestoreSnapshot(benchmark::State& state) {
 void BM_WriteSnapshot(benchmark::State& state) {
   const Built& b = built(true);
   if (!b.error.empty()) return state.SkipWithError(b.error.c_str());
-  auto h = EditHistory::fromSnapshotJson(b.snapshot);
+  auto h = historyFromSnapshotJson(b.snapshot);
   if (!h) return state.SkipWithError(h.status().toString().c_str());
   for (auto _ : state) {
     const EditHistory copy = *h;  // what the edit's thread does, under the session's lock
     benchmark::DoNotOptimize(copy.revision());
-    std::string text = copy.toSnapshotJson().dump();  // what the snapshot thread does
+    std::string text = toSnapshotJson(copy).dump();  // what the snapshot thread does
     benchmark::DoNotOptimize(text.data());
   }
 }
@@ -253,7 +253,7 @@ void BM_WriteSnapshot(benchmark::State& state) {
 void BM_CopyHistory(benchmark::State& state) {
   const Built& b = built(true);
   if (!b.error.empty()) return state.SkipWithError(b.error.c_str());
-  auto h = EditHistory::fromSnapshotJson(b.snapshot);
+  auto h = historyFromSnapshotJson(b.snapshot);
   if (!h) return state.SkipWithError(h.status().toString().c_str());
   for (auto _ : state) {
     // The only snapshot work on the edit's path: the copy the snapshot thread serializes.

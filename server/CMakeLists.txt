@@ -28,6 +28,7 @@ add_library(flexi_server_app STATIC
   ${CMAKE_CURRENT_SOURCE_DIR}/app/session_manager.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/session_socket.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/session_state.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/app/session_state_json.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/texture_route.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/app/texturing_session.cpp)
 add_library(flexi::server_app ALIAS flexi_server_app)

@@ -10,6 +10,7 @@
 
 #include "core/image/image_convert.h"
 #include "core/image/image_io.h"
+#include "protocol/edit_json.h"
 #include "server/app/texture_route.h"
 
 namespace flexi::server {
@@ -287,7 +288,10 @@ Response Api::getImage(Call& call) {
 // journals it and broadcasts its state to the session's WebSocket clients -----------------------------
 
 Response Api::editAnswer(Call& call, const json& edit, http::status created_status) {
-  auto ack = call.session->edit(edit, "rest");
+  // Decoded here, before the session is locked: a malformed edit costs no lock and no store work.
+  auto decoded = protocol::editFromJson(edit);
+  if (!decoded) return problemResponse(call.req, decoded.status());
+  auto ack = call.session->edit(*decoded, "rest");
   if (!ack) return problemResponse(call.req, ack.status());
   metrics_.edits.fetch_add(1);
   json body = {{"revision", ack->revision}};

@@ -12,6 +12,7 @@
 #include "core/export/glb_writer.h"
 #include "core/image/image_io.h"
 #include "core/io/mesh_reader.h"
+#include "protocol/edit_json.h"
 #include "protocol/mapping_json.h"
 
 namespace flexi::server {
@@ -317,7 +318,7 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& i
   };
   const uint64_t first_stored = record.journal.empty() ? record.last_revision + 1 : record.journal.front().revision;
   if (record.snapshot) {
-    auto restored = EditHistory::fromSnapshotJson(record.snapshot->state_json);
+    auto restored = historyFromSnapshotJson(record.snapshot->state_json);
     if (restored && restored->revision() != record.snapshot->revision)
       restored = parseError("history snapshot: it says revision " + std::to_string(restored->revision()) +
                             ", the store has it as revision " + std::to_string(record.snapshot->revision));
@@ -343,7 +344,9 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& i
     auto why = [&](const std::string& what) {
       return parseError("session " + id + ": journal entry " + std::to_string(e.revision) + " does not replay: " + what);
     };
-    auto edit = parseJson(e.edit_json);
+    auto parsed = parseJson(e.edit_json);
+    if (!parsed) return why(parsed.status().message());
+    auto edit = protocol::editFromJson(*parsed);
     if (!edit) return why(edit.status().message());
     auto prepared = s->history_.prepare(*edit, size, options_.limits);
     if (!prepared) return why(prepared.status().message());
@@ -451,7 +454,7 @@ void SessionManager::snapshotLoop() {
 void SessionManager::writeSnapshot(const SnapshotJob& job) {
   const std::string& id = job.id;
   const EditHistory& history = *job.history;
-  const std::string text = history.toSnapshotJson().dump();
+  const std::string text = toSnapshotJson(history).dump();
   const Status put = store_->putSnapshot(id, history.revision(), text);
   if (put.isOk())
     if (auto s = job.session.lock()) s->snapshot_bytes_ = text.size();
@@ -634,7 +637,13 @@ void SessionManager::renderLoop() {
 
 // ---------------------------------------------------------------------------------------------
 
-Expected<LiveSession::EditAck> LiveSession::edit(const json& original, const json& by,
+Expected<LiveSession::EditAck> LiveSession::edit(const json& edit, const json& by,
+                                                 const std::function<void(const EditAck&)>& acknowledge) {
+  FLEXI_ASSIGN_OR_RETURN(const protocol::Edit decoded, protocol::editFromJson(edit));
+  return this->edit(decoded, by, acknowledge);
+}
+
+Expected<LiveSession::EditAck> LiveSession::edit(const protocol::Edit& original, const json& by,
                                                  const std::function<void(const EditAck&)>& acknowledge) {
   std::lock_guard<std::mutex> lock(mu_);
   if (removed_) return notFound("session " + id_ + " was deleted");
@@ -646,10 +655,10 @@ Expected<LiveSession::EditAck> LiveSession::edit(const json& original, const jso
   // Before the journal: once the edit is acknowledged, deleting another session that uses the
   // same photo must not take it away.
   if (prepared.kind == PreparedEdit::Kind::kApply) FLEXI_RETURN_IF_ERROR(referenceAssets(prepared.outcome.state));
-  FLEXI_ASSIGN_OR_RETURN(const uint64_t journaled,
-                         manager_->store().append(id_, history_.revision(), prepared.journal_json));
+  const std::string journal_text = protocol::toJson(prepared.edit).dump();
+  FLEXI_ASSIGN_OR_RETURN(const uint64_t journaled, manager_->store().append(id_, history_.revision(), journal_text));
   const bool drag = prepared.drag;
-  tail_bytes_ += prepared.journal_json.size();
+  tail_bytes_ += journal_text.size();
   const EditAnswer answer = history_.commit(std::move(prepared));
   FLEXI_ASSERT(answer.revision == journaled, "journal and history revisions diverged");
   if (drag) last_drag_ = Clock::now();

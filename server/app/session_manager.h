@@ -11,7 +11,7 @@
 //
 // Snapshots (bounded journals). Every snapshot_every_revisions revisions (or snapshot_tail_bytes
 // of journal), and when a session leaves memory or the manager stops, the session's history
-// (EditHistory::toSnapshotJson: undo/redo states, cursor, merge key, remembered request ids) is
+// (toSnapshotJson, session_state_json.h: undo/redo states, cursor, merge key, remembered request ids) is
 // stored as its snapshot and the journal entries it covers are deleted (compactJournal). The
 // history is copied under the session's lock after the edit's append committed and its ack went
 // out; serializing and writing happen on the manager's snapshot thread, off the edit's path. A
@@ -44,7 +44,9 @@
 #include <vector>
 
 #include "core/io/mesh_reader.h"
+#include "protocol/edit.h"
 #include "server/app/session_state.h"
+#include "server/app/session_state_json.h"
 #include "server/app/texturing_session.h"
 #include "server/store/session_store.h"
 
@@ -266,6 +268,10 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   /// own revision's state (protocol/README.md "Ordering"). `acknowledge`, when given, is called
   /// with the ack just before that broadcast, under the same lock (so a WebSocket sender gets its
   /// ack before the state its edit made).
+  Expected<EditAck> edit(const protocol::Edit& edit, const nlohmann::json& by = "rest",
+                         const std::function<void(const EditAck&)>& acknowledge = {});
+  /// The same for an edit as JSON: decoded first (protocol::editFromJson), so that a malformed
+  /// edit is refused before the session is locked or the store touched.
   Expected<EditAck> edit(const nlohmann::json& edit, const nlohmann::json& by = "rest",
                          const std::function<void(const EditAck&)>& acknowledge = {});
   static constexpr size_t kRememberedRequests = EditHistory::kRememberedRequests;

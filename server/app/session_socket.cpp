@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "core/common/json_parse.h"
+#include "protocol/edit_json.h"
 #include "protocol/wire.h"
 #include "server/app/http_util.h"
 
@@ -255,7 +256,11 @@ class SessionSocket final : public WebSocketHandler {
       conn->send(r.dump());
     };
     // The ack goes out inside the edit, before the state broadcast it makes (a repeat makes none).
-    auto ack = session->edit(msg, conn->id(), reply);
+    // Decoded before the session is locked: a malformed edit costs no lock and no store work.
+    auto decoded = protocol::editFromJson(msg);
+    if (!decoded)
+      return error(static_cast<int>(httpStatus(decoded.status().code())), decoded.status().message(), seq);
+    auto ack = session->edit(*decoded, conn->id(), reply);
     if (!ack) return error(static_cast<int>(httpStatus(ack.status().code())), ack.status().message(), seq);
     if (ack->repeated) reply(*ack);
   }

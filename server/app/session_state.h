@@ -4,31 +4,28 @@
 // that the journal can be replayed exactly (an edit applied to the same state always gives the same
 // state) and undo/redo is a matter of keeping states.
 //
-// Edits are JSON objects with an "op" (the WebSocket and REST messages carry them unchanged;
-// protocol/schemas/edit.schema.json):
-//   {"op": "add_sticker", "image": ASSET, "name"?: S, "mask"?: ASSET, "mode"?: M, "dbuffer"?: B,
-//    "local_cull"?: B, "cull_cos"?: C}                                    → creates sticker "sN"
-//   {"op": "update_sticker", "sticker": ID, any of name, mask (null clears), mode, dbuffer,
-//    local_cull, cull_cos}
-//   {"op": "remove_sticker", "sticker": ID}
-//   {"op": "move_sticker", "sticker": ID, "index": I}                      → paint order
-//   {"op": "add_constraint", "sticker": ID, "mesh": POINT, "image": [x, y]} → creates "cN"
-//   {"op": "move_constraint", "sticker": ID, "constraint": ID, "mesh"?: POINT, "image"?: [x, y]}
-//   {"op": "delete_constraint", "sticker": ID, "constraint": ID}
-// POINT is {"vertex": v} or {"face": f, "bary": [b0, b1, b2]} (constraints.schema.json). Ids are
-// unique within a session and never reused.
+// Edits are typed (protocol/edit.h), decoded where they arrive (protocol/edit_json.h: the
+// WebSocket and REST messages, the journal); here they are checked against the state: that ids
+// exist, that points exist in the mesh, the paint-order index, the limits.
+//   AddSticker                  → creates sticker "sN"
+//   UpdateSticker               any of name, mask (cleared), mode, dbuffer, local_cull, cull_cos
+//   RemoveSticker, MoveSticker  (index: paint order)
+//   AddConstraint               → creates "cN"
+//   MoveConstraint              mesh and/or image; a drag gesture id merges undo steps
+//   DeleteConstraint
+// Ids are unique within a session and never reused. The JSON of states and of history snapshots
+// is session_state_json.h's.
 
 #include <cstdint>
 #include <deque>
 #include <memory>
-#include <nlohmann/json.hpp>
 #include <string>
-#include <string_view>
 #include <unordered_map>
 #include <vector>
 
 #include "core/common/status.h"
 #include "core/texturing/sticker_spec.h"
+#include "protocol/edit.h"
 
 namespace flexi::server {
 
@@ -53,23 +50,18 @@ struct EditOutcome {
   std::string merge_key;  // move_constraint with "drag": its gesture (EditHistory::push), else empty
 };
 
-/// Longest "drag" gesture id of a move_constraint, in bytes.
-inline constexpr size_t kMaxDragIdBytes = 64;
-/// Longest "request" id of an edit (LiveSession::edit), in bytes.
-inline constexpr size_t kMaxRequestIdBytes = 64;
+using protocol::kMaxDragIdBytes;
+using protocol::kMaxRequestIdBytes;
 
-/// Applies one edit. Errors (kInvalidArgument, kResourceExhausted): unknown op, missing or
-/// wrongly typed fields, unknown ids, points outside the mesh, non-finite image positions,
-/// limits; the message names the field. `state` is never modified.
-Expected<EditOutcome> applyEdit(const SessionState& state, const nlohmann::json& edit, const MeshSize& mesh,
+/// Applies one edit of the state (any op but Undo and Redo, which are the history's: those give
+/// kInvalidArgument). Errors (kInvalidArgument, kResourceExhausted) are what needs the state:
+/// unknown sticker or constraint ids, points outside the mesh, an index outside the paint order,
+/// the limits; the message names the field. `state` is never modified.
+Expected<EditOutcome> applyEdit(const SessionState& state, const protocol::EditOp& edit, const MeshSize& mesh,
                                 const SessionLimits& limits = {});
 
-/// The form of an edit's optional "request" id (LiveSession::edit answers repeats): a string of 1
-/// to kMaxRequestIdBytes bytes, else kInvalidArgument naming the field. OK when there is none.
-Status checkRequestId(const nlohmann::json& edit);
-
-nlohmann::json toJson(const SessionState& state);
-Expected<SessionState> sessionStateFromJson(const nlohmann::json& value);
+/// Sets the options given on a sticker (they were checked when decoded).
+void applyStickerOptions(const protocol::StickerOptions& options, StickerSpec& sticker);
 
 /// What an accepted edit answered; a repeat of its request id gets the same (EditHistory::prepare).
 struct EditAnswer {
@@ -86,11 +78,11 @@ struct PreparedEdit {
     kRepeat,  // its request id was accepted before: nothing to do, `first` is the answer
   };
   Kind kind = Kind::kApply;
-  std::string request;       // the edit's "request" id, empty when none
-  EditAnswer first;          // kRepeat: the first answer to this request id
-  EditOutcome outcome;       // kApply: the new state, the id it created, its merge key
-  std::string journal_json;  // what the journal keeps (all but kRepeat): the request id included
-  bool drag = false;         // an image-side move_constraint (the painter previews during drags)
+  std::string request;  // the edit's "request" id, empty when none
+  EditAnswer first;     // kRepeat: the first answer to this request id
+  EditOutcome outcome;  // kApply: the new state, the id it created, its merge key
+  protocol::Edit edit;  // what the journal keeps (all but kRepeat; protocol::toJson): request id included
+  bool drag = false;    // an image-side move_constraint (the painter previews during drags)
 };
 
 /// The states of a session, oldest first, and where it is: apply pushes (dropping what undo left
@@ -102,11 +94,11 @@ struct PreparedEdit {
 /// session) both run prepare() then commit() on each edit, so they cannot disagree. prepare() is
 /// const (nothing changes until the caller has journaled the edit); commit() cannot fail.
 ///
-/// Snapshots (toSnapshotJson / fromSnapshotJson) hold everything that decides the answer to the
-/// next edit -- every state within max_states, the cursor, the merge key of the last push, the
-/// revision and the remembered requests -- so a history restored from one is indistinguishable
-/// from the one that wrote it. States are immutable and shared, so copying a history (to write its
-/// snapshot on another thread) costs O(states + remembered requests) pointer and string copies.
+/// Snapshots (snapshot() / restore(); session_state_json.h writes them as JSON) hold everything that decides the answer
+/// to the next edit -- every state within max_states, the cursor, the merge key of the last push, the revision and the
+/// remembered requests -- so a history restored from one is indistinguishable from the one that wrote it. States are
+/// immutable and shared, so copying a history (to write its snapshot on another thread) costs O(states + remembered
+/// requests) pointer and string copies.
 class EditHistory {
  public:
   static constexpr size_t kDefaultMaxStates = 1000;
@@ -126,10 +118,10 @@ class EditHistory {
   bool undo();
   bool redo();
 
-  /// Checks one edit (as a client sent it, or as the journal kept it) against the current state:
-  /// its request id (checkRequestId; a remembered one gives kRepeat), then undo / redo (no other
-  /// fields; kFailedPrecondition "nothing to undo") or applyEdit. Errors as applyEdit's.
-  Expected<PreparedEdit> prepare(const nlohmann::json& edit, const MeshSize& mesh,
+  /// Checks one decoded edit (as a client sent it, or as the journal kept it) against the current
+  /// state: its request id (a remembered one gives kRepeat), then undo / redo
+  /// (kFailedPrecondition "nothing to undo") or applyEdit. Errors as applyEdit's.
+  Expected<PreparedEdit> prepare(const protocol::Edit& edit, const MeshSize& mesh,
                                  const SessionLimits& limits = {}) const;
   /// Applies a prepared edit (prepared on this history, unchanged since) as the next revision and
   /// remembers its request id; returns its answer. kRepeat changes nothing and returns `first`.
@@ -140,17 +132,19 @@ class EditHistory {
   size_t stateCount() const { return states_.size(); }
   const SessionState& state(size_t i) const { return *states_.at(i); }
 
-  /// The history as a snapshot document: {"v": kHistorySnapshotVersion, "revision", "cursor",
-  /// "merge_key", "constraints", "stickers", "states", "requests"}. States share their stickers and
-  /// constraints through the "constraints" and "stickers" tables (a drag step changes one
-  /// constraint of one sticker), so a full history of drags costs about 0.3 KB per state, not a
-  /// whole state. Numbers are written so that they read back to the same doubles.
-  nlohmann::json toSnapshotJson() const;
-  /// Restores toSnapshotJson()'s text, parsed with the bounded parser (core/common/json_parse.h).
-  /// kParseError naming what is wrong: not JSON, an unknown version ("v"), a missing or mistyped
-  /// field, an index out of range. `max_states` as the constructor's (the oldest states beyond it
-  /// are dropped, as pushes would have).
-  static Expected<EditHistory> fromSnapshotJson(std::string_view text, size_t max_states = kDefaultMaxStates);
+  /// Everything a snapshot keeps (see the class comment), states shared, not copied.
+  struct Snapshot {
+    std::vector<std::shared_ptr<const SessionState>> states;  // oldest first, at least one
+    size_t cursor = 0;                                        // below states.size()
+    uint64_t revision = 0;
+    std::string merge_key;
+    std::vector<std::pair<std::string, EditAnswer>> requests;  // oldest first
+  };
+  Snapshot snapshot() const;
+  /// The history a snapshot() describes. kInvalidArgument when it has no state or its cursor is
+  /// past them. `max_states` as the constructor's (the oldest states beyond it are dropped, as
+  /// pushes would have); request ids remembered as commit() would have.
+  static Expected<EditHistory> restore(Snapshot snapshot, size_t max_states = kDefaultMaxStates);
 
  private:
   void rememberRequest(const std::string& request, const EditAnswer& answer);
@@ -165,7 +159,9 @@ class EditHistory {
   std::deque<std::string> request_order_;
 };
 
-/// The "v" of the snapshots toSnapshotJson writes; fromSnapshotJson reads this version only.
-inline constexpr int kHistorySnapshotVersion = 1;
-
 }  // namespace flexi::server
+
+// Transitional: server/app/texturing_session.{h,cpp} (being moved into core/texturing, issue 15)
+// still compare states as JSON and reach them through this header only. Remove this line once
+// they include session_state_json.h themselves (or no longer need it).
+#include "server/app/session_state_json.h"  // IWYU pragma: export

@@ -2,7 +2,9 @@
 // message parser"): one input is tried as a WebSocket/REST edit message (JSON → applyEdit on a
 // session with stickers and constraints, and as a stored session state), as a stored history
 // snapshot, as a constraint set, and as a multipart/form-data body. Nothing may crash, hang, leak or trip a sanitizer; errors are
-// fine. Invariant checked: an edit that is accepted gives a state that round-trips through JSON.
+// fine. Invariants checked: an edit that decodes encodes to its journal form and decodes back to
+// the same edit (and the same text); an edit that is accepted gives a state that round-trips
+// through JSON.
 //
 // With clang: cmake -DFLEXI_BUILD_FUZZ=ON -DCMAKE_CXX_COMPILER=clang++ builds `message_parser_fuzzer`
 // (libFuzzer + ASan/UBSan): build/tests/message_parser_fuzzer protocol/examples -max_total_time=60.
@@ -18,8 +20,10 @@
 #include "core/common/json_parse.h"
 #include "core/io/mesh_reader.h"
 #include "protocol/constraints_json.h"
+#include "protocol/edit_json.h"
 #include "server/app/multipart.h"
 #include "server/app/session_state.h"
+#include "server/app/session_state_json.h"
 
 namespace {
 
@@ -57,6 +61,11 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const auto parsed = parseJson(in);
   if (parsed) {
     const nlohmann::json& j = *parsed;
+    if (auto e = protocol::editFromJson(j)) {
+      const nlohmann::json journal = protocol::toJson(*e);
+      auto back = protocol::editFromJson(journal);
+      check(back.hasValue() && *back == *e && protocol::toJson(*back).dump() == journal.dump());
+    }
     auto r = applyEdit(seededState(), j, {1000, 2000}, {4, 8});
     if (r) {
       auto back = sessionStateFromJson(nlohmann::json::parse(toJson(r->state).dump()));
@@ -68,10 +77,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   // As a stored history snapshot (bounded journals: what a reload reads back from the store; seed
   // tests/fuzz/seeds/json/history_snapshot.json, written by a real server). One that is accepted
   // must write itself back exactly.
-  if (auto h = EditHistory::fromSnapshotJson(in, 16)) {
-    const std::string text = h->toSnapshotJson().dump();
-    auto again = EditHistory::fromSnapshotJson(text, 16);
-    check(again.hasValue() && again->toSnapshotJson().dump() == text);
+  if (auto h = historyFromSnapshotJson(in, 16)) {
+    const std::string text = toSnapshotJson(*h).dump();
+    auto again = historyFromSnapshotJson(text, 16);
+    check(again.hasValue() && toSnapshotJson(*again).dump() == text);
   }
   (void)protocol::parseConstraintSet(in);
   (void)parseMultipart(in, "B", 16);

@@ -12,6 +12,7 @@
 #include <sstream>
 #include <string>
 
+#include "protocol/edit_json.h"
 #include "server/app/session_state.h"
 
 namespace flexi::server::test {
@@ -36,6 +37,13 @@ inline std::string tag(const char* prefix, std::size_t n) {
   std::string s(prefix);
   s += std::to_string(n);
   return s;
+}
+
+/// Decodes an edit as the server does where it arrives (protocol::editFromJson), then prepares it
+/// on `h`: the decoding's errors and the history's, as a session answers.
+inline Expected<PreparedEdit> prepare(const EditHistory& h, const nlohmann::json& edit, const MeshSize& mesh) {
+  FLEXI_ASSIGN_OR_RETURN(const protocol::Edit decoded, protocol::editFromJson(edit));
+  return h.prepare(decoded, mesh);
 }
 
 /// Edit number k of the script.

@@ -37,7 +37,7 @@ std::ostream& operator<<(std::ostream& os, const Outcome& o) {
 }
 
 Outcome applyTo(EditHistory& h, const json& edit) {
-  auto p = h.prepare(edit, kGridMesh);
+  auto p = test::prepare(h, edit, kGridMesh);
   if (!p) return {false, p.status().code(), 0, {}, false};
   const bool repeated = p->kind == PreparedEdit::Kind::kRepeat;
   const EditAnswer a = h.commit(std::move(p).value());
@@ -50,7 +50,7 @@ Outcome applyTo(LiveSession& s, const json& edit) {
   return {true, StatusCode::kOk, r->revision, r->created, r->repeated};
 }
 
-std::string dumpOf(const EditHistory& h) { return h.toSnapshotJson().dump(); }
+std::string dumpOf(const EditHistory& h) { return toSnapshotJson(h).dump(); }
 
 // ---- EditHistory snapshots, pure ------------------------------------------------------------------
 
@@ -62,7 +62,7 @@ TEST(HistorySnapshot, ARestoredHistoryAnswersEveryLaterEditAsTheOriginal) {
     for (int round = 0; round < 12; ++round) {
       for (const size_t end = k + 97; k < end; ++k) applyTo(h, scriptEdit(k));
       const std::string text = dumpOf(h);
-      auto restored = EditHistory::fromSnapshotJson(text, max_states);
+      auto restored = historyFromSnapshotJson(text, max_states);
       ASSERT_TRUE(restored) << restored.status().toString();
       EXPECT_EQ(dumpOf(*restored), text);
       EXPECT_EQ(restored->revision(), h.revision());
@@ -85,7 +85,7 @@ TEST(HistorySnapshot, ARestoredHistoryAnswersEveryLaterEditAsTheOriginal) {
 TEST(HistorySnapshot, KeepsEveryStateAndTheRememberedRequests) {
   EditHistory h;
   for (size_t k = 0; k < 400; ++k) applyTo(h, scriptEdit(k));
-  const json doc = h.toSnapshotJson();
+  const json doc = toSnapshotJson(h);
   EXPECT_EQ(doc["v"], kHistorySnapshotVersion);
   EXPECT_EQ(doc["revision"], h.revision());
   EXPECT_EQ(doc["states"].size(), h.stateCount());
@@ -95,7 +95,7 @@ TEST(HistorySnapshot, KeepsEveryStateAndTheRememberedRequests) {
   for (size_t i = 0; i < h.stateCount(); ++i)
     for (const StickerSpec& s : h.state(i).stickers) constraints += s.constraints.size();
   EXPECT_LT(doc["constraints"].size() * 3, constraints);
-  auto restored = EditHistory::fromSnapshotJson(doc.dump());
+  auto restored = historyFromSnapshotJson(doc.dump());
   ASSERT_TRUE(restored) << restored.status().toString();
   for (size_t i = 0; i < h.stateCount(); ++i) EXPECT_EQ(toJson(restored->state(i)), toJson(h.state(i))) << i;
   for (const char* request : {"k0", "k5", "d3", "u10"}) {
@@ -110,9 +110,9 @@ TEST(HistorySnapshot, KeepsEveryStateAndTheRememberedRequests) {
 TEST(HistorySnapshot, BadSnapshotsAreClearErrorsNotCrashes) {
   EditHistory h;
   for (size_t k = 0; k < 60; ++k) applyTo(h, scriptEdit(k));
-  const json good = h.toSnapshotJson();
+  const json good = toSnapshotJson(h);
   auto fails = [](const std::string& text, const std::string& needle) {
-    auto r = EditHistory::fromSnapshotJson(text);
+    auto r = historyFromSnapshotJson(text);
     ASSERT_FALSE(r) << text.substr(0, 200);
     EXPECT_EQ(r.status().code(), StatusCode::kParseError);
     EXPECT_NE(r.status().message().find("history snapshot"), std::string::npos) << r.status().message();
@@ -150,34 +150,34 @@ TEST(HistorySnapshot, BadSnapshotsAreClearErrorsNotCrashes) {
 TEST(HistorySnapshot, PrepareIsTheOneEditPath) {
   EditHistory h;
   // Nothing changes until commit; a refused edit never changes anything.
-  auto undo = h.prepare({{"op", "undo"}}, kGridMesh);
+  auto undo = test::prepare(h, {{"op", "undo"}}, kGridMesh);
   ASSERT_FALSE(undo);
   EXPECT_EQ(undo.status().code(), StatusCode::kFailedPrecondition);
   EXPECT_EQ(undo.status().message(), "nothing to undo");
-  auto fields = h.prepare({{"op", "redo"}, {"x", 1}}, kGridMesh);
+  auto fields = test::prepare(h, {{"op", "redo"}, {"x", 1}}, kGridMesh);
   ASSERT_FALSE(fields);
   EXPECT_EQ(fields.status().message(), "redo takes no fields");
-  EXPECT_EQ(h.prepare(json::array(), kGridMesh).status().message(), "an edit is a JSON object with a string \"op\"");
-  EXPECT_EQ(h.prepare({{"op", "undo"}, {"request", ""}}, kGridMesh).status().message(),
+  EXPECT_EQ(test::prepare(h, json::array(), kGridMesh).status().message(), "an edit is a JSON object with a string \"op\"");
+  EXPECT_EQ(test::prepare(h, {{"op", "undo"}, {"request", ""}}, kGridMesh).status().message(),
             "request: a request id is 1 to 64 bytes");
-  auto add = h.prepare(scriptEdit(0), kGridMesh);
+  auto add = test::prepare(h, scriptEdit(0), kGridMesh);
   ASSERT_TRUE(add) << add.status().toString();
   EXPECT_EQ(add->kind, PreparedEdit::Kind::kApply);
   EXPECT_EQ(add->request, "k0");
-  EXPECT_EQ(add->journal_json, scriptEdit(0).dump());  // as sent, request id included
+  EXPECT_EQ(protocol::toJson(add->edit).dump(), scriptEdit(0).dump());  // as sent, request id included
   EXPECT_EQ(h.revision(), 0u);
   EXPECT_EQ(h.commit(std::move(add).value()).created, "s1");
-  auto again = h.prepare(scriptEdit(0), kGridMesh);
+  auto again = test::prepare(h, scriptEdit(0), kGridMesh);
   ASSERT_TRUE(again);
   EXPECT_EQ(again->kind, PreparedEdit::Kind::kRepeat);
   EXPECT_EQ(again->first.revision, 1u);
   EXPECT_EQ(h.commit(std::move(again).value()).revision, 1u);
   EXPECT_EQ(h.revision(), 1u);
-  auto u = h.prepare({{"request", "r"}, {"op", "undo"}}, kGridMesh);
+  auto u = test::prepare(h, {{"request", "r"}, {"op", "undo"}}, kGridMesh);
   ASSERT_TRUE(u);
   EXPECT_EQ(u->kind, PreparedEdit::Kind::kUndo);
-  EXPECT_EQ(u->journal_json, R"({"op":"undo","request":"r"})");
-  auto drag = h.prepare(scriptEdit(8), kGridMesh);
+  EXPECT_EQ(protocol::toJson(u->edit).dump(), R"({"op":"undo","request":"r"})");
+  auto drag = test::prepare(h, scriptEdit(8), kGridMesh);
   EXPECT_FALSE(drag);  // no constraint c3 yet
 }
 

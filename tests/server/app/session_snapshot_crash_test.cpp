@@ -200,16 +200,16 @@ void checkReload(const std::filesystem::path& dir, const std::string& id, Hold h
   // The twin that never crashed, taken to the same revision.
   EditHistory twin;
   for (size_t k = 0; twin.revision() < revision; ++k) {
-    auto p = twin.prepare(test::scriptEdit(k), test::kGridMesh);
+    auto p = test::prepare(twin, test::scriptEdit(k), test::kGridMesh);
     if (p) twin.commit(std::move(p).value());
     ASSERT_LT(k, 100000u);
   }
-  EXPECT_EQ((*s)->history().toSnapshotJson().dump(), twin.toSnapshotJson().dump());
+  EXPECT_EQ(toSnapshotJson((*s)->history()).dump(), toSnapshotJson(twin).dump());
   // It goes on as the twin does.
   for (size_t k = 0; k < 5; ++k) {
     const json edit = {{"op", "undo"}};
     auto a = (*s)->edit(edit);
-    auto b = twin.prepare(edit, test::kGridMesh);
+    auto b = test::prepare(twin, edit, test::kGridMesh);
     ASSERT_EQ(a.hasValue(), b.hasValue());
     if (b) {
       EXPECT_EQ(a->revision, twin.commit(std::move(b).value()).revision);

@@ -9,7 +9,10 @@
 #include <memory>
 #include <sstream>
 
+#include "protocol/edit_json.h"
+#include "tests/protocol/earlier_journal.h"
 #include "server/app/session_manager.h"
+#include "server/app/session_state_json.h"
 #include "server/store/sqlite_store.h"
 
 namespace flexi::server {
@@ -310,6 +313,66 @@ TEST(SessionState, MovesOfOneDragGestureAreOneUndoStep) {
   EXPECT_EQ(error(s, bad), "drag: a drag id is 1 to 64 bytes");
   bad["drag"] = 3;
   EXPECT_EQ(error(s, bad), "drag: expected a string");
+}
+
+// A journal the server wrote before edits were typed, and the snapshot it wrote of the history it
+// built (tests/protocol/earlier_journal.h): replayed the way SessionManager loads a session
+// (decode, prepare, commit), it builds the same history bit for bit, and today's server journals
+// the same lines.
+TEST(EditHistory, JournalsOfEarlierServersReplayToTheSameHistory) {
+  const std::vector<std::string>& journal = flexi::test::kEarlierJournal;
+  const std::string& snapshot = flexi::test::kEarlierJournalSnapshot;
+  EditHistory h;
+  for (const std::string& line : journal) {
+    auto edit = protocol::editFromJson(json::parse(line));
+    ASSERT_TRUE(edit) << line << ": " << edit.status().toString();
+    auto prepared = h.prepare(*edit, kMesh);
+    ASSERT_TRUE(prepared) << line << ": " << prepared.status().toString();
+    EXPECT_EQ(protocol::toJson(prepared->edit).dump(), line);
+    h.commit(std::move(prepared).value());
+  }
+  EXPECT_EQ(h.revision(), journal.size());
+  EXPECT_EQ(toSnapshotJson(h).dump(), snapshot);
+}
+
+// Undo and redo are the history's: applied to a state alone they are refused, not ignored.
+TEST(SessionState, UndoAndRedoAreNotEditsOfAState) {
+  const SessionState s = applyOk({}, {{"op", "add_sticker"}, {"image", "a"}});
+  for (const protocol::EditOp& op : {protocol::EditOp(protocol::Undo{}), protocol::EditOp(protocol::Redo{})}) {
+    auto r = applyEdit(s, op, kMesh);
+    ASSERT_FALSE(r.hasValue());
+    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+    EXPECT_NE(r.status().message().find("is the history's"), std::string::npos) << r.status().message();
+  }
+}
+
+// A decoded edit still meets the state: the errors that need it come from applyEdit.
+TEST(SessionState, TypedEditsAreCheckedAgainstTheState) {
+  SessionState s = applyOk({}, {{"op", "add_sticker"}, {"image", "a"}});
+  s = applyOk(s, {{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", 1}}}, {"image", {0, 0}}});
+  auto err = [&](const protocol::EditOp& op) {
+    auto r = applyEdit(s, op, kMesh, {1, 1});
+    return r ? std::string("accepted") : r.status().message();
+  };
+  EXPECT_EQ(err(protocol::RemoveSticker{"s9"}), "sticker: no sticker \"s9\" in this session");
+  EXPECT_EQ(err(protocol::DeleteConstraint{"s1", "c7"}), "constraint: no constraint \"c7\" in sticker \"s1\"");
+  EXPECT_EQ(err(protocol::MoveSticker{"s1", 1}), "index: must be in [0, 1)");
+  EXPECT_EQ(err(protocol::MoveSticker{"s1", -1}), "index: must be in [0, 1)");
+  EXPECT_EQ(err(protocol::AddSticker{"b", {}}), "a session holds at most 1 stickers");
+  EXPECT_EQ(err(protocol::AddConstraint{"s1", SurfacePoint::atVertex(2), Eigen::Vector2d(1, 1)}),
+            "a sticker holds at most 1 constraints");
+  EXPECT_EQ(err(protocol::AddConstraint{"s1", SurfacePoint::atVertex(100), Eigen::Vector2d(1, 1)}),
+            "mesh.vertex: vertex 100 does not exist (the mesh has 100)");
+  protocol::MoveConstraint far{"s1", "c2", SurfacePoint::inFace(162, Eigen::Vector3d(1, 0, 0)), std::nullopt, ""};
+  EXPECT_EQ(err(far), "mesh.face: face 162 does not exist (the mesh has 162)");
+  // A refused edit left the state as it was; an accepted one renormalizes the point as used.
+  protocol::MoveConstraint in_face{"s1", "c2", SurfacePoint::inFace(3, Eigen::Vector3d(0.5, 0.5, 1e-7)), std::nullopt,
+                                   ""};
+  auto moved = applyEdit(s, in_face, kMesh);
+  ASSERT_TRUE(moved) << moved.status().toString();
+  const Eigen::Vector3d used = moved->state.stickers[0].constraints[0].constraint.mesh.bary;
+  EXPECT_EQ(used, protocol::normalizedBary(Eigen::Vector3d(0.5, 0.5, 1e-7)));
+  EXPECT_EQ(s.stickers[0].constraints[0].constraint.mesh.vertex, 1);
 }
 
 }  // namespace

@@ -76,7 +76,7 @@ std::uintmax_t databaseBytes(const ScratchDir& dir) {
 // twice the space of a fresh session holding the same snapshot and no journal.
 TEST(SqliteStoreCompaction, StoreSizeStaysWithinTwiceAFreshSessionWithTheSameState) {
   constexpr std::uint64_t kEdits = 10000, kEvery = 1000;
-  // A history snapshot's size: what 1000 undo steps of drags cost (EditHistory::toSnapshotJson).
+  // A history snapshot's size: what 1000 undo steps of drags cost (toSnapshotJson, session_state_json.h).
   const std::string snapshot(300 * 1024, 's');
   ScratchDir busy("busy"), fresh("fresh"), unbounded("unbounded");
   {
