@@ -34,6 +34,14 @@ namespace {
 
 using namespace flexi;
 
+// A --mode help text: the names parseMappingMode accepts and the default, from core's one list
+// (kAllMappingModes, kDefaultMappingMode), so that the help cannot drift from what is accepted.
+std::string modeHelp(const std::string& prefix, const std::string& first_default) {
+  std::string names;
+  for (MappingMode m : kAllMappingModes) names += (names.empty() ? "" : " | ") + std::string(toString(m));
+  return prefix + names + " (default: " + first_default + ", else " + toString(kDefaultMappingMode) + ")";
+}
+
 int fail(const std::string& message) {
   std::cerr << "flexistickers: error: " << message << "\n";
   return 1;
@@ -176,9 +184,7 @@ int main(int argc, char** argv) {
   map_cmd
       ->add_option("--constraints", map.constraints, "Constraint set (JSON, protocol/schemas/constraints.schema.json)")
       ->required();
-  map_cmd->add_option(
-      "--mode", map.mode,
-      "affine | similarity | global-affine | global-perspective (default: the file's, else similarity)");
+  map_cmd->add_option("--mode", map.mode, modeHelp("", "the file's"));
   map_cmd->add_option("--alpha", map.alpha, "Weight offset alpha of w = 1/(alpha + D^beta)")->capture_default_str();
   map_cmd->add_option("--beta", map.beta, "Weight exponent beta")->capture_default_str();
   map_cmd->add_option("--out", map.out, "Output mapping JSON (protocol/schemas/mapping.schema.json)")->required();
@@ -200,7 +206,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   tex_cmd->add_option("--renderer", tex.renderer, "auto | egl | cpu (auto: EGL when a context can be made)")
       ->capture_default_str();
-  tex_cmd->add_option("--mode", tex.mode, "Mapping mode for every sticker (default: each file's, else similarity)");
+  tex_cmd->add_option("--mode", tex.mode, modeHelp("Mapping mode for every sticker: ", "each file's"));
   tex_cmd->add_flag("--no-dbuffer", tex.no_dbuffer, "Paint wherever T lands in the photo (no D-Buffer test)");
   tex_cmd->add_flag("--no-local-cull", tex.no_local_cull,
                     "No culling by the local cameras' viewing directions (the paper's D-Buffer alone)");
