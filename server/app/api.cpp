@@ -284,7 +284,7 @@ Response Api::getImage(Call& call) {
   return r;
 }
 
-// ---- Edits: every route below is one edit of session_state.h through LiveSession::edit, which
+// ---- Edits: every route below is one edit (protocol/edit.h) through LiveSession::edit, which
 // journals it and broadcasts its state to the session's WebSocket clients -----------------------------
 
 Response Api::editAnswer(Call& call, const json& edit, http::status created_status) {

@@ -9,7 +9,7 @@
 //          and as {"op": "progress", "stage", "fraction"} messages on the session's WebSocket
 //   GET    /v1/sessions/{id}                    session description and state
 //   POST   /v1/sessions/{id}/images             body: image file → {"image": id, width, height}
-//   POST   /v1/sessions/{id}/edits              body: one edit (session_state.h), or undo / redo
+//   POST   /v1/sessions/{id}/edits              body: one edit (protocol/edit.h), or undo / redo
 //   POST   /v1/sessions/{id}/stickers           add_sticker fields → 201
 //   PATCH  /v1/sessions/{id}/stickers/{s}       update_sticker fields
 //   DELETE /v1/sessions/{id}/stickers/{s}

@@ -2,7 +2,7 @@
 //   server → client, on join: {"op": "hello", "session": ..., "revision": r, "state": ...,
 //     "mesh": {...}, "atlas": {...}, "renderer": ...}; then a binary mesh frame (GLB with Draco:
 //     positions, normals, atlas UVs); then atlas frames as they are painted.
-//   client → server: any edit of session_state.h, {"op": "undo"}, {"op": "redo"},
+//   client → server: any edit (protocol/edit.h), {"op": "undo"}, {"op": "redo"},
 //     {"op": "get_mapping", "sticker": s}, {"op": "ping"}; each may carry "seq" (a number the
 //     reply repeats).
 //   server → client replies: {"op": "ack", "seq", "revision", "created"?} to the sender;
