@@ -15,13 +15,19 @@ namespace flexi::server::test {
 
 // A store that holds putAsset, when armed, until released: SessionManager::build stores the mesh
 // right after the engine's setup, so an asynchronous build armed this way stays "building" for as
-// long as the test needs. Everything else is passed through.
+// long as the test needs. Armed for appends, it holds the journal's append instead, which an edit
+// makes with its session locked. Everything else is passed through.
 class HoldingStore final : public SessionStore {
  public:
   explicit HoldingStore(std::shared_ptr<SessionStore> inner) : inner_(std::move(inner)) {}
   void arm() {
     std::lock_guard<std::mutex> lock(mu_);
     armed_ = true;
+  }
+  /// Holds append (a journaled edit, with its session locked) instead, until released.
+  void armAppends() {
+    std::lock_guard<std::mutex> lock(mu_);
+    armed_ = appends_ = true;
   }
   /// Waits until a putAsset is held (at most `timeout`).
   bool waitHeld(std::chrono::seconds timeout) {
@@ -30,19 +36,12 @@ class HoldingStore final : public SessionStore {
   }
   void release() {
     std::lock_guard<std::mutex> lock(mu_);
-    armed_ = false;
+    armed_ = appends_ = false;
     cv_.notify_all();
   }
 
   Expected<std::string> putAsset(std::string_view bytes, std::string_view media_type) override {
-    {
-      std::unique_lock<std::mutex> lock(mu_);
-      if (armed_) {
-        held_ = true;
-        cv_.notify_all();
-        cv_.wait(lock, [&] { return !armed_; });
-      }
-    }
+    hold(false);
     return inner_->putAsset(bytes, media_type);
   }
   Expected<Asset> getAsset(const std::string& id) override { return inner_->getAsset(id); }
@@ -60,6 +59,7 @@ class HoldingStore final : public SessionStore {
   }
   Expected<std::vector<std::string>> assetRefs(const std::string& id) override { return inner_->assetRefs(id); }
   Expected<std::uint64_t> append(const std::string& id, std::uint64_t expected, std::string_view edit) override {
+    hold(true);
     return inner_->append(id, expected, edit);
   }
   Status putSnapshot(const std::string& id, std::uint64_t revision, std::string_view state) override {
@@ -70,10 +70,20 @@ class HoldingStore final : public SessionStore {
   }
 
  private:
+  // Waits while armed for this kind of call (`append`: appends, else putAsset).
+  void hold(bool append) {
+    std::unique_lock<std::mutex> lock(mu_);
+    if (armed_ && appends_ == append) {
+      held_ = true;
+      cv_.notify_all();
+      cv_.wait(lock, [&] { return !armed_; });
+    }
+  }
+
   std::shared_ptr<SessionStore> inner_;
   std::mutex mu_;
   std::condition_variable cv_;
-  bool armed_ = false, held_ = false;
+  bool armed_ = false, appends_ = false, held_ = false;
 };
 
 }  // namespace flexi::server::test

@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <condition_variable>
+#include <future>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -219,6 +220,63 @@ TEST(SessionManager, AFailedAsynchronousBuildIsReportedAsAProblem) {
 // An edit's "request" id makes a resend harmless: the first answer comes back, nothing is applied
 // again (no second sticker, no second constraint, no second undo), and the ids are remembered
 // from the journal after a restart.
+// A malformed edit is decoded and refused where it arrives, before the session is locked: while
+// another edit holds the session (its journal append is held in the store), a malformed one is
+// answered at once, with the same 422 problem over REST, and nothing reaches the store.
+TEST(SessionManager, AMalformedEditIsRefusedWithoutWaitingForTheSession) {
+  Fixture f;
+  auto sqlite = openSqliteStore((f.dir / "store").string());
+  ASSERT_TRUE(sqlite.hasValue());
+  auto store = std::make_shared<test::HoldingStore>(std::move(sqlite).value());
+  SessionManager sessions(store, small());
+  Api api(sessions, {});
+  auto session = sessions.create(f.obj, "obj");
+  ASSERT_TRUE(session.hasValue()) << session.status().toString();
+  std::shared_ptr<LiveSession> s = *session;
+  Image8 photo;
+  photo.width = photo.height = 8;
+  photo.rgba.assign(8 * 8 * 4, 200);
+  auto png = encodeImage(photo);
+  ASSERT_TRUE(png.hasValue());
+  auto image = sessions.putImage(std::string_view(reinterpret_cast<const char*>(png->data()), png->size()), "p");
+  ASSERT_TRUE(image.hasValue());
+
+  store->armAppends();
+  struct Release {
+    test::HoldingStore& s;
+    ~Release() { s.release(); }  // also when an assertion returns early
+  } release{*store};
+  auto held = std::async(std::launch::async, [&] {
+    return s->edit(nlohmann::json{{"op", "add_sticker"}, {"image", image->id}});
+  });
+  ASSERT_TRUE(store->waitHeld(std::chrono::seconds(30))) << "the edit never reached the journal";
+  auto malformed = std::async(std::launch::async, [&] {
+    return s->edit(nlohmann::json{{"op", "add_sticker"}, {"image", image->id}, {"opacity", 1}});
+  });
+  ASSERT_EQ(malformed.wait_for(std::chrono::seconds(10)), std::future_status::ready)
+      << "a malformed edit waited for the session";
+  auto refused = malformed.get();
+  ASSERT_FALSE(refused.hasValue());
+  EXPECT_EQ(refused.status().message(), "unknown field \"opacity\" for op \"add_sticker\"");
+  Request post{http::verb::post, "/v1/sessions/" + s->id() + "/edits", 11};
+  post.body() = R"({"op": "move_sticker", "sticker": "s1", "index": 1.5})";
+  auto rest = std::async(std::launch::async, [&] { return std::get<Response>(api.handle(post)); });
+  ASSERT_EQ(rest.wait_for(std::chrono::seconds(10)), std::future_status::ready)
+      << "a malformed REST edit waited for the session";
+  const Response problem = rest.get();
+  EXPECT_EQ(problem.result_int(), 422u) << problem.body();
+  EXPECT_NE(problem.body().find("index: expected an integer"), std::string::npos) << problem.body();
+
+  store->release();
+  auto accepted = held.get();
+  ASSERT_TRUE(accepted.hasValue()) << accepted.status().toString();
+  EXPECT_EQ(accepted->revision, 1u);
+  EXPECT_EQ(s->revision(), 1u);
+  auto record = store->loadSession(s->id());
+  ASSERT_TRUE(record.hasValue());
+  EXPECT_EQ(record->journal.size(), 1u);  // only the accepted edit
+}
+
 TEST(SessionManager, ARepeatedRequestIdIsAnsweredOnceAndRememberedAfterARestart) {
   Fixture f;
   std::string id, image;
