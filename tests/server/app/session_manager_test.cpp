@@ -48,6 +48,25 @@ ManagerOptions small() {
   return o;
 }
 
+// Releases a HoldingStore when the test leaves, also when an assertion returns early.
+struct ReleaseOnExit {
+  test::HoldingStore& s;
+  ~ReleaseOnExit() { s.release(); }
+};
+
+// An 8 x 8 grey photo stored as an image asset; its id.
+std::string storePhoto(SessionManager& sessions) {
+  Image8 photo;
+  photo.width = photo.height = 8;
+  photo.rgba.assign(8 * 8 * 4, 200);
+  auto png = encodeImage(photo);
+  EXPECT_TRUE(png.hasValue());
+  if (!png) return {};
+  auto stored = sessions.putImage(std::string_view(reinterpret_cast<const char*>(png->data()), png->size()), "p");
+  EXPECT_TRUE(stored.hasValue());
+  return stored ? stored->id : std::string();
+}
+
 TEST(SessionManager, TheSessionLimitRefusesCreationWith503) {
   Fixture f;
   auto store = openSqliteStore((f.dir / "store").string());
@@ -126,10 +145,7 @@ TEST(SessionManager, AsynchronousCreateReportsProgressThenTheSessionWorks) {
   Api api(sessions, {});
   // The build is held where it stores the mesh (after the engine's setup), until released below.
   store->arm();
-  struct Release {
-    test::HoldingStore& s;
-    ~Release() { s.release(); }  // also when an assertion returns early
-  } release{*store};
+  ReleaseOnExit release{*store};
   Request post{http::verb::post, "/v1/sessions?async=1&format=obj", 11};
   post.body() = icosphereObj(f.dir);
   auto res = std::get<Response>(api.handle(post));
@@ -233,25 +249,17 @@ TEST(SessionManager, AMalformedEditIsRefusedWithoutWaitingForTheSession) {
   auto session = sessions.create(f.obj, "obj");
   ASSERT_TRUE(session.hasValue()) << session.status().toString();
   std::shared_ptr<LiveSession> s = *session;
-  Image8 photo;
-  photo.width = photo.height = 8;
-  photo.rgba.assign(8 * 8 * 4, 200);
-  auto png = encodeImage(photo);
-  ASSERT_TRUE(png.hasValue());
-  auto image = sessions.putImage(std::string_view(reinterpret_cast<const char*>(png->data()), png->size()), "p");
-  ASSERT_TRUE(image.hasValue());
+  const std::string image = storePhoto(sessions);
+  ASSERT_FALSE(image.empty());
 
   store->armAppends();
-  struct Release {
-    test::HoldingStore& s;
-    ~Release() { s.release(); }  // also when an assertion returns early
-  } release{*store};
+  ReleaseOnExit release{*store};
   auto held = std::async(std::launch::async, [&] {
-    return s->edit(nlohmann::json{{"op", "add_sticker"}, {"image", image->id}});
+    return s->edit(nlohmann::json{{"op", "add_sticker"}, {"image", image}});
   });
   ASSERT_TRUE(store->waitHeld(std::chrono::seconds(30))) << "the edit never reached the journal";
   auto malformed = std::async(std::launch::async, [&] {
-    return s->edit(nlohmann::json{{"op", "add_sticker"}, {"image", image->id}, {"opacity", 1}});
+    return s->edit(nlohmann::json{{"op", "add_sticker"}, {"image", image}, {"opacity", 1}});
   });
   ASSERT_EQ(malformed.wait_for(std::chrono::seconds(10)), std::future_status::ready)
       << "a malformed edit waited for the session";
@@ -289,14 +297,8 @@ TEST(SessionManager, ARepeatedRequestIdIsAnsweredOnceAndRememberedAfterARestart)
     ASSERT_TRUE(session.hasValue()) << session.status().toString();
     LiveSession& s = **session;
     id = s.id();
-    Image8 photo;
-    photo.width = photo.height = 8;
-    photo.rgba.assign(8 * 8 * 4, 200);
-    auto png = encodeImage(photo);
-    ASSERT_TRUE(png.hasValue());
-    auto stored = sessions.putImage(std::string_view(reinterpret_cast<const char*>(png->data()), png->size()), "p");
-    ASSERT_TRUE(stored.hasValue());
-    image = stored->id;
+    image = storePhoto(sessions);
+    ASSERT_FALSE(image.empty());
     const json add_sticker = {{"op", "add_sticker"}, {"image", image}, {"request", "page1.1"}};
     auto a = s.edit(add_sticker);
     ASSERT_TRUE(a.hasValue()) << a.status().toString();
