@@ -48,6 +48,13 @@ ManagerOptions small() {
   return o;
 }
 
+// A SQLite store in the fixture's folder, behind a HoldingStore; null (and a failure) if it cannot open.
+std::shared_ptr<test::HoldingStore> holdingStore(const Fixture& f) {
+  auto sqlite = openSqliteStore((f.dir / "store").string());
+  EXPECT_TRUE(sqlite.hasValue()) << sqlite.status().toString();
+  return sqlite ? std::make_shared<test::HoldingStore>(std::move(sqlite).value()) : nullptr;
+}
+
 // Releases a HoldingStore when the test leaves, also when an assertion returns early.
 struct ReleaseOnExit {
   test::HoldingStore& s;
@@ -138,9 +145,8 @@ std::string icosphereObj(const std::filesystem::path& dir) {
 
 TEST(SessionManager, AsynchronousCreateReportsProgressThenTheSessionWorks) {
   Fixture f;
-  auto sqlite = openSqliteStore((f.dir / "store").string());
-  ASSERT_TRUE(sqlite.hasValue());
-  auto store = std::make_shared<test::HoldingStore>(std::move(sqlite).value());
+  auto store = holdingStore(f);
+  ASSERT_TRUE(store);
   SessionManager sessions(store, small());
   Api api(sessions, {});
   // The build is held where it stores the mesh (after the engine's setup), until released below.
@@ -241,9 +247,8 @@ TEST(SessionManager, AFailedAsynchronousBuildIsReportedAsAProblem) {
 // answered at once, with the same 422 problem over REST, and nothing reaches the store.
 TEST(SessionManager, AMalformedEditIsRefusedWithoutWaitingForTheSession) {
   Fixture f;
-  auto sqlite = openSqliteStore((f.dir / "store").string());
-  ASSERT_TRUE(sqlite.hasValue());
-  auto store = std::make_shared<test::HoldingStore>(std::move(sqlite).value());
+  auto store = holdingStore(f);
+  ASSERT_TRUE(store);
   SessionManager sessions(store, small());
   Api api(sessions, {});
   auto session = sessions.create(f.obj, "obj");
