@@ -10,6 +10,7 @@
 
 #include "core/image/image_convert.h"
 #include "core/image/image_io.h"
+#include "protocol/edit_json.h"
 #include "server/app/texture_route.h"
 
 namespace flexi::server {
@@ -283,11 +284,14 @@ Response Api::getImage(Call& call) {
   return r;
 }
 
-// ---- Edits: every route below is one edit of session_state.h through LiveSession::edit, which
+// ---- Edits: every route below is one edit (protocol/edit.h) through LiveSession::edit, which
 // journals it and broadcasts its state to the session's WebSocket clients -----------------------------
 
 Response Api::editAnswer(Call& call, const json& edit, http::status created_status) {
-  auto ack = call.session->edit(edit, "rest");
+  // Decoded here, before the session is locked: a malformed edit costs no lock and no store work.
+  auto decoded = protocol::editFromJson(edit);
+  if (!decoded) return problemResponse(call.req, decoded.status());
+  auto ack = call.session->edit(*decoded, "rest");
   if (!ack) return problemResponse(call.req, ack.status());
   metrics_.edits.fetch_add(1);
   json body = {{"revision", ack->revision}};

@@ -29,6 +29,7 @@
 
 #include "core/image/image_io.h"
 #include "server/app/api.h"
+#include "server/app/session_state_json.h"
 #include "server/app/session_manager.h"
 #include "server/app/session_state.h"
 #include "server/store/sqlite_store.h"

@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <condition_variable>
+#include <future>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -45,6 +46,32 @@ ManagerOptions small() {
   o.texturing.atlas_size = 256;
   o.texturing.renderer.kind = render::RendererKind::kCpu;
   return o;
+}
+
+// A SQLite store in the fixture's folder, behind a HoldingStore; null (and a failure) if it cannot open.
+std::shared_ptr<test::HoldingStore> holdingStore(const Fixture& f) {
+  auto sqlite = openSqliteStore((f.dir / "store").string());
+  EXPECT_TRUE(sqlite.hasValue()) << sqlite.status().toString();
+  return sqlite ? std::make_shared<test::HoldingStore>(std::move(sqlite).value()) : nullptr;
+}
+
+// Releases a HoldingStore when the test leaves, also when an assertion returns early.
+struct ReleaseOnExit {
+  test::HoldingStore& s;
+  ~ReleaseOnExit() { s.release(); }
+};
+
+// An 8 x 8 grey photo stored as an image asset; its id.
+std::string storePhoto(SessionManager& sessions) {
+  Image8 photo;
+  photo.width = photo.height = 8;
+  photo.rgba.assign(8 * 8 * 4, 200);
+  auto png = encodeImage(photo);
+  EXPECT_TRUE(png.hasValue());
+  if (!png) return {};
+  auto stored = sessions.putImage(std::string_view(reinterpret_cast<const char*>(png->data()), png->size()), "p");
+  EXPECT_TRUE(stored.hasValue());
+  return stored ? stored->id : std::string();
 }
 
 TEST(SessionManager, TheSessionLimitRefusesCreationWith503) {
@@ -118,17 +145,13 @@ std::string icosphereObj(const std::filesystem::path& dir) {
 
 TEST(SessionManager, AsynchronousCreateReportsProgressThenTheSessionWorks) {
   Fixture f;
-  auto sqlite = openSqliteStore((f.dir / "store").string());
-  ASSERT_TRUE(sqlite.hasValue());
-  auto store = std::make_shared<test::HoldingStore>(std::move(sqlite).value());
+  auto store = holdingStore(f);
+  ASSERT_TRUE(store);
   SessionManager sessions(store, small());
   Api api(sessions, {});
   // The build is held where it stores the mesh (after the engine's setup), until released below.
   store->arm();
-  struct Release {
-    test::HoldingStore& s;
-    ~Release() { s.release(); }  // also when an assertion returns early
-  } release{*store};
+  ReleaseOnExit release{*store};
   Request post{http::verb::post, "/v1/sessions?async=1&format=obj", 11};
   post.body() = icosphereObj(f.dir);
   auto res = std::get<Response>(api.handle(post));
@@ -219,6 +242,54 @@ TEST(SessionManager, AFailedAsynchronousBuildIsReportedAsAProblem) {
 // An edit's "request" id makes a resend harmless: the first answer comes back, nothing is applied
 // again (no second sticker, no second constraint, no second undo), and the ids are remembered
 // from the journal after a restart.
+// A malformed edit is decoded and refused where it arrives, before the session is locked: while
+// another edit holds the session (its journal append is held in the store), a malformed one is
+// answered at once, with the same 422 problem over REST, and nothing reaches the store.
+TEST(SessionManager, AMalformedEditIsRefusedWithoutWaitingForTheSession) {
+  Fixture f;
+  auto store = holdingStore(f);
+  ASSERT_TRUE(store);
+  SessionManager sessions(store, small());
+  Api api(sessions, {});
+  auto session = sessions.create(f.obj, "obj");
+  ASSERT_TRUE(session.hasValue()) << session.status().toString();
+  std::shared_ptr<LiveSession> s = *session;
+  const std::string image = storePhoto(sessions);
+  ASSERT_FALSE(image.empty());
+
+  store->armAppends();
+  ReleaseOnExit release{*store};
+  auto held = std::async(std::launch::async, [&] {
+    return s->edit(nlohmann::json{{"op", "add_sticker"}, {"image", image}});
+  });
+  ASSERT_TRUE(store->waitHeld(std::chrono::seconds(30))) << "the edit never reached the journal";
+  auto malformed = std::async(std::launch::async, [&] {
+    return s->edit(nlohmann::json{{"op", "add_sticker"}, {"image", image}, {"opacity", 1}});
+  });
+  ASSERT_EQ(malformed.wait_for(std::chrono::seconds(10)), std::future_status::ready)
+      << "a malformed edit waited for the session";
+  auto refused = malformed.get();
+  ASSERT_FALSE(refused.hasValue());
+  EXPECT_EQ(refused.status().message(), "unknown field \"opacity\" for op \"add_sticker\"");
+  Request post{http::verb::post, "/v1/sessions/" + s->id() + "/edits", 11};
+  post.body() = R"({"op": "move_sticker", "sticker": "s1", "index": 1.5})";
+  auto rest = std::async(std::launch::async, [&] { return std::get<Response>(api.handle(post)); });
+  ASSERT_EQ(rest.wait_for(std::chrono::seconds(10)), std::future_status::ready)
+      << "a malformed REST edit waited for the session";
+  const Response problem = rest.get();
+  EXPECT_EQ(problem.result_int(), 422u) << problem.body();
+  EXPECT_NE(problem.body().find("index: expected an integer"), std::string::npos) << problem.body();
+
+  store->release();
+  auto accepted = held.get();
+  ASSERT_TRUE(accepted.hasValue()) << accepted.status().toString();
+  EXPECT_EQ(accepted->revision, 1u);
+  EXPECT_EQ(s->revision(), 1u);
+  auto record = store->loadSession(s->id());
+  ASSERT_TRUE(record.hasValue());
+  EXPECT_EQ(record->journal.size(), 1u);  // only the accepted edit
+}
+
 TEST(SessionManager, ARepeatedRequestIdIsAnsweredOnceAndRememberedAfterARestart) {
   Fixture f;
   std::string id, image;
@@ -231,14 +302,8 @@ TEST(SessionManager, ARepeatedRequestIdIsAnsweredOnceAndRememberedAfterARestart)
     ASSERT_TRUE(session.hasValue()) << session.status().toString();
     LiveSession& s = **session;
     id = s.id();
-    Image8 photo;
-    photo.width = photo.height = 8;
-    photo.rgba.assign(8 * 8 * 4, 200);
-    auto png = encodeImage(photo);
-    ASSERT_TRUE(png.hasValue());
-    auto stored = sessions.putImage(std::string_view(reinterpret_cast<const char*>(png->data()), png->size()), "p");
-    ASSERT_TRUE(stored.hasValue());
-    image = stored->id;
+    image = storePhoto(sessions);
+    ASSERT_FALSE(image.empty());
     const json add_sticker = {{"op", "add_sticker"}, {"image", image}, {"request", "page1.1"}};
     auto a = s.edit(add_sticker);
     ASSERT_TRUE(a.hasValue()) << a.status().toString();

@@ -5,6 +5,7 @@
 
 #include "core/mesh/primitives.h"
 #include "core/io/obj_writer.h"
+#include "server/app/session_state_json.h"
 #include "tests/server/app/e2e_test_util.h"
 
 namespace flexi::server::e2e {
