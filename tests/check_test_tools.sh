@@ -37,6 +37,9 @@ need "chromium at $chromium" "apt-get install chromium" test -x "$chromium"
 # The PostgreSQL store's tests start their own server (tests/server/store/with_postgres.sh).
 need "PostgreSQL server binaries (initdb, pg_ctl in /usr/lib/postgresql/*/bin)" "apt-get install postgresql" \
   bash -c 'for d in /usr/lib/postgresql/*/bin; do [ -x "$d/initdb" ] && [ -x "$d/pg_ctl" ] && exit 0; done; exit 1'
+# The balancers of a scale-out deployment: their configuration checks and the failover test.
+need "haproxy" "apt-get install haproxy" bash -c 'command -v haproxy || test -x /usr/sbin/haproxy'
+need "nginx" "apt-get install nginx-light" bash -c 'command -v nginx || test -x /usr/sbin/nginx'
 # The npm packages: every `npm ci --prefix DIR` of tools/test.sh, each dependency of DIR/package.json
 # present in DIR/node_modules (ajv for the schema check, gltf-validator, ws, playwright-core, ...).
 while read -r dir; do

@@ -18,6 +18,7 @@ packages=(
   libsqlite3-dev           # the server's embedded session store (WAL, one file per data directory)
   libpq-dev                # libpq: the shared session store on PostgreSQL (--store postgresql://...)
   postgresql               # PostgreSQL 15 server: its store tests start one (tests/server/store/with_postgres.sh)
+  haproxy nginx-light      # the balancers of deploy/haproxy and deploy/nginx: their checks and the failover test
   libssl-dev               # libcrypto's SHA-256: content ids of the stored assets
   libgtest-dev libgmock-dev libbenchmark-dev  # tests and benchmarks
   nodejs npm               # the JSON Schema reference validator (ajv) used by the protocol tests

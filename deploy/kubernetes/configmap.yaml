@@ -19,6 +19,10 @@ data:
   # empty: SQLite. Credentials do not belong here: a password file from a Secret (PGPASSFILE), or
   # the whole variable from a Secret like the token.
   FLEXI_STORE: ""
+  # This node's id in the session leases (several nodes on one PostgreSQL store); empty: "local"
+  # with SQLite. The lease lasts this many seconds (deploy/kubernetes-scaleout for several nodes).
+  FLEXI_NODE_ID: ""
+  FLEXI_LEASE_SECONDS: "10"
   # Empty: the image's installed editor, /usr/share/flexistickers/web.
   FLEXI_WEB: ""
   # Origins allowed to open a WebSocket (comma-separated); empty: any. Set it to the public origin.

@@ -23,7 +23,9 @@
 //
 // Exit 0: all passed; 1: a check failed (each failure says what and where); 77: the npm packages
 // are not installed (npm ci --prefix tests/deploy), so ctest reports a skip.
+import { spawnSync } from "node:child_process";
 import fs from "node:fs";
+import os from "node:os";
 import path from "node:path";
 import { fileURLToPath } from "node:url";
 
@@ -618,6 +620,202 @@ await check(`${UNIT} and ${ENVFILE}: every variable known, the file lists every 
   const missing = missingFlags(listed);
   if (missing.length) p.push(`${ENVFILE} does not list ${missing.join(", ")}`);
   if (set.has("FLEXI_DATA")) p.push(`${ENVFILE} sets FLEXI_DATA: the unit's StateDirectory is the only writable place`);
+});
+
+// ---- Kubernetes, scale-out (deploy/kubernetes-scaleout) ------------------------------------------
+// Several nodes on one PostgreSQL store behind HAProxy: the same schema and strict-field checks as
+// deploy/kubernetes, then this topology's invariants (deploy/README.md "Scale-out").
+
+const SCALE_DIR = "deploy/kubernetes-scaleout";
+const scaleFiles = exists(SCALE_DIR) ? fs.readdirSync(path.join(src, SCALE_DIR)).filter((f) => /\.ya?ml$/.test(f)).sort() : [];
+const scaleObjects = [];
+let scaleKustomization = null;
+
+await check(`${SCALE_DIR}: every file parses as YAML, the kustomization lists exactly the manifests`, (p) => {
+  if (scaleFiles.length === 0) return p.push("no YAML files");
+  for (const f of scaleFiles) {
+    const docs = YAML.parseAllDocuments(read(`${SCALE_DIR}/${f}`), { uniqueKeys: true, strict: true });
+    docs.forEach((d, i) => {
+      for (const e of [...d.errors, ...d.warnings]) p.push(`${f} document ${i + 1}: ${e.message}`);
+      const obj = d.toJS();
+      if (obj == null) return;
+      if (obj.kind === "Kustomization") scaleKustomization = { file: f, obj };
+      else scaleObjects.push({ file: f, index: i, obj });
+    });
+  }
+  if (!scaleKustomization) return p.push("no kustomization.yaml");
+  const listed = [...(scaleKustomization.obj.resources ?? [])].sort();
+  const manifests = scaleFiles.filter((f) => f !== scaleKustomization.file);
+  if (JSON.stringify(listed) !== JSON.stringify(manifests))
+    p.push(`resources ${JSON.stringify(listed)} but the folder has ${JSON.stringify(manifests)}`);
+});
+
+await check(`${SCALE_DIR}: every object validates against the Kubernetes API schemas, no unknown field`, async (p) => {
+  if (scaleObjects.length === 0) p.push("no objects");
+  for (const { file, index, obj } of scaleObjects) {
+    const where = `${file}#${index + 1} ${obj.kind}/${obj.metadata?.name}`;
+    let Model;
+    try {
+      Model = (await import(`kubernetes-models/${obj.apiVersion}`))[obj.kind];
+    } catch {
+      Model = undefined;
+    }
+    if (!Model) {
+      p.push(`${where}: ${obj.apiVersion} ${obj.kind} is no Kubernetes API type`);
+      continue;
+    }
+    try {
+      new Model(obj).validate();
+    } catch (e) {
+      p.push(`${where}: ${e.message}`);
+    }
+    strictFields(obj, { file: path.join(modelsDir, obj.apiVersion, `${obj.kind}.d.ts`) }, where, p);
+  }
+});
+
+const scaleKind = (kind) => scaleObjects.filter(({ obj }) => obj.kind === kind).map(({ obj }) => obj);
+const nodesSts = scaleKind("StatefulSet")[0];
+const nodesPod = nodesSts?.spec?.template?.spec ?? {};
+const nodesLabels = nodesSts?.spec?.template?.metadata?.labels ?? {};
+const nodesContainer = nodesPod.containers?.[0] ?? {};
+const nodesEnv = new Map();  // name -> {value} or the env entry
+for (const ef of nodesContainer.envFrom ?? []) {
+  const cm = scaleKind("ConfigMap").find((c) => c.metadata?.name === ef.configMapRef?.name);
+  for (const [k, v] of Object.entries(cm?.data ?? {})) nodesEnv.set(k, { value: v, from: "configmap" });
+}
+for (const e of nodesContainer.env ?? []) nodesEnv.set(e.name, e);
+const balancer = scaleKind("Deployment").find((d) => (d.spec?.template?.spec?.containers ?? []).some((c) => c.image?.startsWith("haproxy")));
+const balancerLabels = balancer?.spec?.template?.metadata?.labels ?? {};
+const haproxyCfgMap = scaleKind("ConfigMap").find((c) => typeof c.data?.["haproxy.cfg"] === "string");
+const haproxyCfg = haproxyCfgMap?.data?.["haproxy.cfg"] ?? "";
+// server nodeK NAME:PORT id K ... in the hashing backend.
+const haproxyServers = [...haproxyCfg.matchAll(/^\s*server (node(\d+)) (\S+):(\d+) id (\d+) check\b/gm)].map((m) => ({
+  name: m[1], k: Number(m[2]), host: m[3], port: Number(m[4]), id: Number(m[5]),
+}));
+
+await check("kubernetes-scaleout: the nodes are a StatefulSet of several stateless pods, each its own lease id", (p) => {
+  if (!nodesSts) return p.push("no StatefulSet");
+  const s = nodesSts.spec;
+  if (!(s.replicas >= 2)) p.push(`replicas ${s.replicas}: scale-out means several nodes`);
+  if (!subset(s.selector?.matchLabels, nodesLabels)) p.push("selector does not match the pod template's labels");
+  if ((s.volumeClaimTemplates ?? []).length) p.push("volumeClaimTemplates: the sessions are in PostgreSQL, the nodes keep no state");
+  const gov = scaleKind("Service").find((x) => x.metadata?.name === s.serviceName);
+  if (!gov || gov.spec?.clusterIP !== "None") p.push(`serviceName ${s.serviceName} is no headless Service here (stable pod names)`);
+  else if (!subset(gov.spec?.selector, nodesLabels)) p.push(`Service ${s.serviceName} selects no node pod`);
+  const id = nodesEnv.get("FLEXI_NODE_ID");
+  if (id?.valueFrom?.fieldRef?.fieldPath !== "metadata.name") p.push("FLEXI_NODE_ID is not the pod's name (fieldRef metadata.name)");
+  const store = nodesEnv.get("FLEXI_STORE");
+  if (!store?.valueFrom?.secretKeyRef) p.push("FLEXI_STORE (the PostgreSQL DSN, with its password) is not from a Secret");
+  const tok = nodesEnv.get("FLEXI_TOKEN");
+  if (tok && !tok.valueFrom?.secretKeyRef) p.push("FLEXI_TOKEN is not from a Secret");
+  p.push(...envNameProblems([...nodesEnv.keys()], "node environment"));
+  const missing = missingFlags(new Set(nodesEnv.keys()));
+  if (missing.length) p.push(`flags not set in the ConfigMap or env: ${missing.join(", ")}`);
+  if (!(Number(nodesEnv.get("FLEXI_LEASE_SECONDS")?.value) > 0)) p.push("FLEXI_LEASE_SECONDS is not set");
+});
+
+await check("kubernetes-scaleout: readiness fails while a node drains, and its leases go before SIGKILL", (p) => {
+  const ready = nodesContainer.readinessProbe;
+  if (ready?.httpGet?.path !== "/readyz") p.push("no readiness probe on /readyz");
+  const pre = preStopSeconds(nodesContainer.lifecycle?.preStop);
+  if (!(pre > 0)) p.push("no preStop sleep");
+  const delay = Number(nodesEnv.get("FLEXI_SHUTDOWN_DELAY")?.value);
+  if (!(delay > 0)) p.push("FLEXI_SHUTDOWN_DELAY is 0: /readyz must answer 503 while the node is still serving");
+  const grace = nodesPod.terminationGracePeriodSeconds ?? 30;
+  const need = (pre > 0 ? pre : 0) + (delay > 0 ? delay : 0) + DRAIN_S + STOP_MARGIN_S;
+  if (!(grace >= need))
+    p.push(`terminationGracePeriodSeconds ${grace} < preStop ${pre} + shutdown delay ${delay} + drain ${DRAIN_S} + ${STOP_MARGIN_S}: the leases would not be released`);
+});
+
+await check("kubernetes-scaleout: a PodDisruptionBudget lets one node go at a time", (p) => {
+  const pdb = scaleKind("PodDisruptionBudget").find((x) => subset(x.spec?.selector?.matchLabels, nodesLabels));
+  if (!pdb) return p.push("no PodDisruptionBudget selects the nodes");
+  const s = pdb.spec;
+  const ok = s.maxUnavailable === 1 || (Number.isInteger(s.minAvailable) && s.minAvailable >= (nodesSts?.spec?.replicas ?? 0) - 1);
+  if (!ok) p.push(`maxUnavailable ${s.maxUnavailable} / minAvailable ${s.minAvailable}: more than one node at a time`);
+});
+
+await check("kubernetes-scaleout: the HPA scales the nodes on CPU, down slowly, within HAProxy's servers", (p) => {
+  const hpa = scaleKind("HorizontalPodAutoscaler")[0];
+  if (!hpa) return p.push("no HorizontalPodAutoscaler");
+  const s = hpa.spec;
+  if (s.scaleTargetRef?.kind !== "StatefulSet" || s.scaleTargetRef?.name !== nodesSts?.metadata?.name)
+    p.push(`scaleTargetRef ${JSON.stringify(s.scaleTargetRef)} is not the nodes' StatefulSet`);
+  if (!(s.metrics ?? []).some((m) => m.type === "Resource" && m.resource?.name === "cpu")) p.push("no CPU metric");
+  if (!nodesContainer.resources?.requests?.cpu) p.push("the nodes request no CPU: utilization has no base");
+  if (!(s.minReplicas >= 2)) p.push(`minReplicas ${s.minReplicas}`);
+  if (!(s.behavior?.scaleDown?.stabilizationWindowSeconds >= 300))
+    p.push(`scaleDown stabilizationWindowSeconds ${s.behavior?.scaleDown?.stabilizationWindowSeconds}: scaling down moves sessions, keep it slow (>= 300)`);
+  if (!(s.maxReplicas <= haproxyServers.length))
+    p.push(`maxReplicas ${s.maxReplicas} but HAProxy lists ${haproxyServers.length} servers: the extra pods would get no session`);
+});
+
+await check("kubernetes-scaleout: HAProxy hashes the session id onto the StatefulSet's stable names", (p) => {
+  if (!balancer) return p.push("no HAProxy Deployment");
+  if (!haproxyCfg) return p.push("no ConfigMap with haproxy.cfg");
+  const mounted = (balancer.spec.template.spec.volumes ?? []).some((v) => v.configMap?.name === haproxyCfgMap.metadata.name);
+  if (!mounted) p.push(`the HAProxy Deployment does not mount ConfigMap ${haproxyCfgMap.metadata.name}`);
+  if (!(balancer.spec.replicas >= 2)) p.push(`HAProxy replicas ${balancer.spec.replicas}: the entry should not be one pod`);
+  for (const must of ["balance hash path,field(4,/)", "hash-type consistent", "timeout tunnel", "on-marked-down shutdown-sessions",
+                      "http-check send meth GET uri /readyz"])
+    if (!haproxyCfg.includes(must)) p.push(`haproxy.cfg lacks "${must}"`);
+  if (haproxyServers.length === 0) p.push("haproxy.cfg has no `server nodeK HOST:PORT id K check` lines");
+  const port = Number(nodesEnv.get("FLEXI_PORT")?.value);
+  haproxyServers.forEach((sv, i) => {
+    const want = `${nodesSts?.metadata?.name}-${i}.${nodesSts?.spec?.serviceName}`;
+    if (sv.k !== i + 1 || sv.id !== i + 1) p.push(`${sv.name}: expected node${i + 1} with id ${i + 1} (fixed ids: the same ring everywhere)`);
+    if (sv.host !== want) p.push(`${sv.name}: ${sv.host}, expected the pod's stable name ${want}`);
+    if (sv.port !== port) p.push(`${sv.name}: port ${sv.port} but FLEXI_PORT=${port}`);
+  });
+  const client = scaleKind("Service").find((x) => subset(x.spec?.selector, balancerLabels));
+  if (!client) p.push("no Service selects the HAProxy pods (the entry)");
+  const haproxy = ["/usr/sbin/haproxy", "/usr/bin/haproxy"].find((b) => fs.existsSync(b));
+  if (haproxy) {
+    const tmp = fs.mkdtempSync(path.join(os.tmpdir(), "flexi_haproxy_"));
+    fs.writeFileSync(path.join(tmp, "haproxy.cfg"), haproxyCfg);
+    const r = spawnSync(haproxy, ["-dW", "-c", "-f", path.join(tmp, "haproxy.cfg")], { encoding: "utf8" });
+    fs.rmSync(tmp, { recursive: true, force: true });
+    if (r.status !== 0) p.push(`haproxy -c: ${(r.stdout + r.stderr).trim()}`);
+  }
+});
+
+// ---- Compose (deploy/compose/compose.yaml) -------------------------------------------------------
+
+const COMPOSE = "deploy/compose/compose.yaml";
+await check(`${COMPOSE}: PostgreSQL on a volume, three nodes with their own ids on it, HAProxy in front`, (p) => {
+  if (!exists(COMPOSE)) return p.push("missing");
+  const doc = YAML.parseDocument(read(COMPOSE), { uniqueKeys: true, merge: true });
+  for (const e of [...doc.errors, ...doc.warnings]) p.push(e.message);
+  const c = doc.toJS({ maxAliasCount: 100 });
+  const sv = c?.services ?? {};
+  const pgName = Object.keys(sv).find((n) => /^postgres(ql)?:15/.test(sv[n].image ?? ""));
+  if (!pgName) return p.push("no postgres:15 service");
+  const pgVol = (sv[pgName].volumes ?? []).find((v) => String(v).endsWith(":/var/lib/postgresql/data"));
+  if (!pgVol || !(String(pgVol).split(":")[0] in (c.volumes ?? {}))) p.push("PostgreSQL's data is not on a named volume");
+  if (!sv[pgName].healthcheck) p.push("PostgreSQL has no health check for the nodes to wait on");
+  const nodes = Object.entries(sv).filter(([, s]) => (s.image ?? "").startsWith("flexistickers"));
+  if (nodes.length !== 3) p.push(`${nodes.length} flexistickers services, expected 3`);
+  const ids = new Set();
+  for (const [n, s] of nodes) {
+    const env = s.environment ?? {};
+    p.push(...envNameProblems(Object.keys(env), `${COMPOSE} ${n}`));
+    if (!env.FLEXI_NODE_ID) p.push(`${n}: no FLEXI_NODE_ID`);
+    ids.add(env.FLEXI_NODE_ID);
+    const store = String(env.FLEXI_STORE ?? "");
+    if (!store.startsWith("postgresql://") || !store.includes(`@${pgName}:5432/`)) p.push(`${n}: FLEXI_STORE ${store} is not the ${pgName} service`);
+    if (s.depends_on?.[pgName]?.condition !== "service_healthy") p.push(`${n}: does not wait for ${pgName} to be healthy`);
+  }
+  if (ids.size !== nodes.length) p.push(`node ids ${[...ids].join(", ")}: each node needs its own`);
+  const lb = Object.entries(sv).find(([, s]) => (s.image ?? "").startsWith("haproxy:"));
+  if (!lb) return p.push("no haproxy service");
+  const [lbName, lbs] = lb;
+  if (!(lbs.volumes ?? []).some((v) => String(v).startsWith("../haproxy/haproxy.cfg:")))
+    p.push(`${lbName} does not mount deploy/haproxy/haproxy.cfg`);
+  const addrs = [1, 2, 3].map((k) => lbs.environment?.[`NODE${k}_ADDR`]);
+  const names = nodes.map(([n]) => `${n}:8080`).sort();
+  if (JSON.stringify([...addrs].sort()) !== JSON.stringify(names)) p.push(`NODE1..3_ADDR ${addrs.join(", ")} are not the nodes (${names.join(", ")})`);
+  const cfg = exists("deploy/haproxy/haproxy.cfg") ? read("deploy/haproxy/haproxy.cfg") : "";
+  for (const k of [1, 2, 3]) if (!cfg.includes(`"\${NODE${k}_ADDR}" id ${k} check`)) p.push(`deploy/haproxy/haproxy.cfg does not take node${k} from NODE${k}_ADDR`);
 });
 
 // ---- Everything in deploy/ -----------------------------------------------------------------------
