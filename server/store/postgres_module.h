@@ -15,7 +15,7 @@
 
 namespace flexi::server {
 
-inline constexpr int kPostgresModuleAbi = 1;
+inline constexpr int kPostgresModuleAbi = 2;  // 2: leases and fenced writes in SessionStore
 
 struct PostgresModuleV1 {
   int abi;  // kPostgresModuleAbi

@@ -25,6 +25,10 @@ namespace flexi::server {
 namespace {
 
 using store_rules::checkAssetId;
+using store_rules::checkFence;
+using store_rules::checkLeaseArgs;
+using store_rules::fenceAdmits;
+using store_rules::leaseRefusal;
 using store_rules::checkJsonSize;
 using store_rules::checkPutAsset;
 using store_rules::checkSessionId;
@@ -99,6 +103,16 @@ CREATE TABLE asset_refs(  -- session_id uses asset_id (addAssetRefs)
 );
 CREATE INDEX asset_refs_by_asset ON asset_refs(asset_id);
 )sql"},
+    {2, "leases", R"sql(
+-- One row per claimed session (session_store.h "Ownership"); it stays after a release or expiry so
+-- that epochs only grow. Times on the database's clock (now()), so nodes' clocks do not matter.
+CREATE TABLE leases(
+  session_id bytea PRIMARY KEY REFERENCES sessions(id) ON DELETE CASCADE,
+  owner bytea NOT NULL,                         -- node id
+  epoch bigint NOT NULL CHECK (epoch >= 1),     -- +1 per claim: the fencing token
+  expires_ms bigint NOT NULL                    -- ms since the Unix epoch
+);
+)sql"},
 };
 static_assert(std::size(kMigrations) == static_cast<std::size_t>(kPostgresSchemaVersion),
               "one migration per schema version");
@@ -132,6 +146,11 @@ enum Sql : int {
   kSnapshotUpsert,
   kRefList,
   kRefInsert,
+  kLeaseGet,
+  kLeaseLock,
+  kLeaseClaim,
+  kLeaseRenew,
+  kLeaseRelease,
   kSqlCount
 };
 
@@ -140,6 +159,10 @@ struct StatementDef {
   const char* types;
   const char* sql;
 };
+
+// The database's clock in ms since the Unix epoch: the transaction's start (now()), so every lease
+// decision of one transaction sees one time.
+#define NOW_MS "(extract(epoch FROM now()) * 1000)::int8"
 
 constexpr StatementDef kStatements[] = {
     {kAssetExists, "t", "SELECT 1 FROM assets WHERE id = $1"},
@@ -169,9 +192,16 @@ constexpr StatementDef kStatements[] = {
     // The compare-and-set: the UPDATE matches only while last_revision is still $2 (a concurrent
     // winner's committed row is re-checked and fails the condition), and the journal row is written
     // by the same statement, so both happen or neither.
-    {kAppend, "biib",
+    // The fence ($5 owner, $6 epoch; 0: unfenced) is part of the same condition. FOR SHARE makes a
+    // concurrent claim (an UPDATE of the lease row) wait for this statement's commit, and this
+    // statement re-check a lease row a claim committed meanwhile (READ COMMITTED re-evaluates a
+    // locked row's condition on its newest version): a write never slips past the claim fencing it.
+    {kAppend, "biibbi",
      "WITH s AS (UPDATE sessions SET last_revision = last_revision + 1, last_activity_ms = $3 "
-     "WHERE id = $1 AND last_revision = $2 RETURNING last_revision) "
+     "WHERE id = $1 AND last_revision = $2 AND CASE WHEN $6 = 0 "
+     "THEN NOT EXISTS(SELECT 1 FROM leases WHERE session_id = $1 AND expires_ms > " NOW_MS ") "
+     "ELSE EXISTS(SELECT 1 FROM leases WHERE session_id = $1 AND owner = $5 AND epoch = $6 AND expires_ms > " NOW_MS " "
+     "FOR SHARE) END RETURNING last_revision) "
      "INSERT INTO journal(session_id, revision, edit_json, unix_ms) SELECT $1, last_revision, $4, $3 FROM s "
      "RETURNING revision"},
     {kCompact, "bi", "DELETE FROM journal WHERE session_id = $1 AND revision <= $2"},
@@ -183,6 +213,22 @@ constexpr StatementDef kStatements[] = {
      "unix_ms = EXCLUDED.unix_ms"},
     {kRefList, "b", "SELECT asset_id FROM asset_refs WHERE session_id = $1 ORDER BY asset_id COLLATE \"C\""},
     {kRefInsert, "bt", "INSERT INTO asset_refs(session_id, asset_id) VALUES($1, $2) ON CONFLICT DO NOTHING"},
+    {kLeaseGet, "b", "SELECT owner, epoch, expires_ms, " NOW_MS " FROM leases WHERE session_id = $1"},
+    // Inside putSnapshot / compactJournal: held until their commit, so a claim waits for them.
+    {kLeaseLock, "b", "SELECT owner, epoch, expires_ms, " NOW_MS " FROM leases WHERE session_id = $1 FOR SHARE"},
+    // One statement: the first claim inserts epoch 1; later ones take the row when it expired or is
+    // ours already (a concurrent claim's row lock orders them; the loser re-checks the condition on
+    // the winner's row and matches nothing).
+    {kLeaseClaim, "bbi",
+     "INSERT INTO leases(session_id, owner, epoch, expires_ms) SELECT id, $2, 1, " NOW_MS " + $3 FROM sessions "
+     "WHERE id = $1 ON CONFLICT (session_id) DO UPDATE SET owner = EXCLUDED.owner, epoch = leases.epoch + 1, "
+     "expires_ms = EXCLUDED.expires_ms WHERE leases.expires_ms <= " NOW_MS " OR leases.owner = EXCLUDED.owner "
+     "RETURNING epoch, expires_ms, " NOW_MS},
+    {kLeaseRenew, "bbii",
+     "UPDATE leases SET expires_ms = " NOW_MS " + $4 WHERE session_id = $1 AND owner = $2 AND epoch = $3 "
+     "RETURNING expires_ms, " NOW_MS},
+    {kLeaseRelease, "bbi",
+     "UPDATE leases SET expires_ms = " NOW_MS " WHERE session_id = $1 AND owner = $2 AND epoch = $3 AND expires_ms > " NOW_MS},
 };
 static_assert(std::size(kStatements) == kSqlCount, "one definition per statement");
 
@@ -700,16 +746,23 @@ class PostgresStore final : public SessionStore {
   }
 
   Expected<std::uint64_t> append(const std::string& session_id, std::uint64_t expected_revision,
-                                 std::string_view edit_json) override {
+                                 std::string_view edit_json, const LeaseFence& fence = {}) override {
     FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
     FLEXI_RETURN_IF_ERROR(checkJsonSize(edit_json, options_.max_json_bytes, "edit_json"));
+    FLEXI_RETURN_IF_ERROR(checkFence(fence));
     if (expected_revision >= kMaxRevision) return invalidArgument("expected revision out of range");
     const std::string what = "appending to session " + quoteId(session_id);
     // One statement, so one transaction; not retried after a lost connection (it may have committed).
     return statement(what, /*retry_lost=*/false, [&](PgConn& c) -> Expected<std::uint64_t> {
       Expected<Rows> r = c.run(
           kAppend,
-          Params().bytes(session_id).int8(static_cast<std::int64_t>(expected_revision)).int8(nowMs()).bytes(edit_json),
+          Params()
+              .bytes(session_id)
+              .int8(static_cast<std::int64_t>(expected_revision))
+              .int8(nowMs())
+              .bytes(edit_json)
+              .bytes(fence.owner)
+              .int8(static_cast<std::int64_t>(fence.epoch)),
           what);
       if (!r && c.lastSqlState() != "23505") return r.status();  // 23505: a journal row exists (see below)
       // synchronous_commit = on: the statement's commit is flushed to the WAL when it returns.
@@ -718,19 +771,23 @@ class PostgresStore final : public SessionStore {
       // the new revision already: the primary key refused it).
       FLEXI_ASSIGN_OR_RETURN(Rows cur, c.run(kLastRevision, Params().bytes(session_id), what));
       if (cur.count() == 0) return notFound("no session " + quoteId(session_id));
+      FLEXI_RETURN_IF_ERROR(checkLease(c, kLeaseGet, session_id, fence, what));  // the fence refused it
       return failedPrecondition("session " + quoteId(session_id) + ": expected revision " +
                                 std::to_string(expected_revision) + " but the current revision is " +
                                 std::to_string(cur.int64(0, 0)));
     });
   }
 
-  Status putSnapshot(const std::string& session_id, std::uint64_t revision, std::string_view state_json) override {
+  Status putSnapshot(const std::string& session_id, std::uint64_t revision, std::string_view state_json,
+                     const LeaseFence& fence = {}) override {
     FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
     FLEXI_RETURN_IF_ERROR(checkJsonSize(state_json, options_.max_json_bytes, "state_json"));
+    FLEXI_RETURN_IF_ERROR(checkFence(fence));
     const std::string what = "storing a snapshot of session " + quoteId(session_id);
     // Putting the same snapshot twice leaves the same state: a retry after a lost connection is harmless.
     return transaction(what, /*read_only=*/false, /*retry_lost=*/true, [&](PgConn& c) -> Status {
       FLEXI_ASSIGN_OR_RETURN(const std::uint64_t current, lockedLastRevision(c, session_id, what));
+      FLEXI_RETURN_IF_ERROR(checkLease(c, kLeaseLock, session_id, fence, what));
       if (revision == 0 || revision > current)
         return failedPrecondition("snapshot of session " + quoteId(session_id) + " at revision " +
                                   std::to_string(revision) + ": the journal holds revisions 1.." +
@@ -751,14 +808,17 @@ class PostgresStore final : public SessionStore {
     });
   }
 
-  Expected<std::uint64_t> compactJournal(const std::string& session_id, std::uint64_t through_revision) override {
+  Expected<std::uint64_t> compactJournal(const std::string& session_id, std::uint64_t through_revision,
+                                         const LeaseFence& fence = {}) override {
     FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
+    FLEXI_RETURN_IF_ERROR(checkFence(fence));
     if (through_revision >= kMaxRevision) return invalidArgument("compaction revision out of range");
     const std::string what = "compacting the journal of session " + quoteId(session_id);
     // Not retried after a lost connection: the count of a committed first try would be lost.
     return transaction(what, /*read_only=*/false, /*retry_lost=*/false, [&](PgConn& c) -> Expected<std::uint64_t> {
       // The session row's lock orders us with putSnapshot: the snapshot cannot change under the check.
       FLEXI_RETURN_IF_ERROR(lockedLastRevision(c, session_id, what).status());  // kNotFound
+      FLEXI_RETURN_IF_ERROR(checkLease(c, kLeaseLock, session_id, fence, what));
       if (through_revision == 0) return std::uint64_t{0};
       FLEXI_ASSIGN_OR_RETURN(Rows snap, c.run(kSnapshotRevision, Params().bytes(session_id), what));
       if (snap.count() == 0)
@@ -773,6 +833,77 @@ class PostgresStore final : public SessionStore {
           c.run(kCompact, Params().bytes(session_id).int8(static_cast<std::int64_t>(through_revision)), what));
       return del.affected();
     });
+  }
+
+  Expected<SessionLease> claimLease(const std::string& session_id, const std::string& node_id,
+                                    std::chrono::milliseconds ttl) override {
+    FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
+    FLEXI_RETURN_IF_ERROR(checkLeaseArgs(node_id, ttl));
+    const std::string what = "claiming the lease of session " + quoteId(session_id);
+    // Not retried after a lost connection: a committed first try would make the second see its own
+    // lease and claim it again (harmless: a higher epoch for the same node), but report it once.
+    return statement(what, /*retry_lost=*/false, [&](PgConn& c) -> Expected<SessionLease> {
+      Expected<Rows> r = c.run(kLeaseClaim, Params().bytes(session_id).bytes(node_id).int8(ttl.count()), what);
+      if (!r && c.lastSqlState() == "23503") return notFound("no session " + quoteId(session_id));  // deleted meanwhile
+      if (!r) return r.status();
+      if (r->count() == 1)
+        return SessionLease{node_id, static_cast<std::uint64_t>(r->int64(0, 0)), r->int64(0, 1), r->int64(0, 2)};
+      FLEXI_ASSIGN_OR_RETURN(Rows cur, c.run(kSessionExists, Params().bytes(session_id), what));
+      if (cur.count() == 0) return notFound("no session " + quoteId(session_id));
+      FLEXI_ASSIGN_OR_RETURN(const auto lease, leaseRow(c, kLeaseGet, session_id, what));
+      return leaseRefusal(session_id, LeaseFence{}, lease.first, lease.second);
+    });
+  }
+
+  Expected<SessionLease> renewLease(const std::string& session_id, const LeaseFence& fence,
+                                    std::chrono::milliseconds ttl) override {
+    FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
+    FLEXI_RETURN_IF_ERROR(checkLeaseArgs(fence.owner, ttl));
+    FLEXI_RETURN_IF_ERROR(checkFence(fence));
+    const std::string what = "renewing the lease of session " + quoteId(session_id);
+    // Renewing twice is renewing: retried after a lost connection.
+    return statement(what, /*retry_lost=*/true, [&](PgConn& c) -> Expected<SessionLease> {
+      FLEXI_ASSIGN_OR_RETURN(Rows r, c.run(kLeaseRenew,
+                                           Params()
+                                               .bytes(session_id)
+                                               .bytes(fence.owner)
+                                               .int8(static_cast<std::int64_t>(fence.epoch))
+                                               .int8(ttl.count()),
+                                           what));
+      if (r.count() == 1) return SessionLease{fence.owner, fence.epoch, r.int64(0, 0), r.int64(0, 1)};
+      FLEXI_ASSIGN_OR_RETURN(Rows cur, c.run(kSessionExists, Params().bytes(session_id), what));
+      if (cur.count() == 0) return notFound("no session " + quoteId(session_id));
+      FLEXI_ASSIGN_OR_RETURN(const auto lease, leaseRow(c, kLeaseGet, session_id, what));
+      return leaseRefusal(session_id, fence, lease.first, lease.second);
+    });
+  }
+
+  Status releaseLease(const std::string& session_id, const LeaseFence& fence) override {
+    FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
+    FLEXI_RETURN_IF_ERROR(checkFence(fence));
+    const std::string what = "releasing the lease of session " + quoteId(session_id);
+    return statement(what, /*retry_lost=*/true, [&](PgConn& c) -> Status {
+      FLEXI_ASSIGN_OR_RETURN(
+          Rows r, c.run(kLeaseRelease,
+                        Params().bytes(session_id).bytes(fence.owner).int8(static_cast<std::int64_t>(fence.epoch)),
+                        what));
+      if (r.affected() > 0) return Status::ok();
+      FLEXI_ASSIGN_OR_RETURN(Rows cur, c.run(kSessionExists, Params().bytes(session_id), what));
+      if (cur.count() == 0) return notFound("no session " + quoteId(session_id));
+      return Status::ok();  // lost or expired already: nothing to give up
+    });
+  }
+
+  Expected<std::optional<SessionLease>> currentLease(const std::string& session_id) override {
+    FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
+    const std::string what = "reading the lease of session " + quoteId(session_id);
+    return transaction(what, /*read_only=*/true, /*retry_lost=*/true,
+                       [&](PgConn& c) -> Expected<std::optional<SessionLease>> {
+                         FLEXI_ASSIGN_OR_RETURN(Rows cur, c.run(kSessionExists, Params().bytes(session_id), what));
+                         if (cur.count() == 0) return notFound("no session " + quoteId(session_id));
+                         FLEXI_ASSIGN_OR_RETURN(const auto lease, leaseRow(c, kLeaseGet, session_id, what));
+                         return lease.first;
+                       });
   }
 
  private:
@@ -883,6 +1014,28 @@ class PostgresStore final : public SessionStore {
       if (retry()) continue;
       return R(committed);
     }
+  }
+
+  /// The session's lease row (nullopt: never claimed) and the database's clock, by `sql` (kLeaseGet,
+  /// or kLeaseLock inside a write transaction).
+  Expected<std::pair<std::optional<SessionLease>, std::int64_t>> leaseRow(PgConn& c, Sql sql,
+                                                                          const std::string& session_id,
+                                                                          std::string_view what) {
+    FLEXI_ASSIGN_OR_RETURN(Rows r, c.run(sql, Params().bytes(session_id), what));
+    if (r.count() == 0) {
+      // No row: the time matters only for messages.
+      return std::pair<std::optional<SessionLease>, std::int64_t>(std::nullopt, nowMs());
+    }
+    SessionLease lease{r.bytes(0, 0), static_cast<std::uint64_t>(r.int64(0, 1)), r.int64(0, 2), r.int64(0, 3)};
+    return std::pair<std::optional<SessionLease>, std::int64_t>(lease, r.int64(0, 3));
+  }
+
+  /// The fence check of a write (session_store.h "Ownership"): OK, or the lease refusal.
+  Status checkLease(PgConn& c, Sql sql, const std::string& session_id, const LeaseFence& fence,
+                    std::string_view what) {
+    FLEXI_ASSIGN_OR_RETURN(const auto lease, leaseRow(c, sql, session_id, what));
+    if (fenceAdmits(fence, lease.first, lease.second)) return Status::ok();
+    return leaseRefusal(session_id, fence, lease.first, lease.second);
   }
 
   /// The session's last revision, locking its row until the transaction ends; kNotFound.

@@ -95,8 +95,8 @@
 namespace flexi::server {
 
 /// The schema version this build writes (the highest row of schema_migrations).
-/// 1: assets (bytea), sessions, journal, snapshots, asset_refs.
-inline constexpr int kPostgresSchemaVersion = 1;
+/// 1: assets (bytea), sessions, journal, snapshots, asset_refs. 2: leases (session_store.h "Ownership").
+inline constexpr int kPostgresSchemaVersion = 2;
 /// The first key of the migration's advisory lock ("FLXS"); the second is hashtext(schema).
 inline constexpr std::int32_t kPostgresAdvisoryLockClass = 0x464C5853;
 

@@ -31,6 +31,25 @@
 //    state at last_revision. A crash between putSnapshot and compactJournal leaves the covered
 //    entries in place (harmless: the next compaction takes them).
 //
+//  - Ownership (leases with fencing): a session is live on one node at a time. A node claims it
+//    (claimLease) and gets a lease: owner (its node id), epoch and expiry. The expiry is on the
+//    store's clock (PostgreSQL: now() of the database, so nodes' clocks do not matter; SQLite: the
+//    process's clock, one machine). The epoch grows by one on every successful claim and never goes
+//    back (a released or expired lease keeps its row and epoch), so it is a fencing token: every
+//    journal append, snapshot and compaction names the lease it was made under (LeaseFence) and
+//    the store checks it in the write's own transaction, refusing the write unless that lease is
+//    still the session's current one and unexpired. A node that lost its lease (it paused past the
+//    expiry, its database connection was cut, another node claimed the session) therefore cannot
+//    write, whatever it believes. A claim succeeds when the session has no lease, when the lease
+//    expired or was released, or when the claiming node holds it already (a restart under a stable
+//    node id: the old process's writes are fenced off by the new epoch). The holder renews the
+//    lease before it expires and stops serving the session before it can expire (the caller's
+//    side: SessionManager). A write without a fence (LeaseFence{} : epoch 0, for single-writer
+//    tools and tests) is refused while any node holds an unexpired lease on the session.
+//    Refusals are kFailedPrecondition with a message starting with kLeaseRefusedPrefix
+//    ("lease: session 'x' is owned by another node ('b', epoch 4) until 2026-12-24T00:01:02.345Z"),
+//    so that callers can tell them from revision conflicts (isLeaseRefusal).
+//
 // Durability (the contract the application builds "acknowledged means durable" on): when a
 // mutating method returns OK, its effect survives a crash of the process (kill -9) and of the
 // machine (power loss), as far as the storage device honours fsync.
@@ -59,6 +78,7 @@
 // chosen by the application (random 128-bit, hex); the store accepts any non-empty string of at
 // most kMaxSessionIdBytes bytes.
 
+#include <chrono>
 #include <cstddef>
 #include <cstdint>
 #include <optional>
@@ -110,6 +130,31 @@ struct SessionRecord {
   /// The latest snapshot (highest revision), if any was stored.
   std::optional<SessionSnapshot> snapshot;
 };
+
+/// A node's lease on one session (claimLease, renewLease).
+struct SessionLease {
+  std::string owner;               ///< the node id that holds it
+  std::uint64_t epoch = 0;         ///< the fencing token: 1 for the first claim, +1 on every claim after
+  std::int64_t expires_ms = 0;     ///< when it expires on the store's clock (ms since the Unix epoch)
+  std::int64_t store_now_ms = 0;   ///< the store's clock when the lease was written (same unit)
+};
+
+/// What a write names to be fenced: the lease it is made under. epoch 0: no lease (unfenced).
+struct LeaseFence {
+  std::string owner;        ///< node id
+  std::uint64_t epoch = 0;  ///< SessionLease::epoch, 0 = unfenced
+};
+
+/// Every lease refusal's message starts with this (see "Ownership" above).
+inline constexpr std::string_view kLeaseRefusedPrefix = "lease: ";
+/// True for a lease refusal: kFailedPrecondition whose message starts with kLeaseRefusedPrefix
+/// (the session is owned by another node, or this node's lease was lost or expired).
+inline bool isLeaseRefusal(const Status& s) {
+  return s.code() == StatusCode::kFailedPrecondition && s.message().starts_with(kLeaseRefusedPrefix);
+}
+
+/// Longest node id claimLease accepts, in bytes.
+inline constexpr std::size_t kMaxNodeIdBytes = 255;
 
 /// One line of listSessions().
 struct SessionSummary {
@@ -176,12 +221,18 @@ class SessionStore {
   /// result is kFailedPrecondition with the current revision in the message ("... current revision
   /// is 7"). kNotFound for an unknown session. Returns only once the entry is durable: the
   /// application acknowledges an edit to its client only after this returned OK.
+  /// With a `fence` (epoch > 0), only while that lease is the session's current one and unexpired;
+  /// without (LeaseFence{}), only while no node holds an unexpired lease; else a lease refusal
+  /// (isLeaseRefusal) and nothing is written. The check runs in the append's transaction.
+  /// (Overrides repeat the default argument.)
   virtual Expected<std::uint64_t> append(const std::string& session_id, std::uint64_t expected_revision,
-                                         std::string_view edit_json) = 0;
+                                         std::string_view edit_json, const LeaseFence& fence = {}) = 0;
   /// Stores the application's state at `revision` (1..last_revision) as the session's snapshot,
   /// replacing older ones. Putting a snapshot at the stored snapshot's revision replaces it; at an
   /// older revision, or past the last revision, is kFailedPrecondition. Durable on return.
-  virtual Status putSnapshot(const std::string& session_id, std::uint64_t revision, std::string_view state_json) = 0;
+  /// Fenced as append() is.
+  virtual Status putSnapshot(const std::string& session_id, std::uint64_t revision, std::string_view state_json,
+                             const LeaseFence& fence = {}) = 0;
   /// Deletes the session's journal entries with revision <= `through_revision` and returns how many
   /// were deleted. The stored snapshot must cover them: `through_revision` <= its revision, else
   /// kFailedPrecondition and nothing is deleted (also when there is no snapshot; 0 is always
@@ -189,7 +240,32 @@ class SessionStore {
   /// last_revision and the snapshot stay; append() goes on from last_revision. kNotFound for an
   /// unknown session. Atomic and durable on return; a crash before it returns deletes all of
   /// them or none.
-  virtual Expected<std::uint64_t> compactJournal(const std::string& session_id, std::uint64_t through_revision) = 0;
+  /// Fenced as append() is.
+  virtual Expected<std::uint64_t> compactJournal(const std::string& session_id, std::uint64_t through_revision,
+                                                 const LeaseFence& fence = {}) = 0;
+
+  // ---- Leases (see "Ownership" above) ------------------------------------------------------------
+
+  /// Claims the session for `node_id` (1 to kMaxNodeIdBytes bytes) for `ttl` (> 0) from now on the
+  /// store's clock: when it has no lease, its lease expired or was released, or `node_id` holds it
+  /// already. Returns the new lease, whose epoch is higher than every earlier one of the session.
+  /// Else a lease refusal naming the owner and the expiry ("lease: session 'x' is owned by another
+  /// node ('b', epoch 4) until ..."). kNotFound for an unknown session, kInvalidArgument for an
+  /// empty or too long node id or a ttl <= 0. Durable on return.
+  virtual Expected<SessionLease> claimLease(const std::string& session_id, const std::string& node_id,
+                                            std::chrono::milliseconds ttl) = 0;
+  /// Extends the lease `fence` names to `ttl` from now, while it is still the session's current
+  /// lease (also just after its expiry, while no other node claimed it: nothing was written under
+  /// another lease meanwhile); else a lease refusal (lost: the message names the new owner).
+  virtual Expected<SessionLease> renewLease(const std::string& session_id, const LeaseFence& fence,
+                                            std::chrono::milliseconds ttl) = 0;
+  /// Gives the lease up (it expires now; the epoch stays), so that another node may claim the
+  /// session at once. OK also when the lease was lost or expired already (nothing to give up);
+  /// kNotFound for an unknown session.
+  virtual Status releaseLease(const std::string& session_id, const LeaseFence& fence) = 0;
+  /// The session's lease as stored (possibly expired: compare expires_ms with store_now_ms), or
+  /// nullopt when it was never claimed; kNotFound for an unknown session.
+  virtual Expected<std::optional<SessionLease>> currentLease(const std::string& session_id) = 0;
 };
 
 }  // namespace flexi::server

@@ -41,6 +41,10 @@ std::int64_t nowMs() {
 
 // The argument rules both stores share (server/store/store_validation.h).
 using store_rules::checkAssetId;
+using store_rules::checkFence;
+using store_rules::checkLeaseArgs;
+using store_rules::fenceAdmits;
+using store_rules::leaseRefusal;
 using store_rules::checkJsonSize;
 using store_rules::checkPutAsset;
 using store_rules::checkSessionId;
@@ -404,6 +408,16 @@ CREATE TABLE asset_refs(              -- session_id uses asset_id (addAssetRefs)
 -- "does any session still use this asset" at deletion, and SQLite's foreign key check when an
 -- asset row is deleted.
 CREATE INDEX asset_refs_by_asset ON asset_refs(asset_id);
+)sql",
+    // 2 -> 3: leases (session_store.h "Ownership"). The row stays after a release or expiry so that
+    // epochs only grow.
+    R"sql(
+CREATE TABLE leases(
+  session_id TEXT PRIMARY KEY NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+  owner TEXT NOT NULL,                -- node id
+  epoch INTEGER NOT NULL,             -- 1, 2, ...: +1 per claim (the fencing token)
+  expires_ms INTEGER NOT NULL         -- ms since the Unix epoch, the process's clock
+) STRICT, WITHOUT ROWID;
 )sql",
 };
 static_assert(std::size(kMigrations) == static_cast<std::size_t>(kSqliteSchemaVersion),
@@ -779,15 +793,17 @@ class SqliteStore final : public SessionStore {
   }
 
   Expected<std::uint64_t> append(const std::string& session_id, std::uint64_t expected_revision,
-                                 std::string_view edit_json) override {
+                                 std::string_view edit_json, const LeaseFence& fence = {}) override {
     FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
     FLEXI_RETURN_IF_ERROR(checkJsonSize(edit_json, options_.max_json_bytes, "edit_json"));
+    FLEXI_RETURN_IF_ERROR(checkFence(fence));
     if (expected_revision >= kMaxRevision) return invalidArgument("expected revision out of range");
     const std::string what = "appending to session " + quoteId(session_id);
     std::lock_guard lock(write_mu_);
     Transaction txn(*writer_);
     FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
     FLEXI_ASSIGN_OR_RETURN(const std::uint64_t current, lastRevision(session_id, what));
+    FLEXI_RETURN_IF_ERROR(checkLease(session_id, fence, what));
     if (current != expected_revision)
       return failedPrecondition("session " + quoteId(session_id) + ": expected revision " +
                                 std::to_string(expected_revision) + " but the current revision is " +
@@ -812,14 +828,17 @@ class SqliteStore final : public SessionStore {
     return static_cast<std::uint64_t>(revision);
   }
 
-  Status putSnapshot(const std::string& session_id, std::uint64_t revision, std::string_view state_json) override {
+  Status putSnapshot(const std::string& session_id, std::uint64_t revision, std::string_view state_json,
+                     const LeaseFence& fence = {}) override {
     FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
     FLEXI_RETURN_IF_ERROR(checkJsonSize(state_json, options_.max_json_bytes, "state_json"));
+    FLEXI_RETURN_IF_ERROR(checkFence(fence));
     const std::string what = "storing a snapshot of session " + quoteId(session_id);
     std::lock_guard lock(write_mu_);
     Transaction txn(*writer_);
     FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
     FLEXI_ASSIGN_OR_RETURN(const std::uint64_t current, lastRevision(session_id, what));
+    FLEXI_RETURN_IF_ERROR(checkLease(session_id, fence, what));
     if (revision == 0 || revision > current)
       return failedPrecondition("snapshot of session " + quoteId(session_id) + " at revision " +
                                 std::to_string(revision) + ": the journal holds revisions 1.." +
@@ -860,14 +879,17 @@ class SqliteStore final : public SessionStore {
     return txn.commit(what);
   }
 
-  Expected<std::uint64_t> compactJournal(const std::string& session_id, std::uint64_t through_revision) override {
+  Expected<std::uint64_t> compactJournal(const std::string& session_id, std::uint64_t through_revision,
+                                         const LeaseFence& fence = {}) override {
     FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
+    FLEXI_RETURN_IF_ERROR(checkFence(fence));
     if (through_revision >= kMaxRevision) return invalidArgument("compaction revision out of range");
     const std::string what = "compacting the journal of session " + quoteId(session_id);
     std::lock_guard lock(write_mu_);
     Transaction txn(*writer_);
     FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
     FLEXI_RETURN_IF_ERROR(lastRevision(session_id, what).status());  // kNotFound for an unknown session
+    FLEXI_RETURN_IF_ERROR(checkLease(session_id, fence, what));
     if (through_revision == 0) return std::uint64_t{0};              // rolls back the empty transaction
     {
       // Checked under the write lock, in this transaction: no entry goes that the stored snapshot
@@ -893,6 +915,72 @@ class SqliteStore final : public SessionStore {
     // synchronous=FULL: durable once COMMIT returns, like every other write.
     FLEXI_RETURN_IF_ERROR(txn.commit(what));
     return deleted;
+  }
+
+  Expected<SessionLease> claimLease(const std::string& session_id, const std::string& node_id,
+                                    std::chrono::milliseconds ttl) override {
+    FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
+    FLEXI_RETURN_IF_ERROR(checkLeaseArgs(node_id, ttl));
+    const std::string what = "claiming the lease of session " + quoteId(session_id);
+    std::lock_guard lock(write_mu_);
+    Transaction txn(*writer_);
+    FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
+    FLEXI_RETURN_IF_ERROR(lastRevision(session_id, what).status());  // kNotFound
+    const std::int64_t now = nowMs();
+    FLEXI_ASSIGN_OR_RETURN(const std::optional<SessionLease> current, leaseRow(session_id, now, what));
+    if (current && current->expires_ms > now && current->owner != node_id)
+      return leaseRefusal(session_id, LeaseFence{}, current, now);
+    SessionLease lease{node_id, current ? current->epoch + 1 : 1, now + ttl.count(), now};
+    FLEXI_RETURN_IF_ERROR(writeLease(session_id, lease, what));
+    FLEXI_RETURN_IF_ERROR(txn.commit(what));
+    return lease;
+  }
+
+  Expected<SessionLease> renewLease(const std::string& session_id, const LeaseFence& fence,
+                                    std::chrono::milliseconds ttl) override {
+    FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
+    FLEXI_RETURN_IF_ERROR(checkLeaseArgs(fence.owner, ttl));
+    FLEXI_RETURN_IF_ERROR(checkFence(fence));
+    const std::string what = "renewing the lease of session " + quoteId(session_id);
+    std::lock_guard lock(write_mu_);
+    Transaction txn(*writer_);
+    FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
+    FLEXI_RETURN_IF_ERROR(lastRevision(session_id, what).status());  // kNotFound
+    const std::int64_t now = nowMs();
+    FLEXI_ASSIGN_OR_RETURN(const std::optional<SessionLease> current, leaseRow(session_id, now, what));
+    // Also just after the expiry: the epoch is unchanged, so nobody wrote under another lease.
+    if (!current || current->owner != fence.owner || current->epoch != fence.epoch)
+      return leaseRefusal(session_id, fence, current, now);
+    SessionLease lease{fence.owner, fence.epoch, now + ttl.count(), now};
+    FLEXI_RETURN_IF_ERROR(writeLease(session_id, lease, what));
+    FLEXI_RETURN_IF_ERROR(txn.commit(what));
+    return lease;
+  }
+
+  Status releaseLease(const std::string& session_id, const LeaseFence& fence) override {
+    FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
+    FLEXI_RETURN_IF_ERROR(checkFence(fence));
+    const std::string what = "releasing the lease of session " + quoteId(session_id);
+    std::lock_guard lock(write_mu_);
+    Transaction txn(*writer_);
+    FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
+    FLEXI_RETURN_IF_ERROR(lastRevision(session_id, what).status());  // kNotFound
+    const std::int64_t now = nowMs();
+    FLEXI_ASSIGN_OR_RETURN(const std::optional<SessionLease> current, leaseRow(session_id, now, what));
+    if (!current || current->owner != fence.owner || current->epoch != fence.epoch || current->expires_ms <= now)
+      return Status::ok();  // lost or expired already: nothing to give up (rolls back the empty transaction)
+    FLEXI_RETURN_IF_ERROR(writeLease(session_id, SessionLease{fence.owner, fence.epoch, now, now}, what));
+    return txn.commit(what);
+  }
+
+  Expected<std::optional<SessionLease>> currentLease(const std::string& session_id) override {
+    FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
+    const std::string what = "reading the lease of session " + quoteId(session_id);
+    std::lock_guard lock(write_mu_);
+    Transaction txn(*writer_);
+    FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/false, what));
+    FLEXI_RETURN_IF_ERROR(lastRevision(session_id, what).status());  // kNotFound
+    return leaseRow(session_id, nowMs(), what);
   }
 
  private:
@@ -983,6 +1071,39 @@ class SqliteStore final : public SessionStore {
                               .run(what));
     FLEXI_RETURN_IF_ERROR(txn.commit(what));
     return true;
+  }
+
+  /// The session's lease row, on the writer inside its transaction; nullopt when never claimed.
+  Expected<std::optional<SessionLease>> leaseRow(const std::string& session_id, std::int64_t now,
+                                                 std::string_view what) {
+    FLEXI_ASSIGN_OR_RETURN(Stmt s,
+                           writer_->prepare("SELECT owner, epoch, expires_ms FROM leases WHERE session_id = ?1", what));
+    s.bind(1, std::string_view(session_id));
+    FLEXI_ASSIGN_OR_RETURN(const bool row, s.step(what));
+    if (!row) return std::optional<SessionLease>();
+    return std::optional<SessionLease>(
+        SessionLease{s.text(0), static_cast<std::uint64_t>(s.int64(1)), s.int64(2), now});
+  }
+
+  Status writeLease(const std::string& session_id, const SessionLease& lease, std::string_view what) {
+    FLEXI_ASSIGN_OR_RETURN(Stmt s, writer_->prepare("INSERT INTO leases(session_id, owner, epoch, expires_ms) "
+                                                    "VALUES(?1, ?2, ?3, ?4) ON CONFLICT(session_id) DO UPDATE SET "
+                                                    "owner = excluded.owner, epoch = excluded.epoch, "
+                                                    "expires_ms = excluded.expires_ms",
+                                                    what));
+    return s.bind(1, std::string_view(session_id))
+        .bind(2, std::string_view(lease.owner))
+        .bind(3, static_cast<std::int64_t>(lease.epoch))
+        .bind(4, lease.expires_ms)
+        .run(what);
+  }
+
+  /// The fence check of a write, on the writer inside its transaction (session_store.h "Ownership").
+  Status checkLease(const std::string& session_id, const LeaseFence& fence, std::string_view what) {
+    const std::int64_t now = nowMs();
+    FLEXI_ASSIGN_OR_RETURN(const std::optional<SessionLease> current, leaseRow(session_id, now, what));
+    if (fenceAdmits(fence, current, now)) return Status::ok();
+    return leaseRefusal(session_id, fence, current, now);
   }
 
   /// The session's last revision, on the writer inside its transaction; kNotFound.

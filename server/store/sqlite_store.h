@@ -79,6 +79,13 @@
 // id, or tables but no version (some other SQLite database) is refused with a clear Status. A
 // corrupt or non-SQLite file is an error Status too (SQLite says "file is not a database").
 //
+// Leases (session_store.h "Ownership"): one row per claimed session in `leases`, on the process's
+// clock (the store is for one machine: several processes on one data directory share that clock).
+// A claim, a renewal and every fenced write check the row under the writer lock in their own
+// transaction, so a write either sees the claim that fenced it off or committed before it. The
+// usual deployment has one server per data directory, whose node id holds every lease; the same
+// contract as the PostgreSQL store, so the server's code is the same on both.
+//
 // Concurrency: all methods are thread-safe (see SessionStore). Writes go through one connection
 // under a mutex -- SQLite allows one writer at a time anyway, and each commit costs one fsync, so
 // writes are serialized at the disk's fsync rate (order of 1 ms on an SSD). Reads (loadSession,
@@ -98,7 +105,8 @@ namespace flexi::server {
 
 /// The schema version this build writes (PRAGMA user_version).
 /// 1: assets, sessions, journal, snapshots. 2: asset_refs, assets.pinned (see "Pinned assets").
-inline constexpr int kSqliteSchemaVersion = 2;
+/// 3: leases (session_store.h "Ownership").
+inline constexpr int kSqliteSchemaVersion = 3;
 /// PRAGMA application_id of a FlexiStickers database ("FLXS").
 inline constexpr std::int32_t kSqliteApplicationId = 0x464C5853;
 /// The database's file name inside the data directory.

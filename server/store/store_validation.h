@@ -4,8 +4,12 @@
 // session_store.h, "Errors" and "Ids"). These are the SQLite store's rules as it shipped them
 // (server/store/sqlite_store.cpp, anonymous namespace), unchanged; the PostgreSQL store uses these.
 
+#include <chrono>
 #include <cstddef>
+#include <ctime>
+#include <optional>
 #include <cstdint>
+#include <cstdio>
 #include <limits>
 #include <string>
 #include <string_view>
@@ -66,6 +70,66 @@ inline Status checkPutAsset(std::string_view bytes, std::string_view media_type,
     return resourceExhausted("asset of " + std::to_string(bytes.size()) + " bytes exceeds max_asset_bytes (" +
                              std::to_string(max_asset_bytes) + ")");
   return Status::ok();
+}
+
+/// claimLease's node id and every lease's ttl.
+inline Status checkLeaseArgs(const std::string& node_id, std::chrono::milliseconds ttl) {
+  if (node_id.empty()) return invalidArgument("empty node id");
+  if (node_id.size() > kMaxNodeIdBytes)
+    return invalidArgument("node id of " + std::to_string(node_id.size()) + " bytes (at most " +
+                           std::to_string(kMaxNodeIdBytes) + ")");
+  if (ttl.count() <= 0) return invalidArgument("lease ttl of " + std::to_string(ttl.count()) + " ms (must be > 0)");
+  // Both backends add it to a timestamp in ms; a year is more than any deployment wants.
+  if (ttl > std::chrono::hours(24 * 366)) return invalidArgument("lease ttl longer than a year");
+  return Status::ok();
+}
+inline Status checkFence(const LeaseFence& fence) {
+  if (fence.epoch == 0) return Status::ok();
+  if (fence.owner.empty() || fence.owner.size() > kMaxNodeIdBytes) return invalidArgument("fence with a malformed node id");
+  if (fence.epoch >= kMaxRevision) return invalidArgument("fence epoch out of range");
+  return Status::ok();
+}
+
+/// `unix_ms` as an RFC 3339 UTC time with milliseconds ("2026-12-24T00:01:02.345Z").
+inline std::string isoTimeMs(std::int64_t unix_ms) {
+  const std::time_t secs = static_cast<std::time_t>(unix_ms / 1000);
+  std::tm tm{};
+  gmtime_r(&secs, &tm);
+  char buf[80];  // room for any int the compiler can imagine (-Wformat-truncation)
+  std::snprintf(buf, sizeof buf, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", tm.tm_year + 1900, tm.tm_mon + 1, tm.tm_mday,
+                tm.tm_hour, tm.tm_min, tm.tm_sec, static_cast<int>(unix_ms % 1000));
+  return buf;
+}
+
+/// The lease refusal (session_store.h "Ownership") for a write or renewal under `fence` (epoch 0:
+/// unfenced; a claim passes LeaseFence{}) that found `current` (nullopt: never claimed) at the
+/// store's time `now_ms`.
+inline Status leaseRefusal(const std::string& session_id, const LeaseFence& fence,
+                           const std::optional<SessionLease>& current, std::int64_t now_ms) {
+  std::string msg(kLeaseRefusedPrefix);
+  msg += "session " + quoteId(session_id);
+  const bool held = current && current->expires_ms > now_ms;
+  if (current && (fence.epoch == 0 || current->epoch != fence.epoch || current->owner != fence.owner) && held) {
+    msg += " is owned by another node (" + quoteId(current->owner) + ", epoch " + std::to_string(current->epoch) +
+           ") until " + isoTimeMs(current->expires_ms);
+  } else if (current && current->epoch == fence.epoch && current->owner == fence.owner) {
+    msg += ": the lease of node " + quoteId(fence.owner) + " (epoch " + std::to_string(fence.epoch) + ") expired at " +
+           isoTimeMs(current->expires_ms);
+  } else if (current) {
+    msg += ": the lease of node " + quoteId(fence.owner) + " (epoch " + std::to_string(fence.epoch) +
+           ") was lost; the last lease (" + quoteId(current->owner) + ", epoch " + std::to_string(current->epoch) +
+           ") expired at " + isoTimeMs(current->expires_ms);
+  } else {
+    msg += ": no node holds a lease on it (epoch " + std::to_string(fence.epoch) + " was never granted)";
+  }
+  if (fence.epoch != 0) msg += "; this node's lease (epoch " + std::to_string(fence.epoch) + ") is not current";
+  return failedPrecondition(std::move(msg));
+}
+
+/// Whether a write under `fence` may go ahead given the stored lease `current` at `now_ms`.
+inline bool fenceAdmits(const LeaseFence& fence, const std::optional<SessionLease>& current, std::int64_t now_ms) {
+  if (fence.epoch == 0) return !current || current->expires_ms <= now_ms;
+  return current && current->owner == fence.owner && current->epoch == fence.epoch && current->expires_ms > now_ms;
 }
 
 }  // namespace flexi::server::store_rules

@@ -59,15 +59,27 @@ class HoldingStore final : public SessionStore {
     return inner_->addAssetRefs(id, assets);
   }
   Expected<std::vector<std::string>> assetRefs(const std::string& id) override { return inner_->assetRefs(id); }
-  Expected<std::uint64_t> append(const std::string& id, std::uint64_t expected, std::string_view edit) override {
-    return inner_->append(id, expected, edit);
+  Expected<std::uint64_t> append(const std::string& id, std::uint64_t expected, std::string_view edit,
+                                 const LeaseFence& fence = {}) override {
+    return inner_->append(id, expected, edit, fence);
   }
-  Status putSnapshot(const std::string& id, std::uint64_t revision, std::string_view state) override {
-    return inner_->putSnapshot(id, revision, state);
+  Status putSnapshot(const std::string& id, std::uint64_t revision, std::string_view state,
+                     const LeaseFence& fence = {}) override {
+    return inner_->putSnapshot(id, revision, state, fence);
   }
-  Expected<std::uint64_t> compactJournal(const std::string& id, std::uint64_t through) override {
-    return inner_->compactJournal(id, through);
+  Expected<std::uint64_t> compactJournal(const std::string& id, std::uint64_t through,
+                                         const LeaseFence& fence = {}) override {
+    return inner_->compactJournal(id, through, fence);
   }
+  Expected<SessionLease> claimLease(const std::string& id, const std::string& node,
+                                    std::chrono::milliseconds ttl) override {
+    return inner_->claimLease(id, node, ttl);
+  }
+  Expected<SessionLease> renewLease(const std::string& id, const LeaseFence& f, std::chrono::milliseconds ttl) override {
+    return inner_->renewLease(id, f, ttl);
+  }
+  Status releaseLease(const std::string& id, const LeaseFence& f) override { return inner_->releaseLease(id, f); }
+  Expected<std::optional<SessionLease>> currentLease(const std::string& id) override { return inner_->currentLease(id); }
 
  private:
   std::shared_ptr<SessionStore> inner_;

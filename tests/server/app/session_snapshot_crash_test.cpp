@@ -71,19 +71,30 @@ class HoldingSnapshots final : public SessionStore {
   Status addAssetRefs(const std::string& id, const std::vector<std::string>& a) override {
     return inner_->addAssetRefs(id, a);
   }
-  Expected<std::vector<std::string>> assetRefs(const std::string& id) override { return inner_->assetRefs(id); }
-  Expected<std::uint64_t> append(const std::string& id, std::uint64_t e, std::string_view j) override {
-    return inner_->append(id, e, j);
+  Expected<SessionLease> claimLease(const std::string& id, const std::string& node,
+                                    std::chrono::milliseconds ttl) override {
+    return inner_->claimLease(id, node, ttl);
   }
-  Status putSnapshot(const std::string& id, std::uint64_t r, std::string_view s) override {
+  Expected<SessionLease> renewLease(const std::string& id, const LeaseFence& f, std::chrono::milliseconds ttl) override {
+    return inner_->renewLease(id, f, ttl);
+  }
+  Status releaseLease(const std::string& id, const LeaseFence& f) override { return inner_->releaseLease(id, f); }
+  Expected<std::optional<SessionLease>> currentLease(const std::string& id) override { return inner_->currentLease(id); }
+  Expected<std::vector<std::string>> assetRefs(const std::string& id) override { return inner_->assetRefs(id); }
+  Expected<std::uint64_t> append(const std::string& id, std::uint64_t e, std::string_view j,
+                                 const LeaseFence& f = {}) override {
+    return inner_->append(id, e, j, f);
+  }
+  Status putSnapshot(const std::string& id, std::uint64_t r, std::string_view s, const LeaseFence& f = {}) override {
     const bool hold = ++snapshots_ == nth_;
     if (hold && hold_ == Hold::kBeforeSnapshot) holdForever();
-    return inner_->putSnapshot(id, r, s);
+    return inner_->putSnapshot(id, r, s, f);
   }
-  Expected<std::uint64_t> compactJournal(const std::string& id, std::uint64_t through) override {
+  Expected<std::uint64_t> compactJournal(const std::string& id, std::uint64_t through,
+                                         const LeaseFence& f = {}) override {
     const bool hold = ++compactions_ == nth_;
     if (hold && hold_ == Hold::kBeforeCompaction) holdForever();
-    auto n = inner_->compactJournal(id, through);
+    auto n = inner_->compactJournal(id, through, f);
     if (hold && hold_ == Hold::kAfterCompaction) holdForever();
     return n;
   }
