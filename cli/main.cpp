@@ -243,6 +243,17 @@ int main(int argc, char** argv) {
                    "postgresql://user@host:port/db (password: ~/.pgpass or PGPASSFILE)")
       ->envname("FLEXI_STORE");
   serve_cmd
+      ->add_option("--node-id", serve.node_id,
+                   "This node's id in the session leases (stable across restarts where names are stable, "
+                   "unique among the nodes of one store); default: hostname-pid with --store, \"local\" with --data")
+      ->envname("FLEXI_NODE_ID");
+  serve_cmd
+      ->add_option("--lease-seconds", serve.lease_seconds,
+                   "Seconds a session's lease lasts: after a node dies, another takes its sessions over once "
+                   "it expired (renewed every third of it)")
+      ->envname("FLEXI_LEASE_SECONDS")
+      ->capture_default_str();
+  serve_cmd
       ->add_option("--web", serve.web, "Directory of the web client's files (default: the build's web_client/dist)")
       ->envname("FLEXI_WEB");
   serve_cmd->add_option("--token", serve.token, "Bearer token required by the REST API (default: none)")

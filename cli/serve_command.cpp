@@ -5,6 +5,8 @@
 #include <filesystem>
 #include <thread>
 
+#include <unistd.h>
+
 #include "server/app/api.h"
 #include "server/app/demo_session.h"
 #include "server/store/postgres_store.h"
@@ -84,6 +86,19 @@ int runServe(const ServeArgs& a) {
   if (a.snapshot_every < 0 || a.snapshot_tail_bytes < 0) return fail("--snapshot-every and --snapshot-tail-bytes must be >= 0");
   mo.snapshot_every_revisions = static_cast<uint64_t>(a.snapshot_every);
   mo.snapshot_tail_bytes = static_cast<size_t>(a.snapshot_tail_bytes);
+  if (!(a.lease_seconds >= 0.1 && a.lease_seconds <= 3600)) return fail("--lease-seconds must be 0.1..3600");
+  mo.lease_ttl = std::chrono::milliseconds(static_cast<int64_t>(a.lease_seconds * 1000));
+  mo.node_id = a.node_id;
+  if (mo.node_id.empty()) {
+    // SQLite: one server per data directory, which takes its sessions back at once after a crash.
+    // PostgreSQL: unique per process, unless the deployment names its nodes (StatefulSet pods).
+    char host[256] = {};
+    if (::gethostname(host, sizeof host - 1) != 0 || !host[0]) std::snprintf(host, sizeof host, "node");
+    mo.node_id = a.store.empty() ? "local" : std::string(host) + "-" + std::to_string(::getpid());
+  }
+  if (mo.node_id.size() > server::kMaxNodeIdBytes) return fail("--node-id: at most 255 bytes");
+  // Shared store: sessions unused here hand over to the node the balancer routes them to.
+  if (!a.store.empty()) mo.handoff_idle = std::min<std::chrono::milliseconds>(std::chrono::seconds(2), mo.lease_ttl);
   if (a.max_connections_per_address < 0 || a.max_websockets_per_address < 0 || a.max_ws_queued_bytes < 0)
     return fail("the per-address limits and --max-ws-queued-bytes must be >= 0");
   server::SessionManager sessions(store, mo);
@@ -138,8 +153,9 @@ int runServe(const ServeArgs& a) {
   srv.stopOnSignals();
   const std::string base = "http://" + (a.host.find(':') != std::string::npos ? "[" + a.host + "]" : a.host) + ":" +
                            std::to_string(srv.port());
-  std::fprintf(stderr, "flexistickers: serving on %s (store %s, renderer %s, web %s)\n", base.c_str(),
-               store_description.c_str(), a.renderer.c_str(), ao.web_root.empty() ? "none" : ao.web_root.c_str());
+  std::fprintf(stderr, "flexistickers: serving on %s (store %s, node %s, renderer %s, web %s)\n", base.c_str(),
+               store_description.c_str(), mo.node_id.c_str(), a.renderer.c_str(),
+               ao.web_root.empty() ? "none" : ao.web_root.c_str());
   if (!demo.empty())
     std::fprintf(stderr, "demo session: %s/?session=%s  (REST: %s/v1/sessions/%s)\n", base.c_str(), demo.c_str(),
                  base.c_str(), demo.c_str());

@@ -15,6 +15,8 @@ struct ServeArgs {
   int port = 8080;
   std::string data = "flexistickers-data";  // the store's directory
   std::string store;                        // "" = SQLite in `data`; postgresql://... = PostgreSQL
+  std::string node_id;                      // lease owner id; "" = "local" (SQLite), hostname-pid (PostgreSQL)
+  double lease_seconds = 10;                // how long a session's lease lasts (renewed every third of it)
   std::string web;                          // web client files ("" = the build's web_client/dist if any)
   std::string token;                        // bearer token for /v1 ("" = none)
   std::vector<std::string> origins;         // allowed WebSocket Origins ("" = any)

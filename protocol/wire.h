@@ -34,6 +34,12 @@ enum class FrameFormat : std::uint8_t {
 /// The close code of a deleted session's WebSocket (DELETE /v1/sessions/{id}, --session-ttl):
 /// application range 4000-4999, 4404 as in HTTP's 404. A client should not reconnect.
 inline constexpr std::uint16_t kCloseSessionDeleted = 4404;
+/// The close code of a session that is (now) owned by another node of a scale-out deployment: this
+/// node lost or never had its lease (protocol/README.md "Several nodes"). 4503 as in HTTP's 503:
+/// the client should reconnect at once (the balancer routes it to the owner; should the lease
+/// still be expiring, the next try finds it claimed), resync from the hello and re-send its
+/// unacknowledged edits with their request ids.
+inline constexpr std::uint16_t kCloseSessionMoved = 4503;
 
 /// flags, bit 0: a preview (half resolution).
 inline constexpr std::uint8_t kFrameFlagPreview = 1;

@@ -60,6 +60,17 @@ Response problemResponse(const Request& req, http::status code, const std::strin
 }
 
 Response problemResponse(const Request& req, const Status& status) {
+  if (isLeaseRefusal(status)) {
+    // Owned by another node (session_store.h "Ownership"): no redirect (the client cannot reach a
+    // node by name behind the balancer), a retry that the balancer routes to the owner.
+    const nlohmann::json body = {{"type", kProblemOwnedByAnotherNode},
+                                 {"title", "Session owned by another node"},
+                                 {"status", 503},
+                                 {"detail", status.message()}};
+    Response r = makeTextResponse(req, http::status::service_unavailable, body.dump(), "application/problem+json");
+    r.set(http::field::retry_after, "1");
+    return r;
+  }
   Response r = problemResponse(req, httpStatus(status.code()), status.message());
   if (status.code() == StatusCode::kUnavailable) r.set(http::field::retry_after, "5");  // it is for now
   return r;

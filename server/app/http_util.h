@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "core/common/status.h"
+#include "server/store/session_store.h"
 #include "server/transport/handler.h"
 
 namespace flexi::server {
@@ -19,8 +20,12 @@ namespace flexi::server {
 /// 501, I/O error 500, storage full 507, unavailable 503 (with Retry-After in problemResponse).
 http::status httpStatus(StatusCode code);
 
+/// The problem type of a request for a session that another node of a scale-out deployment owns
+/// (or that this node just lost): 503 with Retry-After, retry (the balancer routes to the owner).
+inline constexpr const char* kProblemOwnedByAnotherNode = "urn:flexistickers:problem:session-owned-by-another-node";
+
 /// An RFC 9457 problem (application/problem+json) with `detail`; or the Status's message at its
-/// status.
+/// status (a lease refusal, isLeaseRefusal: 503 of type kProblemOwnedByAnotherNode, Retry-After 1).
 Response problemResponse(const Request& req, http::status code, const std::string& detail);
 Response problemResponse(const Request& req, const Status& status);
 Response jsonResponse(const Request& req, http::status status, const nlohmann::json& body);

@@ -18,6 +18,8 @@ Response ServerMetrics::render(const Request& req, SessionManager& sessions,
   counter("flexi_edits_total", "edits applied through REST", edits.load());
   counter("flexi_frames_total", "atlas frames painted for WebSocket clients", sessions.framesRendered());
   gauge("flexi_live_sessions", "sessions in memory", double(sessions.liveSessions()));
+  counter("flexi_leases_lost_total", "sessions unloaded because their lease was lost or could not be renewed in time",
+          sessions.leasesLost());
   const SessionManager::SnapshotStats snapshots = sessions.snapshotStats();
   counter("flexi_snapshots_written_total", "session snapshots stored (bounded journals)", snapshots.written);
   counter("flexi_journal_entries_compacted_total", "journal entries deleted after a snapshot", snapshots.compacted);

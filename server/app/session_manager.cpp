@@ -42,6 +42,7 @@ SessionManager::SessionManager(std::shared_ptr<SessionStore> store, ManagerOptio
   for (int k = 0; k < std::max(1, options_.render_threads); ++k) render_threads_.emplace_back([this] { renderLoop(); });
   if (options_.session_ttl.count() > 0) sweeper_ = std::thread([this] { sweepLoop(); });
   snapshotter_ = std::thread([this] { snapshotLoop(); });
+  leaser_ = std::thread([this] { leaseLoop(); });
 }
 
 SessionManager::~SessionManager() {
@@ -55,10 +56,13 @@ SessionManager::~SessionManager() {
   }
   queue_cv_.notify_all();
   sweep_cv_.notify_all();
+  lease_cv_.notify_all();
   for (std::thread& t : render_threads_) t.join();
   if (sweeper_.joinable()) sweeper_.join();
-  // A clean stop: every session in memory gets its snapshot, so the next start replays nothing.
-  if (options_.snapshot_on_unload) {
+  leaser_.join();
+  // A clean stop: every session in memory gets its snapshot, so the next start replays nothing,
+  // and then gives its lease up, so that another node can take it at once.
+  {
     std::vector<std::shared_ptr<LiveSession>> live;
     {
       std::lock_guard<std::mutex> lock(mu_);
@@ -66,7 +70,9 @@ SessionManager::~SessionManager() {
     }
     for (const auto& s : live) {
       std::lock_guard<std::mutex> lock(s->mu_);
-      s->maybeSnapshot(/*unloading=*/true);
+      if (s->lost_) continue;
+      if (options_.snapshot_on_unload) s->maybeSnapshot(/*unloading=*/true);
+      queueRelease(s->id_, s->lease_);
     }
   }
   {
@@ -244,6 +250,7 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::build(Mesh mesh, std::str
   s->mesh_asset_ = asset;
   const json meta = {{"mesh", asset}, {"format", format_hint}, {"atlas_size", options_.texturing.atlas_size}};
   FLEXI_RETURN_IF_ERROR(store_->createSession(s->id_, meta.dump()));
+  FLEXI_RETURN_IF_ERROR(claimLease(*s));
   for (int attempt = 0;; ++attempt) {
     // A session deleted meanwhile that was the last to use the same mesh bytes takes them with it
     // (SessionStore::addAssetRefs): store them again.
@@ -253,12 +260,39 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::build(Mesh mesh, std::str
     FLEXI_RETURN_IF_ERROR(store_->putAsset(mesh_bytes, "application/octet-stream").status());
   }
   s->referenced_.insert(asset);
+  if (options_.handoff_idle.count() > 0) {
+    // Behind a hashing balancer the creator is often not the node the session's requests go to:
+    // let that node claim it at once (see ManagerOptions::handoff_idle).
+    std::lock_guard<std::mutex> lock(s->mu_);
+    if (store_->releaseLease(s->id_, s->lease_).isOk()) s->dormant_ = true;
+  }
   {
     std::lock_guard<std::mutex> lock(mu_);
     live_[s->id_] = s;
   }
   evictIfNeeded();
   return s;
+}
+
+Status SessionManager::wake(const std::shared_ptr<LiveSession>& s) {
+  uint64_t before = 0;
+  {
+    std::lock_guard<std::mutex> lock(s->mu_);
+    before = s->lease_.epoch;
+  }
+  Status claimed = claimLease(*s);
+  std::lock_guard<std::mutex> lock(s->mu_);
+  if (claimed.isOk() && s->lease_.epoch == before + 1) {
+    s->dormant_ = false;  // nobody held it since our release: memory is the stored state
+    return Status::ok();
+  }
+  s->lost_ = true;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    if (auto it = live_.find(s->id_); it != live_.end() && it->second == s) live_.erase(it);
+  }
+  if (!claimed.isOk()) return claimed;
+  return failedPrecondition("session " + s->id_ + " was held by another node meanwhile");
 }
 
 Expected<std::shared_ptr<LiveSession>> SessionManager::get(const std::string& id) {
@@ -270,16 +304,30 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::get(const std::string& id
     if (auto it = live_.find(id); it != live_.end()) {
       if (it->second->removed_) return notFound("no session " + id);  // being deleted
       it->second->touch();
-      return it->second;
+      if (!it->second->dormant_) return it->second;
     }
     auto& m = loading_[id];
     if (!m) m = std::make_shared<std::mutex>();
     loading = m;
   }
   std::lock_guard<std::mutex> one_loader(*loading);
+  std::shared_ptr<LiveSession> dormant;
   {
     std::lock_guard<std::mutex> lock(mu_);
-    if (auto it = live_.find(id); it != live_.end()) return it->second;  // loaded while we waited
+    if (auto it = live_.find(id); it != live_.end()) {
+      if (!it->second->dormant_) return it->second;  // loaded (or woken) while we waited
+      dormant = it->second;
+    }
+  }
+  if (dormant) {
+    const Status woken = wake(dormant);
+    if (woken.isOk() || isLeaseRefusal(woken)) {
+      std::lock_guard<std::mutex> lock(mu_);
+      loading_.erase(id);
+      if (woken.isOk()) return dormant;
+      return woken;  // another node holds it now
+    }
+    // Held by another node meanwhile: what is in memory may be stale; load it from the store.
   }
   auto s = load(id);
   {
@@ -291,8 +339,36 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::get(const std::string& id
   return s;
 }
 
+Status SessionManager::claimLease(LiveSession& s) {
+  const Clock::time_point started = Clock::now();
+  FLEXI_ASSIGN_OR_RETURN(const SessionLease lease, store_->claimLease(s.id_, options_.node_id, options_.lease_ttl));
+  std::lock_guard<std::mutex> lock(s.mu_);
+  s.lease_ = LeaseFence{lease.owner, lease.epoch};
+  s.lease_renewed_ = started;
+  // The lease runs lease_ttl from the database's now(), which is after `started`: serving stops
+  // well before it can have expired, whatever the store's clock says.
+  s.lease_deadline_ = started + options_.lease_ttl * 4 / 5;
+  return Status::ok();
+}
+
 Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& id) {
-  FLEXI_ASSIGN_OR_RETURN(SessionRecord record, store_->loadSession(id));
+  std::shared_ptr<LiveSession> s(new LiveSession(this, id));
+  // The lease first: once it is ours, no other node writes, so what we read next is the whole
+  // session (a write of the previous owner either committed before our claim or is refused).
+  FLEXI_RETURN_IF_ERROR(claimLease(*s));
+  auto loaded = [&]() -> Status {
+    FLEXI_ASSIGN_OR_RETURN(SessionRecord record, store_->loadSession(id));
+    return loadRecord(s, std::move(record));
+  }();
+  if (!loaded) {
+    (void)store_->releaseLease(id, s->lease_);  // best effort: it expires anyway
+    return loaded;
+  }
+  return s;
+}
+
+Status SessionManager::loadRecord(const std::shared_ptr<LiveSession>& s, SessionRecord record) {
+  const std::string& id = s->id_;
   // Stored text is parsed as carefully as a request: a journal written by an older build may hold
   // what it accepted then.
   json meta = parseJson(record.meta_json).value_or(json());
@@ -301,7 +377,6 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& i
   FLEXI_ASSIGN_OR_RETURN(Asset mesh_asset, store_->getAsset(meta["mesh"].get<std::string>()));
   FLEXI_ASSIGN_OR_RETURN(Mesh mesh,
                          readMeshFromMemory(mesh_asset.bytes, meta.value("format", ""), meshReadOptions()));
-  std::shared_ptr<LiveSession> s(new LiveSession(this, id));
   s->mesh_asset_ = mesh_asset.id;
   TexturingOptions to = options_.texturing;
   to.atlas_size = meta.value("atlas_size", to.atlas_size);
@@ -375,7 +450,7 @@ Expected<std::shared_ptr<LiveSession>> SessionManager::load(const std::string& i
     std::lock_guard<std::mutex> lock(s->mu_);
     s->maybeSnapshot(/*unloading=*/false);
   }
-  return s;
+  return Status::ok();
 }
 
 void SessionManager::evictIfNeeded() {
@@ -410,10 +485,100 @@ void SessionManager::evictIfNeeded() {
     }
   }
   // Outside mu_ (an edit holds its session's lock while it queues a snapshot).
-  if (!options_.snapshot_on_unload) return;
   for (const auto& s : unloaded) {
     std::lock_guard<std::mutex> lock(s->mu_);
-    s->maybeSnapshot(/*unloading=*/true);
+    if (options_.snapshot_on_unload) s->maybeSnapshot(/*unloading=*/true);
+    queueRelease(s->id_, s->lease_);  // after the snapshot: its last write under the lease
+  }
+}
+
+void SessionManager::queueRelease(const std::string& id, const LeaseFence& fence) {
+  if (fence.epoch == 0) return;
+  {
+    std::lock_guard<std::mutex> lock(snap_mu_);
+    snap_queue_.push_back({id, {}, nullptr, fence, /*release=*/true});  // never merged: after any snapshot of id
+  }
+  snap_cv_.notify_all();
+}
+
+size_t SessionManager::renewLeases() {
+  std::vector<std::shared_ptr<LiveSession>> live;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (auto& [id, s] : live_) live.push_back(s);
+  }
+  size_t unloaded = 0;
+  for (const auto& s : live) {
+    LeaseFence fence;
+    {
+      std::lock_guard<std::mutex> lock(s->mu_);
+      if (s->lost_ || s->removed_ || s->dormant_) continue;
+      const Clock::time_point now = Clock::now();
+      if (now >= s->lease_deadline_) {
+        // Not renewed in time (the store unreachable): stop before the lease can expire.
+        s->lost_ = true;
+        unloadLost(s, "this node could not renew its lease on the session in time");
+        ++unloaded;
+        continue;
+      }
+      if (now - s->lease_renewed_ < options_.lease_ttl / 3) continue;
+      fence = s->lease_;
+    }
+    if (options_.handoff_idle.count() > 0 && handOff(s)) continue;
+    const Clock::time_point started = Clock::now();
+    Expected<SessionLease> renewed = store_->renewLease(s->id_, fence, options_.lease_ttl);
+    std::lock_guard<std::mutex> lock(s->mu_);
+    if (s->lost_ || s->removed_ || s->lease_.epoch != fence.epoch) continue;
+    if (renewed) {
+      s->lease_renewed_ = started;
+      s->lease_deadline_ = started + options_.lease_ttl * 4 / 5;
+    } else if (isLeaseRefusal(renewed.status()) || renewed.status().code() == StatusCode::kNotFound) {
+      s->lost_ = true;
+      unloadLost(s, renewed.status().message());
+      ++unloaded;
+    }
+    // Any other failure (the store down for now): the next pass tries again until the deadline.
+  }
+  return unloaded;
+}
+
+bool SessionManager::handOff(const std::shared_ptr<LiveSession>& s) {
+  {
+    std::lock_guard<std::mutex> subs(s->sub_mu_);
+    if (!s->subscribers_.empty()) return false;
+  }
+  const Clock::time_point used{Clock::duration(s->last_used_.load())};
+  if (Clock::now() - used < options_.handoff_idle) return false;
+  std::lock_guard<std::mutex> lock(s->mu_);
+  if (s->lost_ || s->removed_) return false;
+  if (options_.snapshot_on_unload) s->maybeSnapshot(/*unloading=*/true);
+  queueRelease(s->id_, s->lease_);  // after the snapshot, its last write under the lease
+  s->dormant_ = true;               // the next get() here claims it again (wake)
+  return true;
+}
+
+void SessionManager::unloadLost(const std::shared_ptr<LiveSession>& s, const std::string& reason) {
+  leases_lost_.fetch_add(1);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (auto it = live_.find(s->id_); it != live_.end() && it->second == s) live_.erase(it);
+  }
+  const std::string why = "session " + s->id_ + " moved to another node (" + reason + "): reconnect";
+  std::lock_guard<std::mutex> subs(s->sub_mu_);
+  for (auto& [token, sub] : s->subscribers_)
+    if (sub.on_moved) sub.on_moved(why);
+}
+
+void SessionManager::leaseLoop() {
+  // Often enough to renew each lease at lease_ttl / 3 and to notice a passed deadline promptly.
+  const auto tick = std::max<std::chrono::milliseconds>(options_.lease_ttl / 10, std::chrono::milliseconds(20));
+  std::unique_lock<std::mutex> lock(queue_mu_);
+  while (!stopping_) {
+    lease_cv_.wait_for(lock, tick);
+    if (stopping_) return;
+    lock.unlock();
+    renewLeases();
+    lock.lock();
   }
 }
 
@@ -422,8 +587,12 @@ void SessionManager::queueSnapshot(SnapshotJob job) {
     std::lock_guard<std::mutex> lock(snap_mu_);
     bool queued = false;
     for (SnapshotJob& waiting : snap_queue_)
-      if (waiting.id == job.id) {  // not written yet: the newer one replaces it
-        if (job.history->revision() > waiting.history->revision()) waiting = job;
+      if (waiting.id == job.id && waiting.history) {  // not written yet: the newer one replaces it
+        if (job.history->revision() > waiting.history->revision() || job.fence.epoch > waiting.fence.epoch) {
+          waiting.history = job.history;
+          waiting.session = job.session;
+          waiting.fence = job.fence;
+        }
         queued = true;
       }
     if (!queued) snap_queue_.push_back(std::move(job));
@@ -450,15 +619,20 @@ void SessionManager::snapshotLoop() {
 
 void SessionManager::writeSnapshot(const SnapshotJob& job) {
   const std::string& id = job.id;
+  if (!job.history) {
+    if (job.release) (void)store_->releaseLease(id, job.fence);  // it expires anyway
+    return;
+  }
   const EditHistory& history = *job.history;
   const std::string text = history.toSnapshotJson().dump();
-  const Status put = store_->putSnapshot(id, history.revision(), text);
+  // Fenced: a node that lost the session meanwhile writes nothing (the new owner snapshots).
+  const Status put = store_->putSnapshot(id, history.revision(), text, job.fence);
   if (put.isOk())
     if (auto s = job.session.lock()) s->snapshot_bytes_ = text.size();
   // Deleted meanwhile, or a newer snapshot already stored (by a later load of the same session):
   // nothing to do.
   if (put.code() == StatusCode::kNotFound || put.code() == StatusCode::kFailedPrecondition) return;
-  Expected<uint64_t> compacted = put.isOk() ? store_->compactJournal(id, history.revision()) : put;
+  Expected<uint64_t> compacted = put.isOk() ? store_->compactJournal(id, history.revision(), job.fence) : put;
   std::lock_guard<std::mutex> lock(snap_mu_);
   if (put.isOk()) ++snap_stats_.written;
   if (compacted) {
@@ -638,6 +812,13 @@ Expected<LiveSession::EditAck> LiveSession::edit(const json& original, const jso
                                                  const std::function<void(const EditAck&)>& acknowledge) {
   std::lock_guard<std::mutex> lock(mu_);
   if (removed_) return notFound("session " + id_ + " was deleted");
+  if (lost_ || dormant_) return movedStatus();
+  if (Clock::now() >= lease_deadline_) {
+    // The lease thread did not renew it in time: no write after the local deadline.
+    lost_ = true;
+    manager_->unloadLost(shared_from_this(), "this node could not renew its lease on the session in time");
+    return movedStatus();
+  }
   touch();
   // The one edit path (the journal's replay in SessionManager::load takes it too).
   FLEXI_ASSIGN_OR_RETURN(PreparedEdit prepared,
@@ -646,8 +827,14 @@ Expected<LiveSession::EditAck> LiveSession::edit(const json& original, const jso
   // Before the journal: once the edit is acknowledged, deleting another session that uses the
   // same photo must not take it away.
   if (prepared.kind == PreparedEdit::Kind::kApply) FLEXI_RETURN_IF_ERROR(referenceAssets(prepared.outcome.state));
-  FLEXI_ASSIGN_OR_RETURN(const uint64_t journaled,
-                         manager_->store().append(id_, history_.revision(), prepared.journal_json));
+  Expected<uint64_t> appended = manager_->store().append(id_, history_.revision(), prepared.journal_json, lease_);
+  if (!appended && isLeaseRefusal(appended.status())) {
+    // Fenced off: another node holds the session now. Nothing was written; stop serving it here.
+    lost_ = true;
+    manager_->unloadLost(shared_from_this(), appended.status().message());
+    return movedStatus();
+  }
+  FLEXI_ASSIGN_OR_RETURN(const uint64_t journaled, std::move(appended));
   const bool drag = prepared.drag;
   tail_bytes_ += prepared.journal_json.size();
   const EditAnswer answer = history_.commit(std::move(prepared));
@@ -675,9 +862,16 @@ void LiveSession::maybeSnapshot(bool unloading) {
       (o.snapshot_tail_fraction > 0 && tail_bytes_ >= o.snapshot_min_tail_bytes &&
        static_cast<double>(tail_bytes_) >= relative);
   if (!due) return;
+  if (lost_) return;  // the new owner snapshots
   snapshot_revision_ = history_.revision();
   tail_bytes_ = 0;
-  manager_->queueSnapshot({id_, weak_from_this(), std::make_shared<const EditHistory>(history_)});
+  manager_->queueSnapshot({id_, weak_from_this(), std::make_shared<const EditHistory>(history_), lease_, false});
+}
+
+Status LiveSession::movedStatus() const {
+  return failedPrecondition(std::string(kLeaseRefusedPrefix) + "session " + id_ +
+                            " is no longer served by this node (its lease was lost): reconnect, the balancer routes "
+                            "to the node that owns it now");
 }
 
 EditHistory LiveSession::history() const {

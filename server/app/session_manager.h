@@ -25,6 +25,18 @@
 // backlog; the frame carries the revision it shows. During a drag (image-side moves) frames are
 // half resolution; once edits settle a full-resolution frame follows.
 //
+// Ownership (several nodes on one shared store; session_store.h "Ownership"). A session is live on
+// one node at a time: the manager claims the session's lease when it creates or loads it (a session
+// another node holds is not loaded: get() answers the store's lease refusal, isLeaseRefusal),
+// renews every live session's lease every lease_ttl / 3 on its lease thread, and journals,
+// snapshots and compacts under that lease (the store refuses a write under a lost one). A session
+// whose renewal was refused (another node claimed it), or that could not be renewed before its
+// local deadline (lease_ttl * 4/5 after the last successful claim or renewal began: the lease has
+// not expired on the store's clock yet), leaves memory without writing anything more, and its
+// subscribers get on_moved (WebSocket close kCloseSessionMoved: the client reconnects through the
+// balancer, which routes it to the node that now holds it). Sessions leaving memory (idle,
+// evicted, the manager stopping) release their leases after their last snapshot.
+//
 // Thread-safety: every member may be called from any thread.
 
 #include <atomic>
@@ -81,6 +93,24 @@ struct ManagerOptions {
   // Also when a session leaves memory (idle, or evicted for max_live_sessions) and when the manager
   // stops, if anything was journaled since its last snapshot: its next load replays nothing.
   bool snapshot_on_unload = true;
+  // This node's id in the store's leases (session_store.h "Ownership"): stable across restarts
+  // where the deployment gives stable names (a StatefulSet pod), so that a restarted node takes its
+  // sessions back at once; unique among the nodes sharing a store. "local": one server per data
+  // directory (the SQLite store).
+  std::string node_id = "local";
+  // How long a lease lasts on the store's clock; renewed every lease_ttl / 3. After a node dies,
+  // its sessions can be claimed by another node once this expired.
+  std::chrono::milliseconds lease_ttl{10000};
+  // Behind a balancer that hashes on the session id, the node that created a session (POST
+  // /v1/sessions goes to any node) or that held it before the nodes changed is often not the one
+  // its requests are routed to: that node would answer "owned by another node" until the holder
+  // let go. So, with handoff_idle > 0, a session's lease is released right after its creation, and
+  // the lease thread releases (after a snapshot) the lease of every session nobody watched or used
+  // here for handoff_idle. The session stays in memory, dormant: if its next request comes here,
+  // the lease is claimed again and, when nobody else held it meanwhile (the epoch went up by one
+  // only), the session goes on from memory; otherwise the node the balancer picks claims it and
+  // loads it from the store. 0: never (one node, the SQLite store).
+  std::chrono::milliseconds handoff_idle{0};
 };
 
 /// What a subscriber receives: one painted frame, encoded once for every subscriber. Immutable once
@@ -101,6 +131,9 @@ struct Subscriber {
   std::function<void(const FrameEvent&)> on_frame;
   std::function<void(const nlohmann::json&)> on_event;  // state changes, errors of the painter
   std::function<void(const std::string& reason)> on_removed;  // the session was deleted
+  // The session left this node without being deleted (its lease was lost): reconnect, the balancer
+  // routes to the node that holds it now.
+  std::function<void(const std::string& reason)> on_moved;
 };
 
 class LiveSession;
@@ -179,6 +212,12 @@ class SessionManager {
     uint64_t failed = 0;     // store errors (the journal then stays longer; nothing is lost)
   };
   SnapshotStats snapshotStats() const;
+  /// One pass of the lease thread (public for tests): renews the leases of the live sessions whose
+  /// last renewal is lease_ttl / 3 old, and unloads (on_moved) those whose renewal was refused or
+  /// whose local deadline passed. Returns how many sessions it unloaded.
+  size_t renewLeases();
+  /// Sessions unloaded because their lease was lost (since the start).
+  uint64_t leasesLost() const { return leases_lost_.load(); }
 
  private:
   friend class LiveSession;
@@ -186,6 +225,8 @@ class SessionManager {
                      std::chrono::steady_clock::time_point due = std::chrono::steady_clock::now());
   void renderLoop();
   Expected<std::shared_ptr<LiveSession>> load(const std::string& id);
+  /// Rebuilds `s` (its lease claimed) from the stored record: snapshot, then the journal after it.
+  Status loadRecord(const std::shared_ptr<LiveSession>& s, SessionRecord record);
   /// The checks every upload passes before a session is built: not empty, below the session
   /// limit, a readable mesh within max_mesh_faces.
   Expected<Mesh> readUpload(std::string_view mesh_bytes, const std::string& format_hint);
@@ -193,11 +234,26 @@ class SessionManager {
                                                const std::string& id, TexturingSession::SetupProgress progress);
   void evictIfNeeded();
   void sweepLoop();
+  void leaseLoop();
+  /// Releases the lease of `s` (dormant, in memory) when nobody watched or used it for
+  /// handoff_idle; true then.
+  bool handOff(const std::shared_ptr<LiveSession>& s);
+  /// Claims the lease of a dormant `s` again: OK when nobody held it meanwhile (then it is live
+  /// again); else `s` is dropped and the caller loads the session from the store.
+  Status wake(const std::shared_ptr<LiveSession>& s);
+  /// Claims the lease of `s` for this node (session_store.h "Ownership").
+  Status claimLease(LiveSession& s);
+  /// `s` lost its lease (s->mu_ held, lost_ set): out of memory, subscribers get on_moved.
+  void unloadLost(const std::shared_ptr<LiveSession>& s, const std::string& reason);
+  /// Queues the release of a lease behind the snapshots queued so far (the last write under it).
+  void queueRelease(const std::string& id, const LeaseFence& fence);
   /// Queues `history` to be stored as the snapshot of session `id` (replacing a queued older one).
   struct SnapshotJob {
     std::string id;
     std::weak_ptr<LiveSession> session;  // told the snapshot's size, if still alive
-    std::shared_ptr<const EditHistory> history;
+    std::shared_ptr<const EditHistory> history;  // null: only release the lease
+    LeaseFence fence;                            // the lease the writes are made under
+    bool release = false;                        // release `fence` (after any snapshot)
   };
   void queueSnapshot(SnapshotJob job);
   void snapshotLoop();
@@ -227,6 +283,9 @@ class SessionManager {
   void notifyBuild(const std::string& id);  // calls the watchers with the build's status
   std::set<std::string> pinned_;                // under mu_
   std::thread sweeper_;                         // session_ttl > 0
+  std::thread leaser_;                          // renews the leases (under queue_mu_ with stopping_)
+  std::condition_variable lease_cv_;
+  std::atomic<uint64_t> leases_lost_{0};
   std::condition_variable sweep_cv_;            // under queue_mu_ with stopping_
   std::atomic<uint64_t> frames_{0};
   // The snapshot thread and its queue (under snap_mu_), each session at most once.
@@ -325,6 +384,14 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   uint64_t painted_full_ = UINT64_MAX, painted_any_ = UINT64_MAX;
   std::set<std::string> referenced_;  // assets recorded as used by this session (under mu_)
   std::atomic<bool> removed_{false};  // SessionManager::remove() deleted it (set under mu_)
+  // Ownership (under mu_): the lease every write is fenced with, when it was last claimed or renewed
+  // (the start of that call), and the local deadline after which this node must not serve it.
+  LeaseFence lease_;
+  std::chrono::steady_clock::time_point lease_renewed_{}, lease_deadline_{};
+  std::atomic<bool> lost_{false};  // the lease was lost: unloaded, edits refused (set under mu_)
+  std::atomic<bool> dormant_{false};  // in memory, lease released (handoff_idle; set under mu_)
+  /// The refusal of an edit after the lease was lost (isLeaseRefusal).
+  Status movedStatus() const;
   bool queued_ = false;
   std::chrono::steady_clock::time_point last_drag_{};
   std::mutex sub_mu_;

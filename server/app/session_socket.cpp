@@ -79,7 +79,9 @@ class SessionSocket final : public WebSocketHandler {
     if (auto build = sessions_.buildStatus(p[2]); build && !build->done)
       return negotiateSubprotocol(upgrade, protocol::kSubprotocol, false);  // progress until it is ready
     auto s = sessions_.get(p[2]);
-    if (!s) return UpgradeDecision::reject(http::status::not_found, s.status().message());
+    // Owned by another node: accepted, so that the client sees the close code that makes it
+    // reconnect (a refused upgrade reaches a browser only as 1006); join() closes it.
+    if (!s && !isLeaseRefusal(s.status())) return UpgradeDecision::reject(http::status::not_found, s.status().message());
     return negotiateSubprotocol(upgrade, protocol::kSubprotocol, false);
   }
 
@@ -135,6 +137,11 @@ class SessionSocket final : public WebSocketHandler {
       watching_.erase(conn->id());
     }
     auto s = sessions_.get(id);
+    if (!s && isLeaseRefusal(s.status())) {
+      conn->send(json{{"op", "error"}, {"status", 503}, {"message", s.status().message()}}.dump());
+      conn->close(kSessionMovedCloseCode, "owned by another node: reconnect");
+      return;
+    }
     if (!s) {
       conn->close(1008, "no such session");
       return;
@@ -158,6 +165,12 @@ class SessionSocket final : public WebSocketHandler {
       if (!c) return;
       c->send(json{{"op", "error"}, {"status", 404}, {"message", reason}}.dump());
       c->close(kSessionDeletedCloseCode, reason);
+    };
+    sub.on_moved = [weak](const std::string& reason) {
+      auto c = weak.lock();
+      if (!c) return;
+      c->send(json{{"op", "error"}, {"status", 503}, {"message", reason}}.dump());
+      c->close(kSessionMovedCloseCode, "moved to another node: reconnect");
     };
     sub.on_event = [weak, gate](const json& event) {
       auto c = weak.lock();

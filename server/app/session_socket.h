@@ -17,6 +17,8 @@ namespace flexi::server {
 
 /// The close code of a deleted session (protocol/wire.h).
 inline constexpr uint16_t kSessionDeletedCloseCode = protocol::kCloseSessionDeleted;
+/// The close code of a session owned by another node (protocol/wire.h): reconnect.
+inline constexpr uint16_t kSessionMovedCloseCode = protocol::kCloseSessionMoved;
 
 /// The handler for Server's WebSocket side. `bearer_token` empty: no token needed.
 std::shared_ptr<WebSocketHandler> makeSessionSocket(SessionManager& sessions, std::string bearer_token);

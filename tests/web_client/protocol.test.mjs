@@ -10,7 +10,7 @@ import {fileURLToPath} from 'node:url';
 import {
   SUBPROTOCOL, OPCODE_ATLAS, OPCODE_MESH, FORMAT_PNG, FORMAT_JPEG, FORMAT_GLB_DRACO, FRAME_HEADER_BYTES,
   EDIT_OPS, parseFrame, makeFrameHeader, FrameGate, RevisionGate, checkEdit, facePoint, edits,
-  parseServerMessage, SessionConnection, sessionSocketUrl, CLOSE_SESSION_DELETED, outlierConstraints, MODES, DEFAULT_MODE,
+  parseServerMessage, SessionConnection, sessionSocketUrl, CLOSE_SESSION_DELETED, CLOSE_SESSION_MOVED, MOVED_RETRY_MAX_MS, outlierConstraints, MODES, DEFAULT_MODE,
 } from '../../web_client/src/protocol.js';
 
 const examples = join(dirname(fileURLToPath(import.meta.url)), '..', '..', 'protocol', 'examples');
@@ -582,6 +582,23 @@ describe('SessionConnection', () => {
     await new Promise((r) => setTimeout(r, 20));
     assert.equal(FakeWebSocket.instances.length, 1, 'no reconnect');
     assert.equal(c.connected, false);
+  });
+
+  test('a session owned by another node (close 4503) reconnects, waiting at most MOVED_RETRY_MAX_MS', async () => {
+    // A backoff far above the cap: only the cap brings the reconnect within the wait below.
+    const {c, ws, of} = connection({retryDelaysMs: [5000]});
+    ws().deliver(HELLO);
+    const inflight = c.request(edits.undo());
+    ws().drop(CLOSE_SESSION_MOVED, 'owned by another node: reconnect');
+    const moved = of('status').filter((s) => s.state === 'reconnecting' && s.code === CLOSE_SESSION_MOVED);
+    assert.equal(moved.length, 1);
+    assert.equal(moved[0].delayMs, MOVED_RETRY_MAX_MS);
+    await waitFor(() => FakeWebSocket.instances.length >= 2, 'the second socket');
+    ws().deliver({...HELLO, revision: 5});
+    assert.deepEqual(ws().sentMessages(), [{op: 'undo', seq: 1}], 'the edit in flight is sent again');
+    ws().deliver({op: 'ack', revision: 6, seq: 1});
+    assert.equal((await inflight).revision, 6);
+    c.close();
   });
 
   test('keeps retrying while the server is away', async () => {

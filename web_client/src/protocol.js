@@ -13,6 +13,13 @@ export const FORMAT_GLB_DRACO = 3;
 export const FRAME_HEADER_BYTES = 16;
 /// WebSocket close code of a deleted session (DELETE /v1/sessions/{id}, --session-ttl): no reconnect.
 export const CLOSE_SESSION_DELETED = 4404;
+/// WebSocket close code of a session owned by another node of a scale-out deployment (it moved,
+/// or its lease is still with a node that went away): reconnect soon, the balancer routes to the
+/// owner (protocol/README.md "Several nodes").
+export const CLOSE_SESSION_MOVED = 4503;
+/// The longest wait before reconnecting after CLOSE_SESSION_MOVED: another node takes the session
+/// over within seconds, so the usual backoff (up to 4 s) would only add to the failover time.
+export const MOVED_RETRY_MAX_MS = 1000;
 
 export const MODES = ['affine', 'similarity', 'perspective', 'auto', 'global-affine', 'global-perspective'];
 /// A sticker's mode when it names none (the server's kDefaultMappingMode).
@@ -401,13 +408,14 @@ export class SessionConnection {
         this.emit('status', {state: 'deleted', reason: ev.reason, code: ev.code, attempt: this.attempt});
         return;
       }
-      this.scheduleReconnect(ev.reason || `closed (${ev.code})`, ev.code);
+      this.scheduleReconnect(ev.reason || `closed (${ev.code})`, ev.code,
+                             ev.code === CLOSE_SESSION_MOVED ? MOVED_RETRY_MAX_MS : Infinity);
     };
     ws.onerror = () => {};
   }
 
-  scheduleReconnect(reason, code) {
-    const delay = this.retryDelaysMs[Math.min(this.attempt, this.retryDelaysMs.length - 1)];
+  scheduleReconnect(reason, code, maxDelayMs = Infinity) {
+    const delay = Math.min(maxDelayMs, this.retryDelaysMs[Math.min(this.attempt, this.retryDelaysMs.length - 1)]);
     this.attempt += 1;
     this.emit('status', {state: 'reconnecting', attempt: this.attempt, reason, code, delayMs: delay});
     clearTimeout(this.timer);
