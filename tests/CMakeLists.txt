@@ -109,6 +109,11 @@ endif()
 add_test(NAME deploy.systemd_verify
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/deploy/systemd_verify.sh ${PROJECT_SOURCE_DIR})
 set_tests_properties(deploy.systemd_verify PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+# deploy/haproxy/haproxy.cfg passes `haproxy -c` (no warnings) and deploy/nginx/flexistickers.conf
+# `nginx -t` (in a minimal nginx.conf under a temporary prefix); 77 without either program.
+add_test(NAME deploy.balancers
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/deploy/check_balancers.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(deploy.balancers PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 60)
 
 # The server transport over real sockets on 127.0.0.1 (ephemeral ports) and its static files.
 file(GLOB_RECURSE FLEXI_SERVER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*_test.cpp)
@@ -143,6 +148,17 @@ if(TARGET flexi_server_tests)
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/server/store/with_postgres.sh $<TARGET_FILE:flexi_server_tests>
                    --gtest_filter=*/postgresql:PostgresStore*)
   set_tests_properties(store.postgresql PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 180)
+  # The scale-out topology as local processes (tests/scaleout/failover.mjs): PostgreSQL, three
+  # `flexistickers serve --store postgresql://...` nodes, HAProxy with deploy/haproxy/haproxy.cfg;
+  # kill -9 of a node and a PostgreSQL restart under editing clients: every acknowledged edit in
+  # the journal, every client editing again within 10 s. 77 without PostgreSQL, haproxy or
+  # bench/load's npm packages (ws).
+  if(NODE_EXECUTABLE)
+    add_test(NAME scaleout.failover
+             COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/server/store/with_postgres.sh ${NODE_EXECUTABLE}
+                     ${CMAKE_CURRENT_SOURCE_DIR}/scaleout/failover.mjs $<TARGET_FILE:flexistickers> ${PROJECT_SOURCE_DIR})
+    set_tests_properties(scaleout.failover PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 180 RUN_SERIAL TRUE)
+  endif()
 endif()
 
 # The message parser fuzz target (tests/fuzz): under clang with FLEXI_BUILD_FUZZ, a libFuzzer

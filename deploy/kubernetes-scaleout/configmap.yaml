@@ -38,7 +38,7 @@ data:
   FLEXI_TRUST_PROXY: ""
   FLEXI_MAX_WS_QUEUED_BYTES: "268435456"
   # After SIGTERM: /readyz 503 for 5 s while everything is still served, so that HAProxy's checks
-  # (every 1 s, down after 2) take the node out; then the drain, at whose end every session still
+  # (every 1 s, down after 3) take the node out; then the drain, at whose end every session still
   # here is snapshotted and its lease released, so another node takes it over at once.
   FLEXI_SHUTDOWN_DELAY: "5"
   FLEXI_DRAIN_TIMEOUT: "10"

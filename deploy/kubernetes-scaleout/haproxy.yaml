@@ -14,7 +14,7 @@ data:
     # one that appears joins it and takes over 1/n of the sessions.
     global
         log stdout format raw local0 info
-        maxconn 20000
+        maxconn 4000
 
     resolvers cluster
         parse-resolv-conf
@@ -36,9 +36,12 @@ data:
         timeout http-request 10s
         timeout http-keep-alive 10s
         timeout queue 10s
+        # A check answered later than this counts as failed: generous, a busy node (painting) answers
+        # /readyz from its worker pool.
+        timeout check 3s
         retries 2
         option redispatch 1
-        default-server inter 1s fall 2 rise 2 on-marked-down shutdown-sessions resolvers cluster init-addr none
+        default-server inter 1s fall 3 rise 2 on-marked-down shutdown-sessions resolvers cluster init-addr none
 
     frontend flexistickers
         bind :8080

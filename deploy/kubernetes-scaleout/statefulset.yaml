@@ -6,7 +6,7 @@
 # Stopping a node (rollout, scale-down, eviction), in order:
 #   1. preStop sleeps 5 s while the pod leaves the headless Service's DNS;
 #   2. SIGTERM: /readyz answers 503 for FLEXI_SHUTDOWN_DELAY (5 s) while everything is still
-#      served, so HAProxy marks the node down (2 failed checks, 1 s apart) and closes its
+#      served, so HAProxy marks the node down (3 failed checks, 1 s apart) and closes its
 #      connections: the clients reconnect, the hash sends them to other nodes, which answer 503 /
 #      close 4503 until the sessions are free;
 #   3. the drain (at most FLEXI_DRAIN_TIMEOUT, 10 s), at whose end the node snapshots every session
