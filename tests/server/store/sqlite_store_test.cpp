@@ -311,7 +311,7 @@ INSERT INTO journal VALUES('old', 1, 'edit1', 2);
   sqlite3_stmt* st = nullptr;
   ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA user_version", -1, &st, nullptr), SQLITE_OK);
   ASSERT_EQ(sqlite3_step(st), SQLITE_ROW);
-  EXPECT_EQ(sqlite3_column_int(st, 0), 2);
+  EXPECT_EQ(sqlite3_column_int(st, 0), kSqliteSchemaVersion);  // migrated through every version since 1
   sqlite3_finalize(st);
   sqlite3_close(db);
 }
