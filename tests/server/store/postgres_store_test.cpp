@@ -82,12 +82,38 @@ TEST_F(PostgresStoreTest, OpenCreatesTheSchemaAndRecordsEachMigrationOnce) {
   for (int v = 1; v <= kPostgresSchemaVersion; ++v) EXPECT_EQ(versions[v - 1], std::to_string(v));
   std::vector<std::string> tables =
       admin.column("SELECT tablename::text FROM pg_tables WHERE schemaname = $1 ORDER BY tablename", {schema_->name()});
-  EXPECT_EQ(tables, (std::vector<std::string>{"asset_refs", "assets", "journal", "schema_migrations", "sessions",
-                                              "snapshots"}));
+  EXPECT_EQ(tables, (std::vector<std::string>{"asset_refs", "assets", "journal", "leases", "schema_migrations",
+                                              "sessions", "snapshots"}));
   // Asset bytes out of line and uncompressed (they are compressed formats already).
   EXPECT_EQ(admin.value(cat({"SELECT attstorage::text FROM pg_attribute WHERE attrelid = '", table("assets"),
                              "'::regclass AND attname = 'bytes'"})),
             "e");
+}
+
+TEST_F(PostgresStoreTest, AVersion1SchemaIsMigratedToLeasesWithItsSessionsKept) {
+  // A schema as the previous build left it (version 1: no leases): the open applies migration 2
+  // and the sessions written before go on, now claimable and fenced.
+  {
+    auto store = open();
+    ASSERT_TRUE(store);
+    ASSERT_TRUE(store->createSession("old", "{}"));
+    ASSERT_TRUE(store->append("old", 0, "e1"));
+  }
+  PgAdmin admin(conninfo_);
+  ASSERT_TRUE(admin.ok()) << admin.error();
+  ASSERT_TRUE(admin.exec(cat({"DROP TABLE ", table("leases"), "; DELETE FROM ", table("schema_migrations"),
+                              " WHERE version = 2"})))
+      << admin.lastError();
+  auto store = open();
+  ASSERT_TRUE(store);
+  EXPECT_EQ(admin.column(cat({"SELECT version::text FROM ", table("schema_migrations"), " ORDER BY version"})),
+            (std::vector<std::string>{"1", "2"}));
+  auto lease = store->claimLease("old", "node-a", std::chrono::seconds(60));
+  ASSERT_TRUE(lease) << lease.status().toString();
+  EXPECT_EQ(lease->epoch, 1u);
+  auto rev = store->append("old", 1, "e2", LeaseFence{lease->owner, lease->epoch});
+  ASSERT_TRUE(rev) << rev.status().toString();
+  EXPECT_EQ(*rev, 2u);
 }
 
 TEST_F(PostgresStoreTest, NodesStartingTogetherMigrateOnce) {
