@@ -11,7 +11,9 @@
 //      nodes' sessions keep their connections and keep being acknowledged;
 //   2. PostgreSQL restarted (immediate mode: a crash) under the same load: the nodes report unready
 //      meanwhile, and every client edits again within 10 s of the restart;
-//   3. every acknowledged edit is in the journal, at the revision its ack named (zero lost).
+//   3. a rolling restart (SIGTERM, start again, one node after the other): every client edits on;
+//   4. every acknowledged edit is in the store at the revision its ack named (zero lost): in the
+//      journal, or in the snapshot that covers it (whose history remembers each request id).
 // Everything listens on 127.0.0.1 only; every wait is bounded; the processes are killed at the end
 // whatever happens. Prints the measured failover times (kill -> first ack, kill -> first frame).
 //
@@ -354,7 +356,24 @@ async function main() {
     log(`after the PostgreSQL restart every client edits again (last one ${pgRecovery} ms after PostgreSQL was back)`);
   }
 
-  // ---- 3. Nothing acknowledged lost ----
+  // ---- 3. Rolling restart: each node stopped cleanly (SIGTERM: drain, leases released) and started again ----
+  const rolling = [];
+  for (let k = 0; k < 3; ++k) {
+    const stoppedAt = Date.now();
+    const exited = new Promise((r) => (nodes[k].exitCode !== null ? r() : nodes[k].once('exit', r)));
+    nodes[k].kill('SIGTERM');
+    await Promise.race([exited, sleep(30000).then(() => { throw new Error(`node${k + 1} did not stop within 30 s of SIGTERM`); })]);
+    if (nodes[k].exitCode !== 0) fail(`node${k + 1} exited with ${nodes[k].exitCode} after SIGTERM`);
+    startNode(k);
+    await waitFor(`node${k + 1} back in HAProxy`, 30000, allUp);
+    const upAt = Date.now();
+    await waitFor(`every client editing after the restart of node${k + 1}`, RECOVERY_BOUND_MS,
+                  async () => clients.every((c) => c.firstAckAfter(upAt)));
+    rolling.push(Math.max(...clients.map((c) => c.firstAckAfter(stoppedAt) - stoppedAt)));
+  }
+  log(`rolling restart: after each SIGTERM every client was acknowledged again within ${rolling.join(', ')} ms`);
+
+  // ---- 4. Nothing acknowledged lost ----
   for (const c of clients) c.editing = false;
   await waitFor('the last acks', 10000, async () => clients.every((c) => c.unacked.size === 0)).catch(() => {});
   for (const c of clients) c.stop();
@@ -363,17 +382,26 @@ async function main() {
     const rows = psql(`SELECT revision, convert_from(edit_json, 'UTF8') FROM flexistickers.journal ` +
                       `WHERE session_id = convert_to('${c.session}', 'UTF8') ORDER BY revision`);
     const journal = new Map(rows.map(([rev, edit]) => [Number(rev), JSON.parse(edit).request]));
+    // Entries a snapshot covers are compacted away (every clean stop and hand-off snapshots): the
+    // snapshot's history remembers each accepted request id with its revision.
+    const snap = psql(`SELECT revision, convert_from(state_json, 'UTF8') FROM flexistickers.snapshots ` +
+                      `WHERE session_id = convert_to('${c.session}', 'UTF8')`);
+    const snapRevision = snap.length ? Number(snap[0][0]) : 0;
+    const remembered = new Map(snap.length ? JSON.parse(snap[0][1]).requests.map(([id, rev]) => [id, rev]) : []);
     for (const [request, revision] of c.acks) {
       ++acked;
-      if (journal.get(revision) !== request)
-        fail(`${c.session}: acknowledged edit ${request} (revision ${revision}) is not in the journal (found ${journal.get(revision)})`);
+      const inJournal = journal.get(revision) === request;
+      const inSnapshot = revision <= snapRevision && remembered.get(request) === revision;
+      if (!inJournal && !inSnapshot)
+        fail(`${c.session}: acknowledged edit ${request} (revision ${revision}) is neither in the journal (found ` +
+             `${journal.get(revision)}) nor in the snapshot (revision ${snapRevision}, remembers ${remembered.get(request)})`);
     }
     for (const e of c.errors) fail(`${c.session}: ${e}`);
   }
-  log(`${acked} acknowledged edits, all in the journal at their revisions`);
+  log(`${acked} acknowledged edits checked against the journal and snapshots`);
   const result = {
     lease_seconds: LEASE_SECONDS, sessions: SESSIONS, killed_sessions: moved.length,
-    failover_first_ack_ms: ackTimes, failover_first_frame_ms: frameTimes, pg_restart_recovery_ms: pgRecovery, acked,
+    failover_first_ack_ms: ackTimes, failover_first_frame_ms: frameTimes, pg_restart_recovery_ms: pgRecovery, rolling_restart_max_gap_ms: rolling, acked,
   };
   console.log('RESULT ' + JSON.stringify(result));
   if (process.env.FLEXI_FAILOVER_RESULT) writeFileSync(process.env.FLEXI_FAILOVER_RESULT, JSON.stringify(result, null, 1));
