@@ -6,6 +6,17 @@
 namespace flexi::server::detail {
 namespace {
 
+// The liveness answer on a kept-alive HTTP/1.1 connection, exactly what makeTextResponse and
+// onResponse would serialize for it (HEAD: the same header, no body).
+constexpr std::string_view kLivenessAnswer =
+    "HTTP/1.1 200 OK\r\n"
+    "Content-Type: text/plain; charset=utf-8\r\n"
+    "Content-Length: 3\r\n"
+    "Cache-Control: no-store\r\n"
+    "\r\n"
+    "ok\n";
+constexpr std::string_view kLivenessHeadAnswer = kLivenessAnswer.substr(0, kLivenessAnswer.size() - 3);
+
 
 class HttpSession final : public SessionBase, public std::enable_shared_from_this<HttpSession> {
  public:
@@ -169,6 +180,16 @@ class HttpSession final : public SessionBase, public std::enable_shared_from_thi
     const std::string& live = s_.options.liveness_path;
     if (!live.empty() && ssv(req.target()) == live && (head || req.method() == http::verb::get)) {
       // On this strand, whatever the workers are doing (ServerOptions::liveness_path).
+      if (version == 11 && keep_alive && !shutting_down_ && !s_.isStopping()) {
+        // The common case (a probe or balancer on a kept-alive HTTP/1.1 connection): the answer
+        // is constant bytes, written as they are. Building a Response (its header fields and
+        // body allocated, then serialized) for them was most of what a probe cost.
+        stream_.expires_after(s_.options.write_timeout);
+        const std::string_view bytes = head ? kLivenessHeadAnswer : kLivenessAnswer;
+        net::async_write(stream_, net::const_buffer(bytes.data(), bytes.size()),
+                         beast::bind_front_handler(&HttpSession::onWrite, shared_from_this(), true));
+        return;
+      }
       Response res = makeTextResponse(req, http::status::ok, "ok\n");
       res.set(http::field::cache_control, "no-store");
       return onResponse(std::move(res), head, keep_alive);

@@ -13,6 +13,7 @@
 #include <future>
 #include <mutex>
 #include <set>
+#include <sstream>
 #include <stdexcept>
 #include <thread>
 
@@ -110,6 +111,50 @@ TEST_F(HttpServerTest, EchoesGetTargetAndPostBody) {
   ASSERT_FALSE(c.error) << c.error.message();
   EXPECT_EQ(post.result(), http::status::ok);
   EXPECT_EQ(post.body(), std::string(5000, 'z') + "end");
+}
+
+// /healthz on a kept-alive HTTP/1.1 connection is written from constant bytes: they must be
+// exactly what the general path serializes (makeTextResponse, Cache-Control, keep-alive), the
+// connection must stay usable after it, and HEAD must get the same header without the body.
+TEST_F(HttpServerTest, LivenessFastPathWritesWhatTheGeneralPathWould) {
+  startServer(testOptions());
+  Request like{http::verb::get, "/healthz", 11};
+  like.keep_alive(true);
+  Response expected = makeTextResponse(like, http::status::ok, "ok\n");
+  expected.set(http::field::cache_control, "no-store");
+  std::ostringstream serialized;
+  serialized << expected;
+  const std::string want = serialized.str();
+  HttpClient c(port());
+  ASSERT_FALSE(c.connect_error);
+  for (int round = 0; round < 2; ++round) {  // twice on one connection: it stays open
+    ASSERT_FALSE(c.writeRaw("GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"));
+    std::string got;
+    while (got.size() < want.size()) {
+      char data[512];
+      error_code ec;
+      const std::size_t n = c.stream.socket().read_some(net::buffer(data), ec);
+      ASSERT_FALSE(ec) << ec.message();
+      got.append(data, n);
+    }
+    EXPECT_EQ(got, want) << "round " << round;
+  }
+  auto head = c.request(http::verb::head, "/healthz");
+  ASSERT_FALSE(c.error) << c.error.message();
+  EXPECT_EQ(head.result(), http::status::ok);
+  EXPECT_EQ(head[http::field::content_length], "3");
+  EXPECT_EQ(head[http::field::cache_control], "no-store");
+  EXPECT_TRUE(head.body().empty());
+  auto after = c.request(http::verb::get, "/after-head");  // the HEAD answer had no body to skip
+  ASSERT_FALSE(c.error) << c.error.message();
+  EXPECT_EQ(after.body(), "/after-head");
+  // HTTP/1.0 and Connection: close take the general path, which closes.
+  HttpClient closing(port());
+  auto last = closing.request(http::verb::get, "/healthz", {}, false);
+  ASSERT_FALSE(closing.error) << closing.error.message();
+  EXPECT_EQ(last.body(), "ok\n");
+  EXPECT_FALSE(last.keep_alive());
+  EXPECT_TRUE(closing.closedByServer());
 }
 
 TEST_F(HttpServerTest, KeepAliveServesSeveralRequestsOnOneConnection) {
