@@ -47,6 +47,8 @@ Response ServerMetrics::render(const Request& req, SessionManager& sessions,
     counter("flexi_transport_requests_total", "HTTP requests read", t.total_requests);
     counter("flexi_ws_messages_in_total", "WebSocket messages received", t.ws_messages_in);
     counter("flexi_ws_messages_out_total", "WebSocket messages sent", t.ws_messages_out);
+    counter("flexi_ws_frames_coalesced_total", "queued frames replaced by a newer one for a slow reader",
+            t.ws_messages_replaced);
     counter("flexi_slow_client_closes_total", "WebSockets closed for not reading", t.slow_client_closes);
     counter("flexi_rate_limited_messages_total", "WebSocket messages over the rate limit", t.rate_limited_messages);
     gauge("flexi_ws_queue_depth_max", "deepest outbound WebSocket queue seen", double(t.ws_queue_depth_max));

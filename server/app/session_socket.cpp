@@ -31,6 +31,10 @@ namespace {
 using nlohmann::json;
 
 
+// The Connection::sendLatest slot of frames: a client that reads slower than its session is
+// painted gets the newest frame (atlas and summary) in place of a queued older one, never a backlog.
+constexpr std::uint8_t kFrameSlot = 1;
+
 // One painted frame to one client: the binary atlas frame, then its "frame" summary.
 void sendFrame(Connection& c, const FrameEvent& e) {
   std::string msg = protocol::encodeFrameHeader({protocol::FrameOpcode::kAtlas,
@@ -38,7 +42,8 @@ void sendFrame(Connection& c, const FrameEvent& e) {
                                                  e.preview ? protocol::kFrameFlagPreview : std::uint8_t{0}, e.revision,
                                                  e.width, e.height});
   msg.append(e.encoded);
-  c.send(std::move(msg), true);
+  std::vector<Connection::Message> frame;
+  frame.emplace_back(std::move(msg), true);
   json problems = json::array(), mappings = json::array();
   for (const StickerStatus& st : e.stickers) {
     if (!st.painted) problems.push_back({{"sticker", st.id}, {"problem", st.problem}});
@@ -47,14 +52,16 @@ void sendFrame(Connection& c, const FrameEvent& e) {
     for (const auto& [id, px] : st.residuals) residuals[id] = std::isfinite(px) ? json(px) : json(nullptr);
     mappings.push_back({{"sticker", st.id}, {"mode", st.mode_used}, {"residuals", std::move(residuals)}});
   }
-  c.send(json{{"op", "frame"},
-              {"revision", e.revision},
-              {"preview", e.preview},
-              {"painted_texels", e.painted_texels},
-              {"seconds", e.seconds},
-              {"unpainted", problems},
-              {"mappings", mappings}}
-             .dump());
+  frame.emplace_back(json{{"op", "frame"},
+                          {"revision", e.revision},
+                          {"preview", e.preview},
+                          {"painted_texels", e.painted_texels},
+                          {"seconds", e.seconds},
+                          {"unpainted", problems},
+                          {"mappings", mappings}}
+                         .dump(),
+                     false);
+  c.sendLatest(std::move(frame), kFrameSlot);
 }
 
 // A joining connection's subscription before and after its hello (SessionSocket::onOpen).

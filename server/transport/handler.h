@@ -21,6 +21,7 @@
 #include <memory>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <variant>
 #include <vector>
 
@@ -59,6 +60,19 @@ class Connection {
   /// ServerOptions::ws_max_queue_messages / ws_max_queue_bytes the client is too slow: the queue is
   /// discarded and the connection closed with 1008 "client is too slow".
   virtual void send(std::string payload, bool binary = false) = 0;
+  /// One message of sendLatest: payload and whether it is binary.
+  using Message = std::pair<std::string, bool>;
+  /// send() for a group of messages of which only the newest group matters (the latest atlas
+  /// frame and its summary): when the last group queued with the same `slot` (1..255) is still
+  /// wholly queued (none of it being written), these take its place in the queue instead of
+  /// queuing behind it; otherwise they are queued as send() would. A client that reads slower
+  /// than frames are painted so gets the newest frame at its own pace, never a backlog of old
+  /// ones, and the messages of a group always arrive together, in order. This default (a
+  /// connection without a queue of its own) sends them.
+  virtual void sendLatest(std::vector<Message> messages, std::uint8_t slot) {
+    (void)slot;
+    for (Message& m : messages) send(std::move(m.first), m.second);
+  }
   /// Sends what is already queued, then a close frame with `code` (RFC 6455 status) and `reason`
   /// (at most 123 bytes; longer is cut). Idempotent: the first close wins.
   virtual void close(std::uint16_t code, std::string reason) = 0;

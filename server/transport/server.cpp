@@ -15,6 +15,7 @@ TransportMetricsSnapshot TransportMetrics::snapshot() const {
   s.total_websockets = total_websockets.load(std::memory_order_relaxed);
   s.ws_messages_in = ws_messages_in.load(std::memory_order_relaxed);
   s.ws_messages_out = ws_messages_out.load(std::memory_order_relaxed);
+  s.ws_messages_replaced = ws_messages_replaced.load(std::memory_order_relaxed);
   s.rejected_400 = rejected_400.load(std::memory_order_relaxed);
   s.rejected_403 = rejected_403.load(std::memory_order_relaxed);
   s.rejected_408 = rejected_408.load(std::memory_order_relaxed);

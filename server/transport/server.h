@@ -140,6 +140,7 @@ struct TransportMetricsSnapshot {
   std::uint64_t total_websockets = 0;         ///< WebSocket handshakes completed
   std::uint64_t ws_messages_in = 0;           ///< WebSocket messages received
   std::uint64_t ws_messages_out = 0;          ///< WebSocket messages written
+  std::uint64_t ws_messages_replaced = 0;     ///< queued messages replaced by a newer one (Connection::sendLatest)
   std::uint64_t rejected_400 = 0;             ///< malformed requests
   std::uint64_t rejected_403 = 0;             ///< upgrades refused for their Origin
   std::uint64_t rejected_408 = 0;             ///< requests too slow to arrive
@@ -161,7 +162,8 @@ struct TransportMetrics {
   std::atomic<std::uint64_t> open_connections{0}, open_websockets{0}, total_connections{0}, total_requests{0},
       total_websockets{0}, ws_messages_in{0}, ws_messages_out{0}, rejected_400{0}, rejected_403{0}, rejected_408{0},
       rejected_413{0}, rejected_429{0}, rejected_431{0}, rejected_503{0}, handler_errors{0}, ws_too_big_closes{0},
-      slow_client_closes{0}, budget_closes{0}, rate_limited_messages{0}, ws_queue_depth_max{0};
+      slow_client_closes{0}, budget_closes{0}, rate_limited_messages{0}, ws_queue_depth_max{0},
+      ws_messages_replaced{0};
   /// Bytes and messages in all WebSocket outbound queues now (the global budget's accounts).
   std::atomic<std::uint64_t> ws_queued_bytes{0}, ws_queued_messages{0};
 

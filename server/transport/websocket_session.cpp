@@ -19,6 +19,7 @@ class ConnectionHandle final : public Connection {
       : id_(id), remote_(std::move(remote)), upgrade_(std::move(upgrade)), subprotocol_(std::move(subprotocol)) {}
 
   void send(std::string payload, bool binary) override;
+  void sendLatest(std::vector<Message> messages, std::uint8_t slot) override;
   void close(std::uint16_t code, std::string reason) override;
   std::uint64_t id() const override { return id_; }
   const tcp::endpoint& remoteEndpoint() const override { return remote_; }
@@ -112,6 +113,13 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
       self->enqueue(std::move(payload), binary);
     });
   }
+  void postSendLatest(std::vector<Connection::Message> messages, std::uint8_t slot) {
+    net::post(ws_.get_executor(), [self = shared_from_this(), messages = std::move(messages), slot]() mutable {
+      if (self->replaceGroup(messages, slot)) return;
+      const std::uint64_t group = self->next_group_++;
+      for (Connection::Message& m : messages) self->enqueue(std::move(m.first), m.second, slot, group);
+    });
+  }
   void postClose(std::uint16_t code, std::string reason) {
     net::post(ws_.get_executor(), [self = shared_from_this(), code, reason = std::move(reason)]() mutable {
       self->appClose(code, std::move(reason));
@@ -119,7 +127,35 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
   }
 
  private:
-  void enqueue(std::string payload, bool binary) {
+  /// Connection::sendLatest: puts `messages` in the place of the last group queued with `slot`
+  /// when none of that group is being written (and it has as many messages); false otherwise.
+  bool replaceGroup(std::vector<Connection::Message>& messages, std::uint8_t slot) {
+    if (finished_ || close_started_ || close_after_drain_ || !accepted_) return true;  // dropped, as send() does
+    const std::size_t first = writing_ ? 1 : 0;
+    std::size_t end = queue_.size();
+    while (end > 0 && queue_[end - 1].slot != slot) --end;
+    if (end == 0) return false;
+    const std::uint64_t group = queue_[end - 1].group;
+    std::size_t begin = end - 1;
+    while (begin > 0 && queue_[begin - 1].slot == slot && queue_[begin - 1].group == group) --begin;
+    if (begin < first || end - begin != messages.size()) return false;
+    for (std::size_t k = 0; k < messages.size(); ++k) {
+      Outgoing& out = queue_[begin + k];
+      const std::size_t old_size = out.data.size(), size = messages[k].first.size();
+      if (size > old_size) {
+        s_.metrics.ws_queued_bytes.fetch_add(size - old_size);
+      } else {
+        s_.metrics.ws_queued_bytes.fetch_sub(old_size - size);
+      }
+      queued_bytes_ = queued_bytes_ - old_size + size;
+      out.data = std::move(messages[k].first);
+      out.binary = messages[k].second;
+      bump(s_.metrics.ws_messages_replaced);
+    }
+    return true;
+  }
+
+  void enqueue(std::string payload, bool binary, std::uint8_t slot = 0, std::uint64_t group = 0) {
     if (finished_ || close_started_ || close_after_drain_ || !accepted_) return;
     const ServerOptions& o = s_.options;
     const std::size_t size = payload.size();
@@ -142,7 +178,7 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
       return;
     }
     queued_bytes_ = bytes;
-    queue_.push_back({std::move(payload), binary});
+    queue_.push_back({std::move(payload), binary, slot, group});
     s_.metrics.noteQueueDepth(queue_.size());
     if (!writing_) doWrite();
   }
@@ -157,6 +193,8 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
   struct Outgoing {
     std::string data;
     bool binary;
+    std::uint8_t slot = 0;    // Connection::sendLatest's, 0 for send
+    std::uint64_t group = 0;  // messages of one sendLatest call share it
   };
 
   double burst() const {
@@ -415,6 +453,7 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
   std::shared_ptr<ConnectionHandle> handle_;
 
   std::deque<Outgoing> queue_;  // front is being written when writing_
+  std::uint64_t next_group_ = 1;  // of sendLatest groups
   std::atomic<std::size_t> queued_bytes_{0};  // written on the strand, read by shedSlowest
   std::atomic<bool> shedding_{false};         // closing for the global budget
   bool writing_ = false;
@@ -437,6 +476,11 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
 void ConnectionHandle::send(std::string payload, bool binary) {
   if (!isOpen()) return;
   if (auto s = session.lock()) s->postSend(std::move(payload), binary);
+}
+
+void ConnectionHandle::sendLatest(std::vector<Message> messages, std::uint8_t slot) {
+  if (!isOpen()) return;
+  if (auto s = session.lock()) s->postSendLatest(std::move(messages), slot);
 }
 
 void ConnectionHandle::close(std::uint16_t code, std::string reason) {

@@ -18,6 +18,8 @@ namespace {
 using namespace test;
 
 /// Echoes every message. Commands: "throw" throws, "flood:N:S" sends N messages of S bytes,
+/// "latest:N:S" one message of S bytes, then N sendLatest groups (binary "frame i", text
+/// "summary i") of one slot, then "end",
 /// "close" closes with 4000 "bye", "who" answers with the upgrade target and remote address,
 /// "hold" waits until release() (at most 10 s), then answers "held". Counts the handler calls of
 /// one connection that overlap (TearDown expects none); HandlersRunOnWorkersAndLeaveTheIoThreadFree
@@ -57,6 +59,19 @@ class EchoWs : public WebSocketHandler {
       const std::string chunk(std::stoul(payload.substr(colon + 1)), 'f');
       for (int i = 0; i < n; ++i) conn->send(chunk, true);
       ++floods_done;
+      return;
+    }
+    if (payload.rfind("latest:", 0) == 0) {
+      const std::size_t colon = payload.find(':', 7);
+      const int n = std::stoi(payload.substr(7, colon - 7));
+      conn->send(std::string(std::stoul(payload.substr(colon + 1)), 'b'), true);
+      for (int i = 1; i <= n; ++i) {
+        std::vector<Connection::Message> group;
+        group.emplace_back("frame " + std::to_string(i), true);
+        group.emplace_back("summary " + std::to_string(i), false);
+        conn->sendLatest(std::move(group), 1);
+      }
+      conn->send("end");
       return;
     }
     conn->send(std::move(payload), binary);
@@ -277,6 +292,34 @@ TEST_F(WebSocketServerTest, ClientThatNeverReadsIsClosedAsTooSlow) {
   EXPECT_LT(received, 400u);
   ASSERT_TRUE(waitFor([&] { return ws_->closeInfos().size() == 1; }));
   EXPECT_EQ(ws_->closeInfos()[0].code, 1008);
+}
+
+// A client slower than its frames: while one message is on the wire (64 MiB, more than the
+// loopback socket buffers take, so its write stays in flight until the client reads), 50 frame
+// groups come; each replaces the one queued before it, so the client then gets the first message,
+// the newest group alone (both of its messages, in order) and the marker queued after it.
+TEST_F(WebSocketServerTest, FramesForASlowReaderAreReplacedByTheNewestNotQueued) {
+  ServerOptions o = testOptions();
+  o.ws_max_queue_bytes = size_t{256} << 20;
+  startServer(o);
+  WsClient c;
+  ASSERT_FALSE(c.connect(port()));
+  ASSERT_FALSE(c.write("latest:50:67108864"));
+  // 49 groups of 2 replaced: everything was queued (the counter is bumped on the connection's
+  // strand, after the replacement).
+  ASSERT_TRUE(waitFor([&] { return metrics().ws_messages_replaced == 98; })) << metrics().ws_messages_replaced;
+  auto big = c.read();
+  ASSERT_FALSE(big.ec) << big.ec.message();
+  EXPECT_EQ(big.data.size(), size_t{64} << 20);
+  auto frame = c.read(), summary = c.read(), end = c.read();
+  ASSERT_FALSE(frame.ec || summary.ec || end.ec);
+  EXPECT_EQ(frame.data, "frame 50");
+  EXPECT_TRUE(frame.binary);
+  EXPECT_EQ(summary.data, "summary 50");
+  EXPECT_FALSE(summary.binary);
+  EXPECT_EQ(end.data, "end");
+  EXPECT_EQ(metrics().ws_queue_depth_max, 4u);  // big, the one group (2), end: never 50 groups deep
+  EXPECT_EQ(metrics().slow_client_closes, 0u);
 }
 
 TEST_F(WebSocketServerTest, ClientThatReadsGetsEveryFloodMessage) {
