@@ -260,7 +260,7 @@ int main(int argc, char** argv) {
   serve_cmd->add_option("--workers", serve.workers, "Request handler threads")
       ->envname("FLEXI_WORKERS")
       ->capture_default_str();
-  serve_cmd->add_option("--render-threads", serve.render_threads, "Painter threads shared by all sessions")
+  serve_cmd->add_option("--render-threads", serve.render_threads, "Painter threads shared by all sessions (0: one per hardware thread)")
       ->envname("FLEXI_RENDER_THREADS")
       ->capture_default_str();
   serve_cmd->add_option("--max-upload-bytes", serve.max_upload_bytes, "Largest request body")

@@ -77,6 +77,7 @@ int runServe(const ServeArgs& a) {
   mo.texturing.renderer.kind = *kind;
   mo.max_mesh_faces = a.max_faces;
   mo.max_live_sessions = static_cast<size_t>(std::max(1, a.max_sessions));
+  if (a.render_threads < 0) return fail("--render-threads must be >= 0 (0: one per hardware thread)");
   mo.render_threads = a.render_threads;
   const auto ttl = parseDurationSeconds(a.session_ttl);
   if (!ttl) return fail("--session-ttl: expected seconds or a duration like 90s, 15m, 12h, 30d; got \"" + a.session_ttl + "\"");
@@ -138,8 +139,9 @@ int runServe(const ServeArgs& a) {
   srv.stopOnSignals();
   const std::string base = "http://" + (a.host.find(':') != std::string::npos ? "[" + a.host + "]" : a.host) + ":" +
                            std::to_string(srv.port());
-  std::fprintf(stderr, "flexistickers: serving on %s (store %s, renderer %s, web %s)\n", base.c_str(),
-               store_description.c_str(), a.renderer.c_str(), ao.web_root.empty() ? "none" : ao.web_root.c_str());
+  std::fprintf(stderr, "flexistickers: serving on %s (store %s, renderer %s, %d render threads, web %s)\n",
+               base.c_str(), store_description.c_str(), a.renderer.c_str(), sessions.options().render_threads,
+               ao.web_root.empty() ? "none" : ao.web_root.c_str());
   if (!demo.empty())
     std::fprintf(stderr, "demo session: %s/?session=%s  (REST: %s/v1/sessions/%s)\n", base.c_str(), demo.c_str(),
                  base.c_str(), demo.c_str());

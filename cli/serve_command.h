@@ -21,7 +21,7 @@ struct ServeArgs {
   std::string renderer = "auto";
   int atlas_size = 1024;
   int workers = 4;
-  int render_threads = 1;
+  int render_threads = 0;                      // painters (0 = one per hardware thread)
   long long max_upload_bytes = 256LL << 20;
   long long max_faces = 2'000'000;
   int max_sessions = 64;

@@ -25,7 +25,8 @@ data:
   FLEXI_ALLOW_ORIGINS: ""
   FLEXI_RENDERER: auto
   FLEXI_ATLAS_SIZE: "1024"
-  # Threads: match them to the CPU request below (statefulset.yaml).
+  # Threads: match them to the CPU request below (statefulset.yaml). FLEXI_RENDER_THREADS "0" would
+  # size the painters to the node's CPUs, which a pod without a cpuset does not get.
   FLEXI_WORKERS: "4"
   FLEXI_RENDER_THREADS: "1"
   FLEXI_MAX_UPLOAD_BYTES: "268435456"

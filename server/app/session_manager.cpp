@@ -1,5 +1,6 @@
 #include "server/app/session_manager.h"
 
+#include <sched.h>
 #include <sys/resource.h>
 #include <sys/syscall.h>
 #include <unistd.h>
@@ -37,9 +38,19 @@ std::string randomSessionId() {
   return std::string(out, 32);
 }
 
+int defaultRenderThreads() {
+  int n = static_cast<int>(std::thread::hardware_concurrency());
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (::sched_getaffinity(0, sizeof(set), &set) == 0 && CPU_COUNT(&set) > 0)
+    n = n > 0 ? std::min(n, CPU_COUNT(&set)) : CPU_COUNT(&set);
+  return std::max(1, n);
+}
+
 SessionManager::SessionManager(std::shared_ptr<SessionStore> store, ManagerOptions options)
     : store_(std::move(store)), options_(std::move(options)) {
-  for (int k = 0; k < std::max(1, options_.render_threads); ++k) render_threads_.emplace_back([this] { renderLoop(); });
+  if (options_.render_threads <= 0) options_.render_threads = defaultRenderThreads();
+  for (int k = 0; k < options_.render_threads; ++k) render_threads_.emplace_back([this] { renderLoop(); });
   if (options_.session_ttl.count() > 0) sweeper_ = std::thread([this] { sweepLoop(); });
   snapshotter_ = std::thread([this] { snapshotLoop(); });
 }
@@ -584,6 +595,12 @@ void SessionManager::sweepLoop() {
 void SessionManager::requestRender(const std::shared_ptr<LiveSession>& s, Clock::time_point due) {
   {
     std::lock_guard<std::mutex> lock(queue_mu_);
+    if (s->painting_) {
+      // Being painted: no second render thread may take it (it would wait for the engine while
+      // other sessions wait for a thread). The render thread queues it once the paint is done.
+      s->repaint_due_ = std::min(s->repaint_due_, due);
+      return;
+    }
     if (s->queued_) {
       // Already waiting: an edit makes a delayed (settle) entry due now.
       for (Pending& p : queue_)
@@ -603,16 +620,19 @@ void SessionManager::renderLoop() {
   std::unique_lock<std::mutex> lock(queue_mu_);
   for (;;) {
     if (stopping_) return;
-    // The first entry that is due, else wait for the earliest (or for a new one).
+    // Of the entries that are due, the one due longest (oldest dirty first; ties in queue order),
+    // else wait for the earliest (or for a new one). A session painted again re-enters with the
+    // end of its paint as its due time (below), so under load every dirty session is painted once
+    // before any is painted twice: round-robin, whatever rate each one's clients edit at.
     auto next = queue_.end();
     Clock::time_point earliest = Clock::time_point::max();
     const Clock::time_point now = Clock::now();
     for (auto it = queue_.begin(); it != queue_.end(); ++it) {
       if (it->due <= now) {
-        next = it;
-        break;
+        if (next == queue_.end() || it->due < next->due) next = it;
+      } else {
+        earliest = std::min(earliest, it->due);
       }
-      earliest = std::min(earliest, it->due);
     }
     if (next == queue_.end()) {
       if (earliest == Clock::time_point::max()) {
@@ -625,10 +645,19 @@ void SessionManager::renderLoop() {
     std::shared_ptr<LiveSession> s = next->session.lock();
     queue_.erase(next);
     if (!s) continue;
-    s->queued_ = false;  // edits from now on queue it again
+    s->queued_ = false;
+    s->painting_ = true;  // requests from now on are kept in repaint_due_
     lock.unlock();
     s->paintPending();
     lock.lock();
+    s->painting_ = false;
+    if (s->repaint_due_ != Clock::time_point::max()) {
+      // Edited during its paint: behind every session that waited meanwhile.
+      s->queued_ = true;
+      queue_.push_back({s, std::max(s->repaint_due_, Clock::now())});
+      s->repaint_due_ = Clock::time_point::max();
+      queue_cv_.notify_one();
+    }
   }
 }
 
@@ -782,13 +811,16 @@ void LiveSession::paintPending() {
     if (manager_->render_seconds_.size() < 100000) manager_->render_seconds_.push_back(frame->seconds);
   }
   {
+    // Encoded before the subscribers' lock is taken: edits broadcast their state under it, and a
+    // full frame's PNG takes milliseconds.
+    ImageWriteOptions wo;
+    wo.format = frame->preview ? ImageFileFormat::kJpeg : ImageFileFormat::kPng;
+    wo.png_compression = manager_->options().frame_png_compression;
+    wo.png_fast = manager_->options().frame_png_fast;
+    wo.jpeg_quality = manager_->options().preview_jpeg_quality;
+    auto bytes = encodeImage(frame->atlas, wo);
     std::lock_guard<std::mutex> subs(sub_mu_);
     if (!subscribers_.empty()) {
-      ImageWriteOptions wo;
-      wo.format = frame->preview ? ImageFileFormat::kJpeg : ImageFileFormat::kPng;
-      wo.png_compression = manager_->options().frame_png_compression;
-      wo.jpeg_quality = manager_->options().preview_jpeg_quality;
-      auto bytes = encodeImage(frame->atlas, wo);
       if (bytes) {
         auto event = std::make_shared<FrameEvent>();
         event->revision = rev;

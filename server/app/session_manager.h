@@ -57,10 +57,14 @@ struct ManagerOptions {
   std::chrono::seconds idle_unload{600};  // a session nobody watches or edits for this long leaves memory
   int64_t max_mesh_faces = 2'000'000;
   size_t max_sessions = 10000;            // sessions in the store; creating one more is refused (503)
-  int render_threads = 1;                 // painters shared by all sessions
+  // Painters shared by all sessions; 0: one per hardware thread the process may run on
+  // (defaultRenderThreads()). Each paint also spreads over every core (TBB), but a frame's serial
+  // parts (mapping sync, encode) would leave cores idle with fewer painters than cores.
+  int render_threads = 0;
   int render_nice = 5;                    // nice increment of the painters (Linux, per thread; 0 = none)
   std::chrono::milliseconds settle{150};  // after the last drag edit, a full-resolution frame
   int frame_png_compression = 1;          // zlib level of full frames (speed over size)
+  bool frame_png_fast = true;             // and ImageWriteOptions::png_fast (Sub filter, Z_RLE)
   int preview_jpeg_quality = 85;          // JPEG quality of preview frames
   // Retention: a session idle (no edit, nobody watching) for longer than this is deleted like
   // DELETE /v1/sessions/{id} does, by a sweep every session_ttl / 10 (at most every minute).
@@ -325,7 +329,11 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   uint64_t painted_full_ = UINT64_MAX, painted_any_ = UINT64_MAX;
   std::set<std::string> referenced_;  // assets recorded as used by this session (under mu_)
   std::atomic<bool> removed_{false};  // SessionManager::remove() deleted it (set under mu_)
+  // Render scheduling (under the manager's queue_mu_): waiting in its queue, being painted by a
+  // render thread, and the earliest due time asked for during that paint (max: none).
   bool queued_ = false;
+  bool painting_ = false;
+  std::chrono::steady_clock::time_point repaint_due_ = std::chrono::steady_clock::time_point::max();
   std::chrono::steady_clock::time_point last_drag_{};
   std::mutex sub_mu_;
   std::map<uint64_t, Subscriber> subscribers_;
@@ -337,6 +345,10 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   std::atomic<int64_t> last_used_{std::chrono::steady_clock::now().time_since_epoch().count()};
   void touch() { last_used_ = std::chrono::steady_clock::now().time_since_epoch().count(); }
 };
+
+/// ManagerOptions::render_threads' default: std::thread::hardware_concurrency(), or fewer when the
+/// process's CPU affinity (taskset, a cgroup cpuset) allows fewer; at least 1.
+int defaultRenderThreads();
 
 /// 32 lowercase hex digits from the OS's random source: 128-bit, unguessable session ids.
 std::string randomSessionId();

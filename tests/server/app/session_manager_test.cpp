@@ -2,7 +2,10 @@
 #include "server/app/session_manager.h"
 
 #include <gtest/gtest.h>
+#include <sched.h>
 #include <unistd.h>
+
+#include <algorithm>
 
 #include <condition_variable>
 #include <filesystem>
@@ -298,6 +301,174 @@ TEST(SessionManager, ARepeatedRequestIdIsAnsweredOnceAndRememberedAfterARestart)
   ASSERT_TRUE(fresh.hasValue()) << fresh.status().toString();
   EXPECT_EQ(fresh->revision, 4u);
   EXPECT_EQ(s.state().stickers[0].constraints.size(), 1u);
+}
+
+// ---- render scheduling ------------------------------------------------------------------------
+
+// Records, in order, which session each paint belongs to, and can hold a render thread inside
+// the first paint of one session until the test lets it go: the CPU renderer behind the sessions'
+// test seam (TexturingOptions::make_renderer), each session's named by creation order ("A", "B").
+// A paint holds only the session's engine lock, so the session takes edits meanwhile.
+struct PaintLog {
+  std::mutex mu;
+  std::condition_variable cv;
+  std::vector<std::string> paints;  // session names, in the order their paints began
+  int created = 0;
+  std::string hold;  // the session whose first paint waits for `released`
+  bool holding = false, released = false;
+  size_t count(const std::string& name) {
+    return static_cast<size_t>(std::count(paints.begin(), paints.end(), name));
+  }
+};
+
+class LoggingRenderer final : public render::Renderer {
+ public:
+  LoggingRenderer(std::unique_ptr<render::Renderer> inner, std::shared_ptr<PaintLog> log, std::string name)
+      : inner_(std::move(inner)), log_(std::move(log)), name_(std::move(name)) {}
+  std::string name() const override { return inner_->name(); }
+  Status buildDBuffers(std::span<const render::Layer> layers) override { return inner_->buildDBuffers(layers); }
+  Expected<std::vector<uint8_t>> visible(int layer, std::span<const float> image_xy,
+                                         std::span<const float> depth) override {
+    return inner_->visible(layer, image_xy, depth);
+  }
+  Expected<render::PaintResult> paint(const render::AtlasTarget& target,
+                                      std::span<const render::Layer> layers) override {
+    {
+      std::unique_lock<std::mutex> lock(log_->mu);
+      log_->paints.push_back(name_);
+      log_->cv.notify_all();
+      if (name_ == log_->hold && !log_->holding) {
+        log_->holding = true;
+        log_->cv.wait(lock, [&] { return log_->released; });
+      }
+    }
+    return inner_->paint(target, layers);
+  }
+
+ private:
+  std::unique_ptr<render::Renderer> inner_;
+  std::shared_ptr<PaintLog> log_;
+  std::string name_;
+};
+
+ManagerOptions logged(const std::shared_ptr<PaintLog>& log, int render_threads) {
+  ManagerOptions o = small();
+  o.render_threads = render_threads;
+  o.texturing.make_renderer = [log](const render::RendererOptions& ro) -> Expected<std::unique_ptr<render::Renderer>> {
+    FLEXI_ASSIGN_OR_RETURN(std::unique_ptr<render::Renderer> cpu, render::createRenderer(ro));
+    std::string name;
+    {
+      std::lock_guard<std::mutex> lock(log->mu);
+      name = std::string(1, static_cast<char>('A' + log->created++));
+    }
+    return std::unique_ptr<render::Renderer>(new LoggingRenderer(std::move(cpu), log, name));
+  };
+  return o;
+}
+
+std::string storeTinyPhoto(SessionManager& sessions) {
+  Image8 photo;
+  photo.width = photo.height = 8;
+  photo.rgba.assign(8 * 8 * 4, 200);
+  auto png = encodeImage(photo);
+  EXPECT_TRUE(png.hasValue());
+  auto stored = sessions.putImage(std::string_view(reinterpret_cast<const char*>(png->data()), png->size()), "p");
+  EXPECT_TRUE(stored.hasValue());
+  return stored->id;
+}
+
+// One render thread; session A is edited again and again while it is being painted, B once,
+// after all of A's edits. B's frame must come before A's second one: a session edited during its
+// own paint waits behind every session that became dirty meanwhile. (Before, the render queue was
+// first come first served by the time a session was queued, so A, queued again by its first edit
+// during the paint, went first and a session editing continuously took every other frame.)
+TEST(SessionManager, ABusySessionDoesNotStarveAnotherOnOneRenderThread) {
+  Fixture f;
+  auto store = openSqliteStore((f.dir / "store").string());
+  ASSERT_TRUE(store.hasValue());
+  auto shared = std::make_shared<PaintLog>();
+  PaintLog& log = *shared;
+  log.hold = "A";
+  SessionManager sessions(std::move(store).value(), logged(shared, 1));
+  auto a = sessions.create(f.obj, "obj");
+  auto b = sessions.create(f.obj, "obj");
+  ASSERT_TRUE(a.hasValue() && b.hasValue());
+  const std::string image = storeTinyPhoto(sessions);
+  (*a)->subscribe({});  // frames are painted for subscribers only
+  (*b)->subscribe({});
+  using nlohmann::json;
+  ASSERT_TRUE((*a)->edit({{"op", "add_sticker"}, {"image", image}}).hasValue());
+  {
+    std::unique_lock<std::mutex> lock(log.mu);
+    log.cv.wait(lock, [&] { return log.holding; });  // A's first paint holds the render thread
+  }
+  for (int k = 0; k < 5; ++k)
+    ASSERT_TRUE((*a)
+                    ->edit({{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", k}}}, {"image", {1, 2}}})
+                    .hasValue());
+  ASSERT_TRUE((*b)->edit({{"op", "add_sticker"}, {"image", image}}).hasValue());
+  {
+    std::unique_lock<std::mutex> lock(log.mu);
+    log.released = true;
+    log.cv.notify_all();
+    log.cv.wait(lock, [&] { return log.count("A") >= 2 && log.count("B") >= 1; });
+    ASSERT_GE(log.paints.size(), 3u);
+    EXPECT_EQ(log.paints[0], "A");
+    EXPECT_EQ(log.paints[1], "B") << "A was painted twice before B was painted once";
+    EXPECT_EQ(log.paints[2], "A");
+  }
+}
+
+// Two render threads; while one is held inside A's frame, A is edited again, then B. The other
+// thread must paint B: a session being painted is never taken by a second thread (which would
+// only wait for the first one, leaving B without a painter).
+TEST(SessionManager, ASessionBeingPaintedDoesNotTakeASecondRenderThread) {
+  Fixture f;
+  auto store = openSqliteStore((f.dir / "store").string());
+  ASSERT_TRUE(store.hasValue());
+  auto shared = std::make_shared<PaintLog>();
+  PaintLog& log = *shared;
+  log.hold = "A";
+  SessionManager sessions(std::move(store).value(), logged(shared, 2));
+  auto a = sessions.create(f.obj, "obj");
+  auto b = sessions.create(f.obj, "obj");
+  ASSERT_TRUE(a.hasValue() && b.hasValue());
+  const std::string image = storeTinyPhoto(sessions);
+  (*a)->subscribe({});
+  (*b)->subscribe({});
+  using nlohmann::json;
+  ASSERT_TRUE((*a)->edit({{"op", "add_sticker"}, {"image", image}}).hasValue());
+  {
+    std::unique_lock<std::mutex> lock(log.mu);
+    log.cv.wait(lock, [&] { return log.holding; });
+  }
+  ASSERT_TRUE(
+      (*a)->edit({{"op", "add_constraint"}, {"sticker", "s1"}, {"mesh", {{"vertex", 0}}}, {"image", {1, 2}}}).hasValue());
+  ASSERT_TRUE((*b)->edit({{"op", "add_sticker"}, {"image", image}}).hasValue());
+  std::unique_lock<std::mutex> lock(log.mu);
+  // A liveness bound, not a speed check: B's paint needs nothing but the free render thread;
+  // without it, it would never begin while A's is held.
+  const bool b_painted = log.cv.wait_for(lock, std::chrono::seconds(60), [&] { return log.count("B") >= 1; });
+  EXPECT_TRUE(b_painted) << "B was not painted while A's paint held the other render thread";
+  EXPECT_EQ(log.count("A"), 1u);  // A's second paint waits for its first
+  log.released = true;
+  log.cv.notify_all();
+  log.cv.wait(lock, [&] { return log.count("A") >= 2; });  // and then comes
+}
+
+TEST(SessionManager, RenderThreadsDefaultToTheMachine) {
+  Fixture f;
+  auto store = openSqliteStore((f.dir / "store").string());
+  ASSERT_TRUE(store.hasValue());
+  ManagerOptions o = small();
+  EXPECT_EQ(o.render_threads, 0);  // the default: sized by the manager
+  SessionManager sessions(std::move(store).value(), o);
+  EXPECT_EQ(sessions.options().render_threads, defaultRenderThreads());
+  EXPECT_GE(defaultRenderThreads(), 1);
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  ASSERT_EQ(::sched_getaffinity(0, sizeof(set), &set), 0);
+  EXPECT_LE(defaultRenderThreads(), CPU_COUNT(&set));  // never more than this process may use
 }
 
 }  // namespace
