@@ -35,7 +35,7 @@ class ImageCodec {
   ~ImageCodec() = default;  // the module's codec is a static object: never deleted through this
 };
 
-inline constexpr int kImageCodecAbi = 1;
+inline constexpr int kImageCodecAbi = 2;  // 2: ImageWriteOptions::png_fast
 inline constexpr const char* kImageCodecModule = "libflexi_image_oiio.so";
 /// extern "C" const ImageCodec* flexi_image_codec(int abi): the codec, or null when `abi` is not
 /// the module's kImageCodecAbi.

@@ -109,6 +109,10 @@ struct ImageWriteOptions {
   ImageFileFormat format = ImageFileFormat::kPng;  // PNG keeps alpha; JPEG drops it
   int jpeg_quality = 92;                           // JPEG quality, 1 (smallest) .. 100 (best)
   int png_compression = 6;  // zlib level, 0 (fastest) .. 9 (smallest); 1 is ~3x faster than 6 for ~7% more bytes
+  // PNG for speed (the server's frames, where encoding is latency): every row through the "Sub"
+  // filter and deflate's run-length strategy (Z_RLE) instead of unfiltered rows through its full
+  // match search; the atlas's flat regions become runs of zeros. png_compression still applies.
+  bool png_fast = false;
 };
 
 /// Encodes `image` in memory. PNG: 8-bit RGBA with straight alpha exactly as stored, and an sRGB

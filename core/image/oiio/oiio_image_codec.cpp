@@ -787,6 +787,10 @@ class OiioImageCodec final : public ImageCodec {
       if (png) {
         spec.attribute("oiio:UnassociatedAlpha", 1);  // store straight alpha as is (no un-premultiply)
         spec.attribute("png:compressionLevel", options.png_compression);
+        if (options.png_fast) {
+          spec.attribute("png:filter", 0x10);  // libpng's PNG_FILTER_SUB
+          spec.attribute("compression", "rle");  // OpenImageIO's name for Z_RLE
+        }
       } else {
         spec.attribute("Compression", "jpeg:" + std::to_string(options.jpeg_quality));
       }

@@ -75,6 +75,43 @@ size_t sof0Payload(const std::vector<uint8_t>& jpeg) {
 // ---------------------------------------------------------------------------------------------
 // Round trips.
 
+// png_fast (the server's frames) changes how the bytes are compressed, not what they decode to:
+// the same pixels as the default encoding, bit for bit, on noise and on an atlas-like image (flat
+// regions with a few edges), where the fast encoding must also stay compact.
+TEST(ImageIo, FastPngDecodesToTheSamePixels) {
+  Image8 atlas_like;
+  atlas_like.width = 512;
+  atlas_like.height = 384;
+  atlas_like.rgba.resize(size_t{512} * 384 * 4);
+  for (int j = 0; j < 384; ++j)
+    for (int i = 0; i < 512; ++i) {
+      uint8_t* p = &atlas_like.rgba[(static_cast<size_t>(j) * 512 + i) * 4];
+      const bool chart = (i / 64 + j / 48) % 3 == 0;
+      p[0] = chart ? static_cast<uint8_t>(i) : 128;
+      p[1] = chart ? static_cast<uint8_t>(j) : 128;
+      p[2] = 128;
+      p[3] = chart ? 255 : 0;
+    }
+  for (const Image8& original : {image_test::randomImage8(300, 200, 3), atlas_like}) {
+    ImageWriteOptions fast;
+    fast.png_compression = 1;
+    fast.png_fast = true;
+    ImageWriteOptions plain;
+    plain.png_compression = 1;
+    const std::vector<uint8_t> a = encodeOk(original, fast), b = encodeOk(original, plain);
+    EXPECT_TRUE(sameImage(readMemoryOk(a, "fast.png"), readMemoryOk(b, "plain.png")));
+    EXPECT_TRUE(sameImage(readMemoryOk(a, "fast.png"), toLinear(original)));
+  }
+  // Compact still: within 1.5x of the default encoding at the same level (runs of zeros), and far
+  // below the raw pixels.
+  ImageWriteOptions fast, plain;
+  fast.png_compression = plain.png_compression = 1;
+  fast.png_fast = true;
+  const size_t fast_size = encodeOk(atlas_like, fast).size(), plain_size = encodeOk(atlas_like, plain).size();
+  EXPECT_LT(fast_size, plain_size * 3 / 2) << plain_size;
+  EXPECT_LT(fast_size, atlas_like.rgba.size() / 10);
+}
+
 TEST(ImageIo, PngRoundTripOfAnImage8IsExact) {
   // 600 x 500 RGBA8 is 1.2 MB of native rows: decoded in two strips.
   const Image8 original = image_test::randomImage8(600, 500, 7);
