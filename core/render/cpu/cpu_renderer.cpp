@@ -7,6 +7,8 @@
 #include <tbb/task_arena.h>
 
 #include <algorithm>
+#include <atomic>
+#include <limits>
 #include <cmath>
 #include <cstring>
 #include <functional>
@@ -161,14 +163,8 @@ Expected<PaintResult> CpuRenderer::paint(const AtlasTarget& target, std::span<co
   if (target.dilation && !target.dilation->empty() && target.dilation->size() != n)
     return invalidArgument("dilation map has " + std::to_string(target.dilation->size()) + " entries, the atlas " +
                            std::to_string(n) + " texels");
-  if (target.dilation && !target.dilation->empty())
-    for (size_t k = 0; k < n; ++k) {
-      const int32_t src = (*target.dilation)[k];
-      if (src < -1 || src >= static_cast<int64_t>(n) ||
-          (src >= 0 && static_cast<size_t>(src) != k && (*target.dilation)[src] != src && (*target.dilation)[src] != -1))
-        return invalidArgument("dilation map entry " + std::to_string(k) + " = " + std::to_string(src) +
-                               " is not a texel index, -1, or a texel that is not itself dilated");
-    }
+  // The entries themselves are checked by the dilation pass below, which reads each one anyway
+  // (a separate serial pass over a 1024² map cost a millisecond per frame).
   if (layers.size() != num_layers_)
     return failedPrecondition("paint: " + std::to_string(layers.size()) + " layers but the D-Buffer pass saw " +
                               std::to_string(num_layers_));
@@ -185,6 +181,8 @@ Expected<PaintResult> CpuRenderer::paint(const AtlasTarget& target, std::span<co
   const int bands = (H + kBandRows - 1) / kBandRows;
   std::vector<Bins> bins(layers.size());
   tbb::combinable<int64_t> painted([] { return int64_t{0}; });
+  constexpr size_t kNoBadEntry = std::numeric_limits<size_t>::max();
+  std::atomic<size_t> bad_entry{kNoBadEntry};  // the first invalid dilation entry, if any
   // What the composite below gives a texel with A = 0 over the base colour, computed once.
   uint8_t base_color8[4] = {0, 0, 0, 0};
   for (int c = 0; c < 3; ++c) base_color8[c] = encodeSrgb8(target.base_color[c]);
@@ -219,18 +217,23 @@ Expected<PaintResult> CpuRenderer::paint(const AtlasTarget& target, std::span<co
                   const float x = b0 * t[0] + b1 * t[2] + b2 * t[4];
                   const float y = b0 * t[1] + b1 * t[3] + b2 * t[5];
                   const float fv = b0 * d[0] + b1 * d[1] + b2 * d[2];
-                  if (!test(s, x, y, fv)) return;
-                  float wv = w ? b0 * w[0] + b1 * w[1] + b2 * w[2] : 1.0f;
+                  // The facing test first: it is a few flops on the face's own data, the
+                  // D-Buffer test reads 3x3 pixels anywhere in the buffer, and a texel needs
+                  // both, so the cheap one rejects the texels facing away (about half of a
+                  // closed object) before the costly one runs. Same texels either way.
+                  float c = 1.0f;
                   if (facing) {
                     float n[3], u[3];
                     for (int k = 0; k < 3; ++k) {
                       n[k] = b0 * nc[k] + b1 * nc[3 + k] + b2 * nc[6 + k];
                       u[k] = b0 * uc[k] + b1 * uc[3 + k] + b2 * uc[6 + k];
                     }
-                    const float c = facingCos(n, u);
+                    c = facingCos(n, u);
                     if (cull && !(c > cull_cos)) return;
-                    if (view) wv *= facingWeight(c, cull_cos);
                   }
+                  if (!test(s, x, y, fv)) return;
+                  float wv = w ? b0 * w[0] + b1 * w[1] + b2 * w[2] : 1.0f;
+                  if (view) wv *= facingWeight(c, cull_cos);
                   const Eigen::Vector4f p = image.sample(x, y, lod);
                   float* a = &acc[(static_cast<size_t>(j - row_begin) * W + i) * 5];
                   a[0] += wv * p[0];
@@ -275,11 +278,22 @@ Expected<PaintResult> CpuRenderer::paint(const AtlasTarget& target, std::span<co
       tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 1 << 14), [&](const tbb::blocked_range<size_t>& r) {
         for (size_t k = r.begin(); k < r.end(); ++k) {
           const int32_t s = src[k];
-          if (s >= 0 && static_cast<size_t>(s) != k) std::memcpy(px + 4 * k, px + 4 * static_cast<size_t>(s), 4);
+          if (s == -1 || static_cast<size_t>(s) == k) continue;
+          // Only a texel index whose own entry is itself or -1 (so the copy is order-independent).
+          if (s < -1 || static_cast<size_t>(s) >= n || (src[s] != s && src[s] != -1)) {
+            size_t seen = bad_entry.load();
+            while (k < seen && !bad_entry.compare_exchange_weak(seen, k)) {
+            }
+            continue;
+          }
+          std::memcpy(px + 4 * k, px + 4 * static_cast<size_t>(s), 4);
         }
       });
     }
   });
+  if (const size_t k = bad_entry.load(); k != kNoBadEntry)
+    return invalidArgument("dilation map entry " + std::to_string(k) + " = " + std::to_string((*target.dilation)[k]) +
+                           " is not a texel index, -1, or a texel that is not itself dilated");
   result.painted_texels = painted.combine(std::plus<int64_t>());
   return result;
 }
