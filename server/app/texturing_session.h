@@ -29,8 +29,10 @@ namespace flexi::server {
 struct TexturingOptions {
   int atlas_size = 1024;            // atlas width = height, texels (256..8192)
   bool preview_half = true;         // preview frames (during drags) at half the atlas size
-  int preview_dbuffer_max_side = 1024;  // and their D-Buffer's longer side at most this (a half-size
-                                        // atlas resolves visibility no finer; 0 = as full frames)
+  int preview_dbuffer_max_side = 640;   // and their D-Buffer's longer side at most this (a half-size
+                                        // atlas resolves visibility no finer: half the demo photo's
+                                        // 1280, where the D-Buffer was 40% of a preview's CPU at
+                                        // 1024; 0 = as full frames)
   PaintOptions paint;               // base colour, D-Buffer size cap, feathering
   render::RendererOptions renderer; // auto: EGL on a GPU, else the CPU backend
   MappingOptions mapping;           // MLS weights, heat method
