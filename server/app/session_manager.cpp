@@ -5,6 +5,7 @@
 #include <sys/syscall.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <random>
 
@@ -681,7 +682,14 @@ Expected<LiveSession::EditAck> LiveSession::edit(const json& original, const jso
   tail_bytes_ += prepared.journal_json.size();
   const EditAnswer answer = history_.commit(std::move(prepared));
   FLEXI_ASSERT(answer.revision == journaled, "journal and history revisions diverged");
-  if (drag) last_drag_ = Clock::now();
+  if (drag) {
+    const Clock::time_point now = Clock::now();
+    const ManagerOptions& o = manager_->options();
+    const Clock::duration since = now - last_drag_;
+    settle_ = since < o.max_settle ? std::clamp<Clock::duration>(since * 3 / 2, o.settle, o.max_settle)
+                                   : Clock::duration(o.settle);
+    last_drag_ = now;
+  }
   const EditAck ack{answer.revision, answer.created, false};
   // Still under mu_: edits are serialized here, so their broadcasts are in revision order, and the
   // state is this revision's, not a later one's.
@@ -778,12 +786,13 @@ void LiveSession::paintPending() {
   }
   std::unique_lock<std::mutex> lock(mu_);
   const uint64_t rev = history_.revision();
-  const bool dragging = Clock::now() - last_drag_ < manager_->options().settle;
+  const Clock::duration settle = std::max<Clock::duration>(settle_, manager_->options().settle);
+  const bool dragging = Clock::now() - last_drag_ < settle;
   if (rev == painted_full_) return;
   if (dragging && rev == painted_any_) {
     // Its preview is out, but the settle frame may have been folded into this (earlier) entry
     // by requestRender: ask for it again, due when the drag counts as settled.
-    const Clock::time_point settled = last_drag_ + manager_->options().settle;
+    const Clock::time_point settled = last_drag_ + settle;
     lock.unlock();
     manager_->requestRender(shared_from_this(), settled);
     return;
@@ -839,7 +848,7 @@ void LiveSession::paintPending() {
     }
   }
   // A full-resolution frame once the drag settles (unless an edit comes first).
-  if (dragging) manager_->requestRender(shared_from_this(), Clock::now() + manager_->options().settle);
+  if (dragging) manager_->requestRender(shared_from_this(), Clock::now() + settle);
 }
 
 Expected<AtlasFrame> LiveSession::renderNow() {

@@ -63,6 +63,10 @@ struct ManagerOptions {
   int render_threads = 0;
   int render_nice = 5;                    // nice increment of the painters (Linux, per thread; 0 = none)
   std::chrono::milliseconds settle{150};  // after the last drag edit, a full-resolution frame
+  // ... or after 1.5 times the interval between the drag's last two edits, when that is longer, up
+  // to this: a client dragging at 5 edits/s (200 ms apart) otherwise "settled" between every two
+  // edits and got a full frame (3.5x a preview's CPU) for each.
+  std::chrono::milliseconds max_settle{1000};
   int frame_png_compression = 1;          // zlib level of full frames (speed over size)
   bool frame_png_fast = true;             // and ImageWriteOptions::png_fast (Sub filter, Z_RLE)
   int preview_jpeg_quality = 85;          // JPEG quality of preview frames
@@ -315,7 +319,7 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   SessionManager* manager_;
   std::string id_;
   std::string mesh_asset_;
-  mutable std::mutex mu_;  // history_, painted_*, last_drag_, snapshot_revision_, tail_bytes_
+  mutable std::mutex mu_;  // history_, painted_*, last_drag_, settle_, snapshot_revision_, tail_bytes_
   EditHistory history_;    // also remembers the accepted request ids
   uint64_t snapshot_revision_ = 0;  // of the last snapshot stored or queued (0: none)
   size_t tail_bytes_ = 0;           // bytes journaled since then
@@ -335,6 +339,7 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   bool painting_ = false;
   std::chrono::steady_clock::time_point repaint_due_ = std::chrono::steady_clock::time_point::max();
   std::chrono::steady_clock::time_point last_drag_{};
+  std::chrono::steady_clock::duration settle_{};  // of the drag in progress (ManagerOptions::max_settle)
   std::mutex sub_mu_;
   std::map<uint64_t, Subscriber> subscribers_;
   std::shared_ptr<const FrameEvent> latest_frame_;  // under sub_mu_
