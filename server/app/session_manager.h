@@ -23,7 +23,9 @@
 // frame to the session's subscribers (WebSocket connections). Edits arriving during a paint are
 // coalesced into the next one, so a client dragging faster than the painter never builds a
 // backlog; the frame carries the revision it shows. During a drag (image-side moves) frames are
-// half resolution; once edits settle a full-resolution frame follows.
+// half resolution; once edits settle a full-resolution frame follows. Fairness: the render threads
+// take the dirty session due longest; a session edited during its paint is queued again when that
+// paint ends (behind those that waited meanwhile) and is never taken by a second thread.
 //
 // Thread-safety: every member may be called from any thread.
 
