@@ -23,7 +23,9 @@
 // frame to the session's subscribers (WebSocket connections). Edits arriving during a paint are
 // coalesced into the next one, so a client dragging faster than the painter never builds a
 // backlog; the frame carries the revision it shows. During a drag (image-side moves) frames are
-// half resolution; once edits settle a full-resolution frame follows.
+// half resolution; once edits settle a full-resolution frame follows. Fairness: the render threads
+// take the dirty session due longest; a session edited during its paint is queued again when that
+// paint ends (behind those that waited meanwhile) and is never taken by a second thread.
 //
 // Ownership (several nodes on one shared store; session_store.h "Ownership"). A session is live on
 // one node at a time: the manager claims the session's lease when it creates or loads it (a session
@@ -71,10 +73,18 @@ struct ManagerOptions {
   std::chrono::seconds idle_unload{600};  // a session nobody watches or edits for this long leaves memory
   int64_t max_mesh_faces = 2'000'000;
   size_t max_sessions = 10000;            // sessions in the store; creating one more is refused (503)
-  int render_threads = 1;                 // painters shared by all sessions
+  // Painters shared by all sessions; 0: one per hardware thread the process may run on
+  // (defaultRenderThreads()). Each paint also spreads over every core (TBB), but a frame's serial
+  // parts (mapping sync, encode) would leave cores idle with fewer painters than cores.
+  int render_threads = 0;
   int render_nice = 5;                    // nice increment of the painters (Linux, per thread; 0 = none)
   std::chrono::milliseconds settle{150};  // after the last drag edit, a full-resolution frame
+  // ... or after 1.5 times the interval between the drag's last two edits, when that is longer, up
+  // to this: a client dragging at 5 edits/s (200 ms apart) otherwise "settled" between every two
+  // edits and got a full frame (3.5x a preview's CPU) for each.
+  std::chrono::milliseconds max_settle{1000};
   int frame_png_compression = 1;          // zlib level of full frames (speed over size)
+  bool frame_png_fast = true;             // and ImageWriteOptions::png_fast (Sub filter, Z_RLE)
   int preview_jpeg_quality = 85;          // JPEG quality of preview frames
   // Retention: a session idle (no edit, nobody watching) for longer than this is deleted like
   // DELETE /v1/sessions/{id} does, by a sweep every session_ttl / 10 (at most every minute).
@@ -383,7 +393,7 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   SessionManager* manager_;
   std::string id_;
   std::string mesh_asset_;
-  mutable std::mutex mu_;  // history_, painted_*, last_drag_, snapshot_revision_, tail_bytes_
+  mutable std::mutex mu_;  // history_, painted_*, last_drag_, settle_, snapshot_revision_, tail_bytes_
   EditHistory history_;    // also remembers the accepted request ids
   uint64_t snapshot_revision_ = 0;  // of the last snapshot stored or queued (0: none)
   size_t tail_bytes_ = 0;           // bytes journaled since then
@@ -405,8 +415,13 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   std::atomic<bool> dormant_{false};  // in memory, lease released (handoff_idle; set under mu_)
   /// The refusal of an edit after the lease was lost (isLeaseRefusal).
   Status movedStatus() const;
+  // Render scheduling (under the manager's queue_mu_): waiting in its queue, being painted by a
+  // render thread, and the earliest due time asked for during that paint (max: none).
   bool queued_ = false;
+  bool painting_ = false;
+  std::chrono::steady_clock::time_point repaint_due_ = std::chrono::steady_clock::time_point::max();
   std::chrono::steady_clock::time_point last_drag_{};
+  std::chrono::steady_clock::duration settle_{};  // of the drag in progress (ManagerOptions::max_settle)
   std::mutex sub_mu_;
   std::map<uint64_t, Subscriber> subscribers_;
   std::shared_ptr<const FrameEvent> latest_frame_;  // under sub_mu_
@@ -417,6 +432,10 @@ class LiveSession : public std::enable_shared_from_this<LiveSession> {
   std::atomic<int64_t> last_used_{std::chrono::steady_clock::now().time_since_epoch().count()};
   void touch() { last_used_ = std::chrono::steady_clock::now().time_since_epoch().count(); }
 };
+
+/// ManagerOptions::render_threads' default: std::thread::hardware_concurrency(), or fewer when the
+/// process's CPU affinity (taskset, a cgroup cpuset) allows fewer; at least 1.
+int defaultRenderThreads();
 
 /// 32 lowercase hex digits from the OS's random source: 128-bit, unguessable session ids.
 std::string randomSessionId();

@@ -75,6 +75,41 @@ size_t sof0Payload(const std::vector<uint8_t>& jpeg) {
 // ---------------------------------------------------------------------------------------------
 // Round trips.
 
+// png_fast (the server's frames) changes how the bytes are compressed, not what they decode to:
+// the same pixels as the default encoding, bit for bit, on noise and on an atlas-like image (flat
+// regions with a few edges), where the fast encoding must also stay compact.
+TEST(ImageIo, FastPngDecodesToTheSamePixels) {
+  Image8 atlas_like;
+  atlas_like.width = 512;
+  atlas_like.height = 384;
+  atlas_like.rgba.resize(size_t{512} * 384 * 4);
+  for (int j = 0; j < 384; ++j)
+    for (int i = 0; i < 512; ++i) {
+      uint8_t* p = &atlas_like.rgba[(static_cast<size_t>(j) * 512 + i) * 4];
+      const bool chart = (i / 64 + j / 48) % 3 == 0;
+      p[0] = chart ? static_cast<uint8_t>(40 * (i / 64)) : 128;  // flat charts on a flat gutter
+      p[1] = chart ? static_cast<uint8_t>(30 * (j / 48)) : 128;
+      p[2] = 128;
+      p[3] = chart ? 255 : 0;
+    }
+  for (const Image8& original : {image_test::randomImage8(300, 200, 3), atlas_like}) {
+    ImageWriteOptions fast;
+    fast.png_compression = 1;
+    fast.png_fast = true;
+    ImageWriteOptions plain;
+    plain.png_compression = 1;
+    const std::vector<uint8_t> a = encodeOk(original, fast), b = encodeOk(original, plain);
+    EXPECT_TRUE(sameImage(readMemoryOk(a, "fast.png"), readMemoryOk(b, "plain.png")));
+    EXPECT_TRUE(sameImage(readMemoryOk(a, "fast.png"), toLinear(original)));
+  }
+  // Flat regions become runs of zeros, which Z_RLE takes: far below the raw pixels. (It finds no
+  // longer-distance repeats: a smooth gradient, e.g., comes out several times the default's size.)
+  ImageWriteOptions fast;
+  fast.png_compression = 1;
+  fast.png_fast = true;
+  EXPECT_LT(encodeOk(atlas_like, fast).size(), atlas_like.rgba.size() / 50);
+}
+
 TEST(ImageIo, PngRoundTripOfAnImage8IsExact) {
   // 600 x 500 RGBA8 is 1.2 MB of native rows: decoded in two strips.
   const Image8 original = image_test::randomImage8(600, 500, 7);
