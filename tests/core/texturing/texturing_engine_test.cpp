@@ -1,4 +1,4 @@
-// The engine of one session (server/app/texturing_session.h): incremental edits paint exactly what
+// The texturing pipeline (core/texturing/texturing_engine.h): incremental edits paint exactly what
 // a fresh engine paints for the same state, problems of a sticker stay with that sticker.
 #include "core/texturing/texturing_engine.h"
 
