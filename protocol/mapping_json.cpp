@@ -23,7 +23,7 @@ nlohmann::ordered_json toJson(const Mapping& m, const MappingJsonOptions& option
   if (options.geodesic_gross_violations >= 0) stats["geodesicGrossViolations"] = options.geodesic_gross_violations;
   if (!options.geodesic_warning.empty()) stats["geodesicWarning"] = options.geodesic_warning;
   if (m.mode == MappingMode::kSimilarity) {
-    stats["seedVertex"] = s.seed_vertex;
+    stats["seedVertex"] = index(s.seed_vertex);
     stats["iterationsTotal"] = s.iterations_total;
     stats["iterationsMax"] = s.iterations_max;
     stats["iterationsMean"] = s.iterations_mean;

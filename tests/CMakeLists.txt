@@ -166,6 +166,10 @@ endif()
 option(FLEXI_BUILD_FUZZ "Build the libFuzzer targets (needs clang)" OFF)
 add_executable(message_parser_fuzz_smoke fuzz/message_parser_fuzz.cpp fuzz/fuzz_smoke_main.cpp)
 target_link_libraries(message_parser_fuzz_smoke PRIVATE flexi::server_app flexi_warnings)
+# core/'s folders depend one way (core/README.md); an include against that order fails this test.
+add_test(NAME core.layering
+         COMMAND ${CMAKE_COMMAND} -DCORE_DIR=${PROJECT_SOURCE_DIR}/core -P ${CMAKE_CURRENT_SOURCE_DIR}/core/check_layering.cmake)
+
 add_test(NAME fuzz.message_parser_smoke
          COMMAND message_parser_fuzz_smoke 20 ${PROJECT_SOURCE_DIR}/protocol/examples
                  ${PROJECT_SOURCE_DIR}/tests/fuzz/seeds)

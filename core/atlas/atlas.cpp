@@ -21,7 +21,7 @@
 #include "core/atlas/chart_segmentation.h"
 #include "core/atlas/stretch.h"
 #include "core/mesh/weld.h"
-#include "core/render/cpu/raster.h"
+#include "core/raster/triangle_raster.h"
 
 namespace flexi {
 
@@ -54,7 +54,7 @@ int64_t coveredTexels(const TexCoords& uvs, const Triangles& face_uvs, int width
   for (Eigen::Index f = 0; f < face_uvs.rows(); ++f) {
     Eigen::Vector2d q[3];
     for (int k = 0; k < 3; ++k) q[k] = Eigen::Vector2d(uvs(face_uvs(f, k), 0) * width, uvs(face_uvs(f, k), 1) * height);
-    render::rasterizeTriangle(q[0], q[1], q[2], width, height, [&](int i, int j, const Eigen::Vector3d&) {
+    rasterizeTriangle(q[0], q[1], q[2], width, height, [&](int i, int j, const Eigen::Vector3d&) {
       uint8_t& s = seen[static_cast<size_t>(j) * width + i];
       count += s == 0 ? 1 : 0;
       s = 1;

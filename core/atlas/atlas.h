@@ -7,7 +7,7 @@
 //
 // Conventions: UVs are normalized and follow glTF ((0, 0) is the top-left of the image, v grows
 // downward); atlas texel (i, j) covers [i, i+1) x [j, j+1) in (u · width, v · height) and belongs
-// to a face when the face covers its centre (core/render/cpu/raster.h). A generated layout is not
+// to a face when the face covers its centre (core/raster/triangle_raster.h). A generated layout is not
 // mirrored: a face counter-clockwise seen from outside is counter-clockwise on the image as it is
 // displayed, i.e. its signed area (b - a) x (c - a) in (u, v) coordinates is negative.
 //
@@ -68,12 +68,23 @@ struct AtlasStats {
   bool generated = false;  // true when the layout was generated, false when it is the mesh's own
 };
 
+/// The atlas a mesh is painted into: per-corner UVs (glTF convention, (0,0) top-left) at a size.
+struct AtlasLayout {
+  int width = 0, height = 0;        // texels
+  const TexCoords* uvs = nullptr;   // #UV by 2
+  const Triangles* face_uvs = nullptr;  // #F by 3 into uvs, mesh face order
+};
+
 struct Atlas {
   int width = 0, height = 0;  // texels
   TexCoords uvs;              // #UV by 2, normalized, glTF convention (top-left origin, v down)
   Triangles face_uvs;         // #F by 3 into uvs, one row per mesh face in mesh order
   Eigen::VectorXi chart;      // #F chart id in [0, stats.charts), -1 for faces without area
   AtlasStats stats;
+
+  /// The layout to paint into: these UVs at the atlas's size, or at another (a preview's half size).
+  AtlasLayout layout() const { return {width, height, &uvs, &face_uvs}; }
+  AtlasLayout layout(int w, int h) const { return {w, h, &uvs, &face_uvs}; }
 };
 
 /// The mesh's own layout as an atlas of width x height texels (each in [kMinAtlasSize,

@@ -6,7 +6,7 @@
 #include <numeric>
 #include <string>
 
-#include "core/render/cpu/raster.h"
+#include "core/raster/triangle_raster.h"
 
 namespace flexi {
 
@@ -91,14 +91,14 @@ int64_t ceilDiv(int64_t a, int64_t b) { return -floorDiv(-a, b); }
 
 // For every column i of a w x h target, calls span(i, j0, j1) with the rows j0..j1 whose pixel
 // centres lie in the closed triangle (a, b, c) after the rasterizer's snapping
-// (core/render/cpu/raster.h): a superset of what rasterizeTriangle produces (which may leave
+// (core/raster/triangle_raster.h): a superset of what rasterizeTriangle produces (which may leave
 // out centres exactly on an edge), computed per column instead of per pixel.
 template <class Span>
 void columnSpans(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c, int w, int h,
                  Span&& span) {
-  constexpr int64_t S = render::kSubpixel;
-  const int64_t X[3] = {render::snapToSubpixel(a.x()), render::snapToSubpixel(b.x()), render::snapToSubpixel(c.x())};
-  const int64_t Y[3] = {render::snapToSubpixel(a.y()), render::snapToSubpixel(b.y()), render::snapToSubpixel(c.y())};
+  constexpr int64_t S = kSubpixel;
+  const int64_t X[3] = {snapToSubpixel(a.x()), snapToSubpixel(b.x()), snapToSubpixel(c.x())};
+  const int64_t Y[3] = {snapToSubpixel(a.y()), snapToSubpixel(b.y()), snapToSubpixel(c.y())};
   const int64_t lo = std::min({X[0], X[1], X[2]}), hi = std::max({X[0], X[1], X[2]});
   const int i0 = std::max<int64_t>(0, ceilDiv(lo - S / 2, S)), i1 = std::min<int64_t>(w - 1, floorDiv(hi - S / 2, S));
   for (int i = i0; i <= i1; ++i) {
@@ -212,7 +212,7 @@ class Packer {
       for (Eigen::Index f = 0; f < faces.rows(); ++f) {
         Eigen::Vector2d q[3];
         for (int k = 0; k < 3; ++k) q[k] = Eigen::Vector2d(uv(faces(f, k), 0) * W_, uv(faces(f, k), 1) * H_);
-        render::rasterizeTriangle(q[0], q[1], q[2], W_, H_, [&](int i, int j, const Eigen::Vector3d&) {
+        rasterizeTriangle(q[0], q[1], q[2], W_, H_, [&](int i, int j, const Eigen::Vector3d&) {
           const int k = i - ox_[c], r = j - oy_[c];
           if (k < 0 || k >= fp.w || r < 0 || r >= fp.h || r < fp.top[k] || r > fp.bottom[k]) {
             inside = false;

@@ -1,7 +1,7 @@
 #pragma once
 // Packing of parametrized charts into a square or rectangular texture atlas. Each chart is
 // rotated to its minimum-area bounding rectangle (long side horizontal), rasterized at the
-// candidate scale by the renderer's own rule (core/render/cpu/raster.h: texels whose centre a
+// candidate scale by the renderer's own rule (core/raster/triangle_raster.h: texels whose centre a
 // triangle covers; per column, the rows between the first and the last covered one) and placed
 // by a skyline ("Tetris", as in Lévy et al. 2002) packer: charts in order of decreasing height
 // drop from the top onto the lower envelope of the charts already placed, in the quarter turn and

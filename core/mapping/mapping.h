@@ -9,6 +9,7 @@
 
 #include "core/mapping/constraint.h"
 #include "core/mesh/mesh.h"
+#include "core/mesh/weld.h"
 
 namespace flexi {
 
@@ -23,7 +24,7 @@ struct LocalCamera {
 
 struct MappingStats {
   int num_constraints = 0;
-  int seed_vertex = -1;             // similarity: BFS seed of the largest component (input index)
+  InputVertex seed_vertex = kNoInputVertex;  // similarity (MappingSolver): BFS seed of the largest component
   long long iterations_total = 0;   // similarity: Gauss-Newton iterations over all vertices
   int iterations_max = 0;           // similarity: the most any vertex needed
   double iterations_mean = 0.0;     // similarity: iterations_total / vertices solved

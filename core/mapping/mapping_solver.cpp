@@ -318,7 +318,8 @@ Status MappingSolver::solveInto(MappingMode mode, MappingMode requested, Mapping
     case MappingMode::kSimilarity:
       similarity_.solve(V, points_, weights_, q_, topology_->adjacency, heat_->components(), distance_sum_, options_.similarity,
                         &T_, &cams_, stats);
-      stats->seed_vertex = stats->seed_vertex >= 0 ? topology_->welded.from_welded[stats->seed_vertex] : -1;
+      stats->seed_vertex =
+          similarity_.seed() == kNoWeldedVertex ? kNoInputVertex : topology_->welded.firstInputOf(similarity_.seed());
       break;
     case MappingMode::kGlobalAffine: {
       LocalCamera cam;
@@ -373,7 +374,7 @@ void MappingSolver::expand(MappingMode mode, const ImagePoints& T, const std::ve
   mapping_.distance_sum.resize(nv);
   int unreachable = 0;
   for (Eigen::Index v = 0; v < nv; ++v) {
-    const int32_t w = to_welded[v];
+    const int32_t w = index(to_welded[v]);
     mapping_.image.row(v) = T.row(w);
     mapping_.cameras[v] = cams[w];
     mapping_.distance_sum[v] = distance_sum_[w];

@@ -199,7 +199,7 @@ void MlsSimilaritySolver::solve(const Positions& V, const ConstraintPoints& poin
       }
     }
   }
-  stats->seed_vertex = largest >= 0 ? seed_[largest] : -1;
+  seed_vertex_ = largest >= 0 ? WeldedVertex{seed_[largest]} : kNoWeldedVertex;
   stats->iterations_total = total;
   stats->iterations_max = worst;
   stats->iterations_mean = nv > 0 ? double(total) / nv : 0.0;

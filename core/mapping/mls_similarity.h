@@ -9,6 +9,7 @@
 #include "core/mapping/mapping.h"
 #include "core/mapping/mls_moments.h"
 #include "core/mesh/topology.h"
+#include "core/mesh/weld.h"
 
 namespace flexi {
 
@@ -39,12 +40,17 @@ class MlsSimilaritySolver {
   /// V: #V by 3; points: n by 3; weights: #V by n; q: n by 2; adjacency and components over V;
   /// distance_sum: #V (F(v), +inf where unreachable). Every connected component is seeded at its
   /// vertex of least F (lowest index on ties). Fills T (#V by 2), cameras (#V) and the iteration
-  /// fields and seed_vertex (welded index) of *stats.
+  /// fields of *stats; seed() tells the seed of the largest component (V's own indices: the
+  /// welded vertices when V is a welded mesh, as in MappingSolver, which reports it as the input
+  /// vertex MappingStats::seed_vertex).
   void solve(const Positions& V, const ConstraintPoints& points, const WeightMatrix& weights, const ImagePoints& q,
              const VertexAdjacency& adjacency, const Components& components, const Eigen::VectorXd& distance_sum,
              const SimilarityOptions& options, ImagePoints* T, std::vector<LocalCamera>* cameras, MappingStats* stats);
+  /// The BFS seed of the largest component in the last solve, kNoWeldedVertex when none.
+  WeldedVertex seed() const { return seed_vertex_; }
 
  private:
+  WeldedVertex seed_vertex_ = kNoWeldedVertex;
   MomentTable moments_;
   std::vector<SimilarityCamera> solved_;
   std::vector<int32_t> parent_, queue_, seed_, size_;

@@ -27,7 +27,7 @@ Normals smoothVertexNormals(const Mesh& mesh, const WeldedMesh& welded) {
       sum.row(w) << 0.0, 0.0, 1.0;
   }
   Normals out(mesh.positions.rows(), 3);
-  for (Eigen::Index v = 0; v < out.rows(); ++v) out.row(v) = sum.row(welded.to_welded[static_cast<size_t>(v)]);
+  for (Eigen::Index v = 0; v < out.rows(); ++v) out.row(v) = sum.row(index(welded.to_welded[static_cast<size_t>(v)]));
   return out;
 }
 

@@ -30,19 +30,19 @@ WeldedMesh weldByPosition(const Mesh& mesh) {
   WeldedMesh out;
   const auto nv = mesh.positions.rows();
   out.to_welded.resize(nv);
-  std::unordered_map<Key, int32_t, KeyHash> index;
-  index.reserve(static_cast<size_t>(nv));
+  std::unordered_map<Key, int32_t, KeyHash> first;
+  first.reserve(static_cast<size_t>(nv));
   for (Eigen::Index v = 0; v < nv; ++v) {
     const Key k{mesh.positions(v, 0), mesh.positions(v, 1), mesh.positions(v, 2)};
-    auto [it, inserted] = index.try_emplace(k, static_cast<int32_t>(out.from_welded.size()));
-    if (inserted) out.from_welded.push_back(static_cast<int32_t>(v));
-    out.to_welded[v] = it->second;
+    auto [it, inserted] = first.try_emplace(k, static_cast<int32_t>(out.from_welded.size()));
+    if (inserted) out.from_welded.push_back(InputVertex{static_cast<int32_t>(v)});
+    out.to_welded[v] = WeldedVertex{it->second};
   }
   out.positions.resize(static_cast<Eigen::Index>(out.from_welded.size()), 3);
-  for (size_t w = 0; w < out.from_welded.size(); ++w) out.positions.row(w) = mesh.positions.row(out.from_welded[w]);
+  for (size_t w = 0; w < out.from_welded.size(); ++w) out.positions.row(w) = mesh.positions.row(index(out.from_welded[w]));
   out.faces.resize(mesh.faces.rows(), 3);
   for (Eigen::Index f = 0; f < mesh.faces.rows(); ++f)
-    for (int k = 0; k < 3; ++k) out.faces(f, k) = out.to_welded[mesh.faces(f, k)];
+    for (int k = 0; k < 3; ++k) out.faces(f, k) = index(out.to_welded[mesh.faces(f, k)]);
   return out;
 }
 

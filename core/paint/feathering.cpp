@@ -23,7 +23,7 @@ std::vector<float> FeatherSolver::weights(const std::vector<uint8_t>& covered, c
   using Item = std::pair<double, int32_t>;
   std::priority_queue<Item, std::vector<Item>, std::greater<>> queue;
   for (size_t v = 0; v < covered.size() && v < welded_.to_welded.size(); ++v) {
-    const int32_t w = welded_.to_welded[v];
+    const int32_t w = index(welded_.to_welded[v]);
     if (!covered[v] && distance_[w] != 0.0) {
       distance_[w] = 0.0;
       queue.push({0.0, w});
@@ -46,7 +46,7 @@ std::vector<float> FeatherSolver::weights(const std::vector<uint8_t>& covered, c
   const double floor = std::clamp(options.floor, 1e-6, 1.0);
   std::vector<float> out(covered.size(), 1.0f);
   for (size_t v = 0; v < covered.size() && v < welded_.to_welded.size(); ++v) {
-    const double x = std::min(1.0, distance_[welded_.to_welded[v]] / radius);
+    const double x = std::min(1.0, distance_[index(welded_.to_welded[v])] / radius);
     const double s = x * x * (3.0 - 2.0 * x);
     out[v] = static_cast<float>(floor + (1.0 - floor) * s);
   }

@@ -1,6 +1,6 @@
 #include "core/paint/gutter_dilation.h"
 
-#include "core/render/cpu/raster.h"
+#include "core/raster/triangle_raster.h"
 
 namespace flexi {
 
@@ -18,7 +18,7 @@ std::vector<uint8_t> atlasCoverage(const AtlasLayout& atlas) {
       if (ok) a[k] = uv.row(u).transpose().cwiseProduct(size);
     }
     if (!ok) continue;
-    render::rasterizeTriangle(a[0], a[1], a[2], atlas.width, atlas.height, [&](int i, int j, const Eigen::Vector3d&) {
+    rasterizeTriangle(a[0], a[1], a[2], atlas.width, atlas.height, [&](int i, int j, const Eigen::Vector3d&) {
       covered[static_cast<size_t>(j) * atlas.width + i] = 1;
     });
   }

@@ -6,19 +6,13 @@
 #include <span>
 #include <vector>
 
+#include "core/atlas/atlas.h"
 #include "core/common/status.h"
 #include "core/mapping/mapping.h"
 #include "core/mesh/mesh.h"
 #include "core/render/renderer.h"
 
 namespace flexi {
-
-/// The atlas a mesh is painted into: per-corner UVs (glTF convention, (0,0) top-left) at a size.
-struct AtlasLayout {
-  int width = 0, height = 0;        // texels
-  const TexCoords* uvs = nullptr;   // #UV by 2
-  const Triangles* face_uvs = nullptr;  // #F by 3 into uvs, mesh face order
-};
 
 /// Largest D-Buffer side: the photo's resolution, scaled down (aspect kept) so that its longer
 /// side is at most `max_side` (0 = the photo's own resolution).

@@ -9,7 +9,7 @@
 #include <cmath>
 #include <string>
 
-#include "core/render/cpu/raster.h"
+#include "core/raster/triangle_raster.h"
 
 namespace flexi {
 
@@ -104,7 +104,7 @@ Expected<SyntheticPhoto> SyntheticPhoto::render(const Mesh& object, const TexCoo
     photo.face_gradient_[f] = static_cast<float>(gq.norm());
     const int32_t fi = static_cast<int32_t>(f);
     const bool ok =
-        render::rasterizeTriangle(s[0], s[1], s[2], photo.sw_, photo.sh_, [&](int i, int j, const Eigen::Vector3d& b) {
+        rasterizeTriangle(s[0], s[1], s[2], photo.sw_, photo.sh_, [&](int i, int j, const Eigen::Vector3d& b) {
           const float inv = static_cast<float>(b[0] * q[0] + b[1] * q[1] + b[2] * q[2]);
           const size_t idx = static_cast<size_t>(j) * photo.sw_ + i;
           if (inv > photo.inv_depth_[idx]) {  // ties: lower face kept
@@ -280,7 +280,7 @@ TexelSurfacePoints texelSurfacePoints(int width, int height, const TexCoords& uv
       if (ok) a[k] = uvs.row(u).transpose().cwiseProduct(size);
     }
     if (!ok) continue;
-    render::rasterizeTriangle(a[0], a[1], a[2], t.width, t.height, [&](int i, int j, const Eigen::Vector3d& b) {
+    rasterizeTriangle(a[0], a[1], a[2], t.width, t.height, [&](int i, int j, const Eigen::Vector3d& b) {
       const size_t idx = static_cast<size_t>(j) * t.width + i;
       t.face[idx] = static_cast<int32_t>(f);
       t.bary[idx] = b.cast<float>();

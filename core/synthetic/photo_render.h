@@ -17,7 +17,7 @@
 //
 // Rendering. Every pixel holds supersample x supersample samples on a regular grid (sample (a, b)
 // of pixel (i, j) at (i + (a + 0.5) / s, j + (b + 0.5) / s)), box-filtered: edges are
-// anti-aliased. Triangles are rasterized at sample resolution by core/render/cpu/raster.h (its
+// anti-aliased. Triangles are rasterized at sample resolution by core/raster/triangle_raster.h (its
 // centre and top-left conventions). Depth test on the camera depth w of q ~ P [p; 1]: the nearest
 // surface wins, ties to the lower face index; both faces of a triangle are drawn (no culling). The
 // UV at a sample is interpolated perspective-correctly (the screen-space barycentrics weighted by
@@ -118,7 +118,7 @@ class SyntheticPhoto {
 
 /// Ground truth helper: the surface point under every atlas texel centre (i + 0.5, j + 0.5), found by
 /// rasterizing the atlas triangles (corner k of face f at uvs.row(face_uvs(f, k)) * (width, height))
-/// with the painting's rule (core/render/cpu/raster.h): texels no triangle covers have face -1. Faces with a
+/// with the painting's rule (core/raster/triangle_raster.h): texels no triangle covers have face -1. Faces with a
 /// UV index out of range are skipped; where triangles overlap, the later face wins.
 struct TexelSurfacePoints {
   int width = 0, height = 0;

@@ -8,7 +8,7 @@
 #include <limits>
 #include <string>
 
-#include "core/render/cpu/raster.h"
+#include "core/raster/triangle_raster.h"
 
 namespace flexi {
 namespace {
@@ -31,7 +31,7 @@ Expected<DBuffer> DBuffer::build(const Triangles& faces, const ImagePoints& T, c
                                  int height, const DBufferOptions& options) {
   FLEXI_RETURN_IF_ERROR(checkSize(width, height));
   if (T.rows() != F.size()) return invalidArgument("D-Buffer: T and F have different vertex counts");
-  render::LayerGeometry g;
+  std::vector<float> image_xy, depth, face_slack;
   for (Eigen::Index f = 0; f < faces.rows(); ++f) {
     const int32_t v[3] = {faces(f, 0), faces(f, 1), faces(f, 2)};
     for (int32_t x : v)
@@ -41,25 +41,24 @@ Expected<DBuffer> DBuffer::build(const Triangles& faces, const ImagePoints& T, c
     for (int32_t x : v) finite = finite && std::isfinite(F[x]) && T.row(x).allFinite();
     if (!finite) continue;
     for (int32_t x : v) {
-      g.image_xy.push_back(static_cast<float>(T(x, 0)));
-      g.image_xy.push_back(static_cast<float>(T(x, 1)));
-      g.depth.push_back(static_cast<float>(F[x]));
+      image_xy.push_back(static_cast<float>(T(x, 0)));
+      image_xy.push_back(static_cast<float>(T(x, 1)));
+      depth.push_back(static_cast<float>(F[x]));
     }
-    g.face_slack.push_back(faceSlack(T.row(v[0]).transpose(), T.row(v[1]).transpose(), T.row(v[2]).transpose(),
-                                     F[v[0]], F[v[1]], F[v[2]]));
-    g.face_lod.push_back(0.0f);
+    face_slack.push_back(faceSlack(T.row(v[0]).transpose(), T.row(v[1]).transpose(), T.row(v[2]).transpose(),
+                                   F[v[0]], F[v[1]], F[v[2]]));
   }
-  return build(g, Eigen::Vector2d(1.0, 1.0), width, height, options);
+  return build(DBufferStreams{image_xy, depth, face_slack}, Eigen::Vector2d(1.0, 1.0), width, height, options);
 }
 
-Expected<DBuffer> DBuffer::build(const render::LayerGeometry& g, const Eigen::Vector2d& scale, int width, int height,
+Expected<DBuffer> DBuffer::build(const DBufferStreams& g, const Eigen::Vector2d& scale, int width, int height,
                                  const DBufferOptions& options) {
   DBuffer b;
   FLEXI_RETURN_IF_ERROR(b.rebuild(g, scale, width, height, options));
   return b;
 }
 
-Status DBuffer::rebuild(const render::LayerGeometry& g, const Eigen::Vector2d& scale, int width, int height,
+Status DBuffer::rebuild(const DBufferStreams& g, const Eigen::Vector2d& scale, int width, int height,
                         const DBufferOptions& options) {
   width_ = height_ = 0;
   FLEXI_RETURN_IF_ERROR(checkSize(width, height));
@@ -84,7 +83,7 @@ Status DBuffer::rebuild(const render::LayerGeometry& g, const Eigen::Vector2d& s
   last_.resize(static_cast<size_t>(nf));
   start_.assign(static_cast<size_t>(bands) + 1, 0);
   for (int64_t f = 0; f < nf; ++f) {
-    render::triangleRowRange(corner(f, 0), corner(f, 1), corner(f, 2), height, first_[f], last_[f]);
+    triangleRowRange(corner(f, 0), corner(f, 1), corner(f, 2), height, first_[f], last_[f]);
     if (first_[f] > last_[f]) continue;
     for (int band = first_[f] / kBandRows; band <= last_[f] / kBandRows; ++band) ++start_[band + 1];
   }
@@ -107,7 +106,7 @@ Status DBuffer::rebuild(const render::LayerGeometry& g, const Eigen::Vector2d& s
         const int64_t f = binned_[idx];
         const double f0 = g.depth[3 * f], f1 = g.depth[3 * f + 1], f2 = g.depth[3 * f + 2];
         const float slack = g.face_slack[f];
-        render::rasterizeTriangleRows(corner(f, 0), corner(f, 1), corner(f, 2), width, row_begin, row_end,
+        rasterizeTriangleRows(corner(f, 0), corner(f, 1), corner(f, 2), width, row_begin, row_end,
                                       [&](int i, int j, const Eigen::Vector3d& w) {
                                         const size_t k = static_cast<size_t>(j) * width + i;
                                         const float d = static_cast<float>(w[0] * f0 + w[1] * f1 + w[2] * f2);

@@ -18,12 +18,12 @@
 #include <Eigen/Core>
 #include <cmath>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "core/common/status.h"
 #include "core/mapping/mapping.h"
 #include "core/mesh/mesh.h"
-#include "core/render/renderer.h"
 
 namespace flexi {
 
@@ -42,6 +42,14 @@ inline float faceSlack(const Eigen::Vector2d& t0, const Eigen::Vector2d& t1, con
   return static_cast<float>(grad.norm() / std::abs(det) * std::sqrt(0.5));
 }
 
+/// Pass 1's input as per-corner streams, face after face (the renderers' render::LayerGeometry
+/// holds them among others): plain data, so that the D-Buffer depends on no backend.
+struct DBufferStreams {
+  std::span<const float> image_xy;    // 6 per face: T at the corners, source-image pixels
+  std::span<const float> depth;       // 3 per face: F at the corners
+  std::span<const float> face_slack;  // 1 per face: |∇F| · √2/2 in D-Buffer pixels
+};
+
 class DBuffer {
  public:
   /// Rasterizes `faces` at buffer positions T (#V by 2, buffer pixels) with depth F (#V; faces
@@ -49,14 +57,14 @@ class DBuffer {
   /// size, more than 2^28 pixels, or table sizes that do not match.
   static Expected<DBuffer> build(const Triangles& faces, const ImagePoints& T, const Eigen::VectorXd& F, int width,
                                  int height, const DBufferOptions& options = {});
-  /// Pass 1 of a render layer: its per-corner streams (image_xy in source pixels, scaled by
+  /// Pass 1 of a render layer from its per-corner streams (image_xy in source pixels, scaled by
   /// `scale` to buffer pixels; depth; face_slack already in buffer pixels). Parallel over row
   /// bands (TBB, in the caller's task arena); the result does not depend on the thread count.
-  static Expected<DBuffer> build(const render::LayerGeometry& geometry, const Eigen::Vector2d& scale, int width,
+  static Expected<DBuffer> build(const DBufferStreams& geometry, const Eigen::Vector2d& scale, int width,
                                  int height, const DBufferOptions& options = {});
   /// The same into this buffer, reusing its storage (no allocation, no page faults when the size
   /// is unchanged: what an interactive repaint wants). On error the buffer is left empty.
-  Status rebuild(const render::LayerGeometry& geometry, const Eigen::Vector2d& scale, int width, int height,
+  Status rebuild(const DBufferStreams& geometry, const Eigen::Vector2d& scale, int width, int height,
                  const DBufferOptions& options = {});
 
   /// True when a surface point at buffer position `p` with value `f` is the visible one there.

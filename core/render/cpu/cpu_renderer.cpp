@@ -16,7 +16,7 @@
 #include <string>
 
 #include "core/common/huge_pages.h"
-#include "core/render/cpu/raster.h"
+#include "core/raster/triangle_raster.h"
 #include "core/visibility/dbuffer.h"
 #include "core/visibility/local_culling.h"
 
@@ -109,7 +109,7 @@ class CpuRenderer final : public Renderer {
       s.scale = dbufferScale(layer);
       Status st;
       arena_.execute(
-          [&] { st = s.dbuffer.rebuild(layer.geometry, s.scale, layer.dbuffer_width, layer.dbuffer_height); });
+          [&] { st = s.dbuffer.rebuild({layer.geometry.image_xy, layer.geometry.depth, layer.geometry.face_slack}, s.scale, layer.dbuffer_width, layer.dbuffer_height); });
       FLEXI_RETURN_IF_ERROR(st);
       s.has_dbuffer = true;
     }

@@ -1,7 +1,7 @@
 #pragma once
 // The CPU reference backend of the render interface (core/render/renderer.h): both D-Buffer
-// passes and the painting on the fixed-point rasterizer of raster.h, parallel over row bands
-// (TBB). Deterministic: the result does not depend on the number of threads.
+// passes and the painting on the fixed-point rasterizer of core/raster/triangle_raster.h, parallel
+// over row bands (TBB). Deterministic: the result does not depend on the number of threads.
 
 #include <memory>
 

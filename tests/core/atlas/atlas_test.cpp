@@ -146,7 +146,7 @@ TEST(Atlas, LargestSizeWorks) {
   for (Eigen::Index f = 0; f < m.faces.rows(); ++f) {
     Eigen::Vector2d q[3];
     for (int k = 0; k < 3; ++k) q[k] = a.uvs.row(a.face_uvs(f, k)).transpose() * 8192.0;
-    render::rasterizeTriangle(q[0], q[1], q[2], 8192, 8192, [&](int i, int j, const Eigen::Vector3d&) {
+    rasterizeTriangle(q[0], q[1], q[2], 8192, 8192, [&](int i, int j, const Eigen::Vector3d&) {
       const size_t t = size_t(j) * 8192 + size_t(i);
       (seen[t] ? twice : covered) += 1;
       seen[t] = 1;

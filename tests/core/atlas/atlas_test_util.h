@@ -9,7 +9,7 @@
 
 #include "core/atlas/atlas.h"
 #include "core/mesh/mesh.h"
-#include "core/render/cpu/raster.h"
+#include "core/raster/triangle_raster.h"
 
 namespace flexi::test {
 
@@ -51,7 +51,7 @@ inline Mesh concatenate(const Mesh& a, const Mesh& b) {
 }
 
 /// What a rasterization of an atlas at its own size shows: texels labelled by the chart of the
-/// faces covering their centres (core/render/cpu/raster.h).
+/// faces covering their centres (core/raster/triangle_raster.h).
 struct LayoutReport {
   int64_t covered = 0;         // texels covered by at least one face
   int64_t covered_twice = 0;   // texels covered by two or more faces (any charts)
@@ -79,7 +79,7 @@ inline LayoutReport checkLayout(const Atlas& atlas, int radius) {
     if (c < 0) continue;
     const double area = (q[1].x() - q[0].x()) * (q[2].y() - q[0].y()) - (q[1].y() - q[0].y()) * (q[2].x() - q[0].x());
     if (!(area < 0.0)) ++r.not_clockwise;
-    render::rasterizeTriangle(q[0], q[1], q[2], W, H, [&](int i, int j, const Eigen::Vector3d&) {
+    rasterizeTriangle(q[0], q[1], q[2], W, H, [&](int i, int j, const Eigen::Vector3d&) {
       const size_t t = static_cast<size_t>(j) * W + i;
       if (count[t] == 1) ++r.covered_twice;
       if (count[t] >= 1 && label[t] != c) ++r.cross_chart;

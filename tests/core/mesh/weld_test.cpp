@@ -15,9 +15,10 @@ TEST(Weld, CylinderSeamVerticesBecomeOne) {
   EXPECT_EQ(w.numVertices(), 16 * 5);
   EXPECT_EQ(w.numFaces(), m.numFaces());
   // Seam column i = 16 maps onto column 0 of the same stack.
-  for (int j = 0; j <= 4; ++j) EXPECT_EQ(w.to_welded[j * 17 + 16], w.to_welded[j * 17 + 0]);
+  for (int j = 0; j <= 4; ++j)
+    EXPECT_EQ(w.weldedOf(InputVertex{j * 17 + 16}), w.weldedOf(InputVertex{j * 17 + 0}));
   // Representatives round-trip.
-  for (int32_t v = 0; v < w.numVertices(); ++v) EXPECT_EQ(w.to_welded[w.from_welded[v]], v);
+  for (int32_t v = 0; v < w.numVertices(); ++v) EXPECT_EQ(w.weldedOf(w.firstInputOf(WeldedVertex{v})), WeldedVertex{v});
 }
 
 TEST(Weld, NegativeZeroEqualsZero) {
@@ -28,7 +29,7 @@ TEST(Weld, NegativeZeroEqualsZero) {
   m.faces << 3, 1, 2;
   const WeldedMesh w = weldByPosition(m);
   EXPECT_EQ(w.numVertices(), 3);
-  EXPECT_EQ(w.to_welded[3], w.to_welded[0]);
+  EXPECT_EQ(w.weldedOf(InputVertex{3}), w.weldedOf(InputVertex{0}));
 }
 
 TEST(Topology, ComponentsAndUnreferencedVertices) {

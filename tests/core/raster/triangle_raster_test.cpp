@@ -1,4 +1,4 @@
-#include "core/render/cpu/raster.h"
+#include "core/raster/triangle_raster.h"
 
 #include <gtest/gtest.h>
 

@@ -1,6 +1,8 @@
 #pragma once
-// Triangle rasterization for the CPU reference renderer: the primitive both D-Buffer passes and
-// atlas painting are built on (paper §5). Same conventions as OpenGL so that the CPU and GPU
+// Triangle rasterization: the primitive both D-Buffer passes and atlas painting are built on (paper
+// §5), used by the CPU reference renderer, the D-Buffer, the atlas's coverage and packing, gutter
+// dilation and the synthetic photos. An algorithm of its own (not part of a backend), so that
+// algorithms never depend on the render backends. Same conventions as OpenGL so that the CPU and GPU
 // backends agree pixel for pixel:
 //   - pixel (i, j) covers [i, i+1) x [j, j+1); a triangle produces the pixels whose centre
 //     (i + 0.5, j + 0.5) it contains;
@@ -15,7 +17,7 @@
 #include <cstdint>
 #include <utility>
 
-namespace flexi::render {
+namespace flexi {
 
 /// Sub-pixel resolution of the snapped vertex coordinates.
 inline constexpr int kSubpixelBits = 8;
@@ -120,4 +122,4 @@ inline void triangleRowRange(const Eigen::Vector2d& a, const Eigen::Vector2d& b,
   last_row = std::min(height - 1, static_cast<int>((max_y - kSubpixel / 2) >> kSubpixelBits));
 }
 
-}  // namespace flexi::render
+}  // namespace flexi
