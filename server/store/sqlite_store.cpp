@@ -44,6 +44,7 @@ using store_rules::checkAssetId;
 using store_rules::checkFence;
 using store_rules::checkLeaseArgs;
 using store_rules::fenceAdmits;
+using store_rules::isLeaseOf;
 using store_rules::leaseRefusal;
 using store_rules::checkJsonSize;
 using store_rules::checkPutAsset;
@@ -949,8 +950,7 @@ class SqliteStore final : public SessionStore {
     const std::int64_t now = nowMs();
     FLEXI_ASSIGN_OR_RETURN(const std::optional<SessionLease> current, leaseRow(session_id, now, what));
     // Also just after the expiry: the epoch is unchanged, so nobody wrote under another lease.
-    if (!current || current->owner != fence.owner || current->epoch != fence.epoch)
-      return leaseRefusal(session_id, fence, current, now);
+    if (!isLeaseOf(current, fence)) return leaseRefusal(session_id, fence, current, now);
     SessionLease lease{fence.owner, fence.epoch, now + ttl.count(), now};
     FLEXI_RETURN_IF_ERROR(writeLease(session_id, lease, what));
     FLEXI_RETURN_IF_ERROR(txn.commit(what));
@@ -967,7 +967,7 @@ class SqliteStore final : public SessionStore {
     FLEXI_RETURN_IF_ERROR(lastRevision(session_id, what).status());  // kNotFound
     const std::int64_t now = nowMs();
     FLEXI_ASSIGN_OR_RETURN(const std::optional<SessionLease> current, leaseRow(session_id, now, what));
-    if (!current || current->owner != fence.owner || current->epoch != fence.epoch || current->expires_ms <= now)
+    if (!isLeaseOf(current, fence) || current->expires_ms <= now)
       return Status::ok();  // lost or expired already: nothing to give up (rolls back the empty transaction)
     FLEXI_RETURN_IF_ERROR(writeLease(session_id, SessionLease{fence.owner, fence.epoch, now, now}, what));
     return txn.commit(what);

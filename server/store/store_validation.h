@@ -101,6 +101,11 @@ inline std::string isoTimeMs(std::int64_t unix_ms) {
   return buf;
 }
 
+/// Whether the stored lease `current` is the one `fence` names (same owner and epoch), expired or not.
+inline bool isLeaseOf(const std::optional<SessionLease>& current, const LeaseFence& fence) {
+  return current && current->owner == fence.owner && current->epoch == fence.epoch;
+}
+
 /// The lease refusal (session_store.h "Ownership") for a write or renewal under `fence` (epoch 0:
 /// unfenced; a claim passes LeaseFence{}) that found `current` (nullopt: never claimed) at the
 /// store's time `now_ms`.
@@ -109,10 +114,10 @@ inline Status leaseRefusal(const std::string& session_id, const LeaseFence& fenc
   std::string msg(kLeaseRefusedPrefix);
   msg += "session " + quoteId(session_id);
   const bool held = current && current->expires_ms > now_ms;
-  if (current && (fence.epoch == 0 || current->epoch != fence.epoch || current->owner != fence.owner) && held) {
+  if (held && (fence.epoch == 0 || !isLeaseOf(current, fence))) {
     msg += " is owned by another node (" + quoteId(current->owner) + ", epoch " + std::to_string(current->epoch) +
            ") until " + isoTimeMs(current->expires_ms);
-  } else if (current && current->epoch == fence.epoch && current->owner == fence.owner) {
+  } else if (isLeaseOf(current, fence)) {
     msg += ": the lease of node " + quoteId(fence.owner) + " (epoch " + std::to_string(fence.epoch) + ") expired at " +
            isoTimeMs(current->expires_ms);
   } else if (current) {
@@ -129,7 +134,7 @@ inline Status leaseRefusal(const std::string& session_id, const LeaseFence& fenc
 /// Whether a write under `fence` may go ahead given the stored lease `current` at `now_ms`.
 inline bool fenceAdmits(const LeaseFence& fence, const std::optional<SessionLease>& current, std::int64_t now_ms) {
   if (fence.epoch == 0) return !current || current->expires_ms <= now_ms;
-  return current && current->owner == fence.owner && current->epoch == fence.epoch && current->expires_ms > now_ms;
+  return isLeaseOf(current, fence) && current->expires_ms > now_ms;
 }
 
 }  // namespace flexi::server::store_rules

@@ -18,6 +18,7 @@
 #include "server/app/api.h"
 #include "server/app/session_manager.h"
 #include "server/store/sqlite_store.h"
+#include "tests/server/app/mesh_dir_fixture.h"
 
 namespace flexi::server {
 namespace {
@@ -25,24 +26,13 @@ namespace {
 using namespace std::chrono_literals;
 using nlohmann::json;
 
-struct Fixture {
-  std::filesystem::path dir;
-  std::string obj;
+struct Fixture : MeshDirFixture {
   std::shared_ptr<SessionStore> store;
-  Fixture() {
-    dir = std::filesystem::temp_directory_path() / ("flexi_lease_" + std::to_string(::getpid()) + "_" +
-                                                    ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::create_directories(dir);
-    EXPECT_TRUE(writeObj(makeCylinder(1.0, 2.0, 16, 4, true), (dir / "m.obj").string()).isOk());
-    std::ifstream in(dir / "m.obj", std::ios::binary);
-    std::ostringstream s;
-    s << in.rdbuf();
-    obj = s.str();
+  Fixture() : MeshDirFixture("flexi_lease_") {
     auto opened = openSqliteStore((dir / "store").string());
     EXPECT_TRUE(opened.hasValue()) << opened.status().toString();
     if (opened) store = std::move(opened).value();
   }
-  ~Fixture() { std::filesystem::remove_all(dir); }
 };
 
 ManagerOptions node(const std::string& id, std::chrono::milliseconds ttl = 10s) {

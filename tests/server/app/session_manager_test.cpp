@@ -23,25 +23,14 @@
 #include "server/app/api.h"
 #include "server/store/sqlite_store.h"
 #include "tests/server/app/holding_store.h"
+#include "tests/server/app/mesh_dir_fixture.h"
 #include "tests/server/app/zip_test_util.h"
 
 namespace flexi::server {
 namespace {
 
-struct Fixture {
-  std::filesystem::path dir;
-  std::string obj;
-  Fixture() {
-    dir = std::filesystem::temp_directory_path() / ("flexi_manager_" + std::to_string(::getpid()) + "_" +
-                                                    ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::create_directories(dir);
-    EXPECT_TRUE(writeObj(makeCylinder(1.0, 2.0, 16, 4, true), (dir / "m.obj").string()).isOk());
-    std::ifstream in(dir / "m.obj", std::ios::binary);
-    std::ostringstream s;
-    s << in.rdbuf();
-    obj = s.str();
-  }
-  ~Fixture() { std::filesystem::remove_all(dir); }
+struct Fixture : MeshDirFixture {
+  Fixture() : MeshDirFixture("flexi_manager_") {}
 };
 
 ManagerOptions small() {
