@@ -81,7 +81,7 @@ Expected<std::unique_ptr<TexturingEngine>> TexturingEngine::create(Mesh mesh, co
   report("painter", 0.85);
   s->base_solver_.emplace(std::move(solver));
   FLEXI_ASSIGN_OR_RETURN(s->renderer_, options.make_renderer ? options.make_renderer(options.renderer)
-                                                              : render::createRenderer(options.renderer, &s->renderer_note_));
+                                                              : render::createRenderer(options.renderer));
   // The mesh's own texture lies in the mesh's UV layout: it can be painted under only an atlas
   // that keeps that layout.
   std::optional<LinearImage> base, half_base;

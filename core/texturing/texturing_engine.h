@@ -138,8 +138,6 @@ class TexturingEngine {
   /// both painters.
   const std::shared_ptr<const MeshTopology>& topology() const { return topology_; }
   std::string rendererName() const { return renderer_->name(); }
-  /// Why the renderer is not the one asked for (auto fell back to the CPU), or empty.
-  const std::string& rendererNote() const { return renderer_note_; }
   /// Distance-column recomputations since creation (what the incremental path avoids), for tests
   /// and metrics.
   int64_t fullConstraintSolves() const { return full_solves_; }
@@ -165,7 +163,6 @@ class TexturingEngine {
   Atlas atlas_;
   std::optional<MappingSolver> base_solver_;
   std::unique_ptr<render::Renderer> renderer_;
-  std::string renderer_note_;
   std::optional<AtlasPainter> full_, half_;
   std::map<std::string, Engine> engines_;  // by sticker id
   int64_t full_solves_ = 0;
