@@ -251,7 +251,9 @@ function strictFields(value, desc, at, p) {
   }
 }
 
-await check(`${K8S_DIR}: every object validates against the Kubernetes API schemas (kubernetes-models)`, async (p) => {
+// Each object against the Kubernetes API schemas (kubernetes-models) with no unknown field
+// (strictFields), and named; problems into p.
+async function checkApiObjects(objects, p) {
   if (objects.length === 0) p.push("no objects");
   for (const { file, index, obj } of objects) {
     const where = `${file}#${index + 1} ${obj.kind}/${obj.metadata?.name}`;
@@ -277,6 +279,10 @@ await check(`${K8S_DIR}: every object validates against the Kubernetes API schem
     strictFields(obj, { file: path.join(modelsDir, obj.apiVersion, `${obj.kind}.d.ts`) }, where, p);
     if (!obj.metadata?.name) p.push(`${where}: no metadata.name`);
   }
+}
+
+await check(`${K8S_DIR}: every object validates against the Kubernetes API schemas (kubernetes-models)`, async (p) => {
+  await checkApiObjects(objects, p);
 });
 
 await check("the strict field check reaches deep into a StatefulSet (the models' declarations still parse)", (p) => {
@@ -651,26 +657,7 @@ await check(`${SCALE_DIR}: every file parses as YAML, the kustomization lists ex
 });
 
 await check(`${SCALE_DIR}: every object validates against the Kubernetes API schemas, no unknown field`, async (p) => {
-  if (scaleObjects.length === 0) p.push("no objects");
-  for (const { file, index, obj } of scaleObjects) {
-    const where = `${file}#${index + 1} ${obj.kind}/${obj.metadata?.name}`;
-    let Model;
-    try {
-      Model = (await import(`kubernetes-models/${obj.apiVersion}`))[obj.kind];
-    } catch {
-      Model = undefined;
-    }
-    if (!Model) {
-      p.push(`${where}: ${obj.apiVersion} ${obj.kind} is no Kubernetes API type`);
-      continue;
-    }
-    try {
-      new Model(obj).validate();
-    } catch (e) {
-      p.push(`${where}: ${e.message}`);
-    }
-    strictFields(obj, { file: path.join(modelsDir, obj.apiVersion, `${obj.kind}.d.ts`) }, where, p);
-  }
+  await checkApiObjects(scaleObjects, p);
 });
 
 const scaleKind = (kind) => scaleObjects.filter(({ obj }) => obj.kind === kind).map(({ obj }) => obj);
