@@ -66,6 +66,25 @@ DiskCondition diskCondition(int err, StatusCode otherwise) {
   return {otherwise, nullptr};
 }
 
+/// Creates `path`, writes `bytes` zeros, fsyncs and removes it: 0, or the errno of the first step
+/// that failed. Tells what the disk says now when a write failed without a telling errno.
+int writeProbe(const fs::path& path, std::size_t bytes) {
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return errno;
+  const std::string zeros(bytes, '\0');
+  std::size_t left = zeros.size();
+  int err = 0;
+  while (left > 0 && err == 0) {
+    const ssize_t n = ::write(fd, zeros.data() + (zeros.size() - left), left);
+    if (n < 0 && errno != EINTR) err = errno;
+    if (n > 0) left -= static_cast<std::size_t>(n);
+  }
+  if (err == 0 && ::fsync(fd) != 0) err = errno;
+  ::close(fd);
+  ::unlink(path.c_str());
+  return err;
+}
+
 DiskCondition conditionForSqlite(int rc, int system_errno) {
   switch (rc & 0xff) {
     case SQLITE_CORRUPT:
@@ -91,8 +110,23 @@ Status sqliteError(sqlite3* db, int rc, std::string_view what) {
   msg += " (";
   msg += sqlite3_errstr(rc);
   msg += ", SQLite code " + std::to_string(rc) + ")";
-  const DiskCondition c = conditionForSqlite(rc, db ? sqlite3_system_errno(db) : 0);
-  if (c.phrase) msg += std::string(": ") + c.phrase;
+  const int system_errno = db ? sqlite3_system_errno(db) : 0;
+  DiskCondition c = conditionForSqlite(rc, system_errno);
+  if (c.code == StatusCode::kIoError && db) {
+    // SQLite reports the errno of its last system call, which later calls may have overwritten (a
+    // file system the kernel took read-only after a disk error gives IOERR_WRITE with errno 0): a
+    // probe next to the database says what the disk refuses now.
+    const char* file = sqlite3_db_filename(db, "main");
+    if (file != nullptr && *file != '\0') {
+      const fs::path probe = fs::path(file).parent_path() /
+                             (std::string(kTempPrefix) + std::to_string(::getpid()) + "-ioerror-probe");
+      c = diskCondition(writeProbe(probe, 1), c.code);
+    }
+  }
+  if (c.phrase)
+    msg += std::string(": ") + c.phrase;
+  else if (system_errno != 0 && (rc & 0xff) == SQLITE_IOERR)
+    msg += std::string(": the system said ") + std::strerror(system_errno);
   return {c.code, std::move(msg)};
 }
 
@@ -767,22 +801,8 @@ class SqliteStore final : public SessionStore {
     // The asset files: room for a small file, written and synced as an asset is, then removed (a
     // crash in between leaves a temp file, which open() cleans up).
     const fs::path probe = assets_dir_ / (std::string(kTempPrefix) + std::to_string(::getpid()) + "-writable-probe");
-    {
-      const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-      if (fd < 0) return errnoError("checking that the store can write: creating", probe, errno);
-      const std::string zeros(kWritableProbeBytes, '\0');
-      std::size_t left = zeros.size();
-      int err = 0;
-      while (left > 0 && err == 0) {
-        const ssize_t n = ::write(fd, zeros.data() + (zeros.size() - left), left);
-        if (n < 0 && errno != EINTR) err = errno;
-        if (n > 0) left -= static_cast<std::size_t>(n);
-      }
-      if (err == 0 && ::fsync(fd) != 0) err = errno;
-      ::close(fd);
-      ::unlink(probe.c_str());
-      if (err != 0) return errnoError("checking that the store can write: writing", probe, err);
-    }
+    if (const int err = writeProbe(probe, kWritableProbeBytes); err != 0)
+      return errnoError("checking that the store can write: writing", probe, err);
     // The database: a committed write of the header (the schema version, set to what it is).
     const std::string what = "checking that the store can write to its database";
     std::lock_guard lock(write_mu_);
