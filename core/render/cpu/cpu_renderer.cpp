@@ -58,12 +58,45 @@ struct Bins {
   std::vector<int32_t> faces;
 };
 
-Bins binAtlasRows(const LayerGeometry& g, int height, int bands) {
+// True when every point of face f lies outside the image [0, w) x [0, h): its three corners are
+// beyond one of the rectangle's sides, and a texel's image point is a convex combination of them,
+// so the visibility rule would reject each of its texels.
+bool outsideImage(const LayerGeometry& g, int64_t f, float w, float h) {
+  const float* t = &g.image_xy[6 * f];
+  return (t[0] < 0.0f && t[2] < 0.0f && t[4] < 0.0f) || (t[1] < 0.0f && t[3] < 0.0f && t[5] < 0.0f) ||
+         (t[0] >= w && t[2] >= w && t[4] >= w) || (t[1] >= h && t[3] >= h && t[5] >= h);
+}
+
+// True when local culling rejects every texel of face f: each corner's normal is at 90 degrees or
+// more from each corner's direction toward the camera. A texel's n and u are convex combinations
+// of the corners', so n . u = sum_ij b_i b_j (n_i . u_j) <= 0, c <= 0 (up to float rounding,
+// ~1e-6), and c > cull_cos fails for any cull_cos >= kFacingMargin. About half the faces of a
+// closed object: they used to be rasterized texel by texel only to be rejected.
+constexpr float kFacingMargin = 1e-3f;
+bool facesAway(const LayerGeometry& g, int64_t f) {
+  const float* n = &g.normal[9 * f];
+  const float* u = &g.toward[9 * f];
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      if (n[3 * i] * u[3 * j] + n[3 * i + 1] * u[3 * j + 1] + n[3 * i + 2] * u[3 * j + 2] > 0.0f) return false;
+  return true;
+}
+
+// Faces that can paint a texel, binned: those mapped entirely outside the image, and with local
+// culling those facing away at all three corners, are left out (the same texels either way).
+Bins binAtlasRows(const Layer& layer, int height, int bands, const Eigen::Vector2d& image_size) {
+  const LayerGeometry& g = layer.geometry;
   const int64_t nf = g.numFaces();
+  const float iw = float(image_size.x()), ih = float(image_size.y());
+  const bool cull_away = layer.local_cull && layer.cull_cos >= kFacingMargin;
   std::vector<int> first(static_cast<size_t>(nf)), last(static_cast<size_t>(nf));
   Bins bins;
   bins.start.assign(static_cast<size_t>(bands) + 1, 0);
   for (int64_t f = 0; f < nf; ++f) {
+    if (outsideImage(g, f, iw, ih) || (cull_away && facesAway(g, f))) {
+      first[f] = 1, last[f] = 0;
+      continue;
+    }
     triangleRowRange(atlasCorner(g, f, 0), atlasCorner(g, f, 1), atlasCorner(g, f, 2), height, first[f], last[f]);
     if (first[f] > last[f]) continue;
     for (int b = first[f] / kBandRows; b <= last[f] / kBandRows; ++b) ++bins.start[b + 1];
@@ -188,7 +221,7 @@ Expected<PaintResult> CpuRenderer::paint(const AtlasTarget& target, std::span<co
   for (int c = 0; c < 3; ++c) base_color8[c] = encodeSrgb8(target.base_color[c]);
 
   arena_.execute([&] {
-    tbb::parallel_for(size_t{0}, layers.size(), [&](size_t l) { bins[l] = binAtlasRows(layers[l].geometry, H, bands); });
+    tbb::parallel_for(size_t{0}, layers.size(), [&](size_t l) { bins[l] = binAtlasRows(layers[l], H, bands, state_[l].image_size); });
     tbb::parallel_for(tbb::blocked_range<int>(0, bands), [&](const tbb::blocked_range<int>& r) {
       std::vector<float>& acc = scratch_.local();
       acc.resize(static_cast<size_t>(W) * kBandRows * 5);

@@ -4,7 +4,13 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <random>
+
+#include "core/raster/triangle_raster.h"
+#include "core/visibility/dbuffer.h"
+#include "core/visibility/local_culling.h"
 
 #include "tests/core/render/render_test_util.h"
 
@@ -131,6 +137,109 @@ TEST(CpuRenderer, ResultDoesNotDependOnTheThreadCount) {
   EXPECT_GT(a->painted_texels, 1000);
   EXPECT_EQ(a->painted_texels, b->painted_texels);
   EXPECT_EQ(a->atlas.rgba, b->atlas.rgba);
+}
+
+// renderer.h's rule evaluated texel by texel for every face, with nothing left out: what the
+// renderer's face-level rejections (faces mapped entirely outside the image, faces whose corners
+// all face away under local culling) must reproduce bit for bit.
+Image8 paintByTheRule(const Layer& layer, int W, int H, const Eigen::Vector4f& base_color) {
+  const LayerGeometry& g = layer.geometry;
+  auto dbuffer = DBuffer::build({g.image_xy, g.depth, g.face_slack}, {1.0, 1.0}, layer.dbuffer_width,
+                                layer.dbuffer_height);
+  EXPECT_TRUE(dbuffer.hasValue());
+  std::vector<float> acc(static_cast<size_t>(W) * H * 5, 0.0f);
+  const float iw = float(layer.image->width()), ih = float(layer.image->height());
+  for (int64_t f = 0; f < g.numFaces(); ++f) {
+    const float* t = &g.image_xy[6 * f];
+    const float* d = &g.depth[3 * f];
+    const float* nc = &g.normal[9 * f];
+    const float* uc = &g.toward[9 * f];
+    auto corner = [&](int k) { return Eigen::Vector2d(g.atlas_xy[6 * f + 2 * k], g.atlas_xy[6 * f + 2 * k + 1]); };
+    rasterizeTriangle(corner(0), corner(1), corner(2), W, H, [&](int i, int j, const Eigen::Vector3d& b) {
+      const float b0 = float(b[0]), b1 = float(b[1]), b2 = float(b[2]);
+      const float x = b0 * t[0] + b1 * t[2] + b2 * t[4];
+      const float y = b0 * t[1] + b1 * t[3] + b2 * t[5];
+      const float fv = b0 * d[0] + b1 * d[1] + b2 * d[2];
+      float n[3], u[3];
+      for (int k = 0; k < 3; ++k) {
+        n[k] = b0 * nc[k] + b1 * nc[3 + k] + b2 * nc[6 + k];
+        u[k] = b0 * uc[k] + b1 * uc[3 + k] + b2 * uc[6 + k];
+      }
+      if (!(facingCos(n, u) > layer.cull_cos)) return;
+      if (!(x >= 0.0f && y >= 0.0f && x < iw && y < ih)) return;
+      if (!dbuffer->visible({x, y}, fv)) return;
+      const Eigen::Vector4f p = layer.image->sample(x, y, g.face_lod[f]);
+      float* a = &acc[(static_cast<size_t>(j) * W + i) * 5];
+      for (int c = 0; c < 4; ++c) a[c] += p[c];
+      a[4] = std::max(a[4], p[3]);
+    });
+  }
+  Image8 out;
+  out.width = W;
+  out.height = H;
+  out.rgba.resize(static_cast<size_t>(W) * H * 4);
+  for (size_t k = 0; k < static_cast<size_t>(W) * H; ++k) {
+    const float* a = &acc[5 * k];
+    const float A = a[4];
+    const float inv = a[3] > 0.0f ? 1.0f / a[3] : 0.0f;
+    for (int c = 0; c < 3; ++c)
+      out.rgba[4 * k + c] = A > 0.0f ? encodeSrgb8(A * (a[c] * inv) + (1.0f - A) * base_color[c]) : encodeSrgb8(base_color[c]);
+    out.rgba[4 * k + 3] = A > 0.0f ? quantize8(A) : 0;
+  }
+  return out;
+}
+
+TEST(CpuRenderer, FacesLeftOutWholeAreFacesWhoseEveryTexelTheRuleRejects) {
+  const MipPyramid image = MipPyramid::build(gradientImage(97, 61));
+  Layer layer = test::randomTriangles(image, 128, 96, 600, /*seed=*/11);
+  LayerGeometry& g = layer.geometry;
+  const int64_t nf = g.numFaces();
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> unit(-1.0f, 1.0f);
+  // A third of the faces pushed wholly off the image (beyond each side in turn); normals and
+  // directions toward the camera: a third facing away at every corner, a third toward, a third
+  // random (mixed corners, some texels culled).
+  for (int64_t f = 0; f < nf; f += 3) {
+    for (int k = 0; k < 3; ++k) {
+      float& x = g.image_xy[6 * f + 2 * k];
+      float& y = g.image_xy[6 * f + 2 * k + 1];
+      switch (f % 4) {
+        case 0: x = -1.0f - std::abs(x) * 0.1f; break;
+        case 1: x += 200.0f; break;
+        case 2: y = -0.5f - std::abs(y) * 0.1f; break;
+        default: y += 100.0f; break;
+      }
+    }
+  }
+  g.normal.resize(9 * static_cast<size_t>(nf));
+  g.toward.resize(9 * static_cast<size_t>(nf));
+  int away = 0;
+  for (int64_t f = 0; f < nf; ++f) {
+    const float kind = float(f % 3);  // 0 away, 1 toward, 2 random
+    for (int k = 0; k < 3; ++k) {
+      Eigen::Vector3f u(unit(rng) * 0.3f, unit(rng) * 0.3f, 1.0f);
+      Eigen::Vector3f n(unit(rng) * 0.3f, unit(rng) * 0.3f, kind == 0 ? -1.0f : kind == 1 ? 1.0f : unit(rng));
+      for (int c = 0; c < 3; ++c) {
+        g.toward[9 * f + 3 * k + c] = u[c];
+        g.normal[9 * f + 3 * k + c] = n[c];
+      }
+    }
+    away += kind == 0;
+  }
+  layer.local_cull = true;
+  layer.use_dbuffer = true;
+  auto r = createCpuRenderer();
+  ASSERT_TRUE(r->buildDBuffers({&layer, 1}).isOk());
+  AtlasTarget target{128, 96};
+  auto got = r->paint(target, {&layer, 1});
+  ASSERT_TRUE(got.hasValue()) << got.status().toString();
+  const Image8 want = paintByTheRule(layer, 128, 96, target.base_color);
+  EXPECT_GT(away, 150);
+  EXPECT_GT(got->painted_texels, 400);
+  int64_t want_painted = 0;
+  for (size_t k = 3; k < want.rgba.size(); k += 4) want_painted += want.rgba[k] > 0;
+  EXPECT_EQ(got->painted_texels, want_painted);
+  EXPECT_EQ(got->atlas.rgba, want.rgba) << "the renderer's atlas differs from the rule's, texel by texel";
 }
 
 TEST(CpuRenderer, BadInputIsAnErrorNotACrash) {
