@@ -128,7 +128,10 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
 
  private:
   /// Connection::sendLatest: puts `messages` in the place of the last group queued with `slot`
-  /// when none of that group is being written (and it has as many messages); false otherwise.
+  /// when none of that group is being written (and it has as many messages); false otherwise. A
+  /// newer group larger than the one it replaces is held to the bounds enqueue() keeps: over this
+  /// connection's, or over the server-wide budget as its slowest reader, the connection is closed
+  /// as too slow (true: nothing more to do).
   bool replaceGroup(std::vector<Connection::Message>& messages, std::uint8_t slot) {
     if (finished_ || close_started_ || close_after_drain_ || !accepted_) return true;  // dropped, as send() does
     const std::size_t first = writing_ ? 1 : 0;
@@ -139,15 +142,33 @@ class WebSocketSession final : public SessionBase, public std::enable_shared_fro
     std::size_t begin = end - 1;
     while (begin > 0 && queue_[begin - 1].slot == slot && queue_[begin - 1].group == group) --begin;
     if (begin < first || end - begin != messages.size()) return false;
+    std::size_t old_bytes = 0, new_bytes = 0;
+    for (std::size_t k = 0; k < messages.size(); ++k) {
+      old_bytes += queue_[begin + k].data.size();
+      new_bytes += messages[k].first.size();
+    }
+    if (new_bytes > old_bytes) {
+      const std::size_t growth = new_bytes - old_bytes;
+      const std::size_t bytes = queued_bytes_ + growth;
+      const ServerOptions& o = s_.options;
+      // As in enqueue(): a queue holding nothing but this group takes it whatever its size.
+      if (queue_.size() > messages.size() && bytes > o.ws_max_queue_bytes) {
+        tooSlow();
+        return true;
+      }
+      const std::uint64_t total_bytes = s_.metrics.ws_queued_bytes.fetch_add(growth) + growth;
+      if (o.ws_total_queue_bytes != 0 && total_bytes > o.ws_total_queue_bytes && s_.shedSlowest(id_, bytes)) {
+        s_.metrics.ws_queued_bytes.fetch_sub(growth);
+        if (!shedding_.exchange(true)) bump(s_.metrics.budget_closes);
+        tooSlow();
+        return true;
+      }
+    } else {
+      s_.metrics.ws_queued_bytes.fetch_sub(old_bytes - new_bytes);
+    }
+    queued_bytes_ = queued_bytes_ - old_bytes + new_bytes;
     for (std::size_t k = 0; k < messages.size(); ++k) {
       Outgoing& out = queue_[begin + k];
-      const std::size_t old_size = out.data.size(), size = messages[k].first.size();
-      if (size > old_size) {
-        s_.metrics.ws_queued_bytes.fetch_add(size - old_size);
-      } else {
-        s_.metrics.ws_queued_bytes.fetch_sub(old_size - size);
-      }
-      queued_bytes_ = queued_bytes_ - old_size + size;
       out.data = std::move(messages[k].first);
       out.binary = messages[k].second;
       bump(s_.metrics.ws_messages_replaced);

@@ -19,7 +19,7 @@ using namespace test;
 
 /// Echoes every message. Commands: "throw" throws, "flood:N:S" sends N messages of S bytes,
 /// "latest:N:S" one message of S bytes, then N sendLatest groups (binary "frame i", text
-/// "summary i") of one slot, then "end",
+/// "summary i") of one slot, then "end"; "latest:N:S:G" the same with frame i of i * G bytes,
 /// "close" closes with 4000 "bye", "who" answers with the upgrade target and remote address,
 /// "hold" waits until release() (at most 10 s), then answers "held". Counts the handler calls of
 /// one connection that overlap (TearDown expects none); HandlersRunOnWorkersAndLeaveTheIoThreadFree
@@ -62,12 +62,13 @@ class EchoWs : public WebSocketHandler {
       return;
     }
     if (payload.rfind("latest:", 0) == 0) {
-      const std::size_t colon = payload.find(':', 7);
+      const std::size_t colon = payload.find(':', 7), colon2 = payload.find(':', colon + 1);
       const int n = std::stoi(payload.substr(7, colon - 7));
-      conn->send(std::string(std::stoul(payload.substr(colon + 1)), 'b'), true);
+      const std::size_t growth = colon2 == std::string::npos ? 0 : std::stoul(payload.substr(colon2 + 1));
+      conn->send(std::string(std::stoul(payload.substr(colon + 1, colon2 - colon - 1)), 'b'), true);
       for (int i = 1; i <= n; ++i) {
         std::vector<Connection::Message> group;
-        group.emplace_back("frame " + std::to_string(i), true);
+        group.emplace_back(growth ? std::string(growth * i, 'x') : "frame " + std::to_string(i), true);
         group.emplace_back("summary " + std::to_string(i), false);
         conn->sendLatest(std::move(group), 1);
       }
@@ -320,6 +321,25 @@ TEST_F(WebSocketServerTest, FramesForASlowReaderAreReplacedByTheNewestNotQueued)
   EXPECT_EQ(end.data, "end");
   EXPECT_EQ(metrics().ws_queue_depth_max, 4u);  // big, the one group (2), end: never 50 groups deep
   EXPECT_EQ(metrics().slow_client_closes, 0u);
+}
+
+// The newest frame replaces the one queued, but it is held to the connection's bound all the same:
+// frames that grow while the client reads nothing (the 64 MiB message on the wire) close it as too
+// slow once the queue would pass ws_max_queue_bytes, instead of holding ever larger frames.
+TEST_F(WebSocketServerTest, ReplacingFramesCannotGrowTheQueuePastItsBound) {
+  ServerOptions o = testOptions();
+  o.ws_max_queue_bytes = (size_t{64} << 20) + (size_t{4} << 20);  // the message on the wire + 4 MiB
+  startServer(o);
+  WsClient c;
+  ASSERT_FALSE(c.connect(port()));
+  // Frames of 0.5, 1, 1.5, ... 10 MiB: the 9th (4.5 MiB) is over the bound.
+  ASSERT_FALSE(c.write("latest:20:67108864:524288"));
+  ASSERT_TRUE(waitFor([&] { return metrics().slow_client_closes == 1; })) << "the growing frames were all held";
+  std::size_t received = 0;
+  EXPECT_EQ(c.readUntilClosed(&received), 1008);
+  EXPECT_EQ(std::string(c.ws.reason().reason.c_str()), "client is too slow");
+  EXPECT_LT(metrics().ws_messages_replaced, 16u) << "replaced past the bound";
+  EXPECT_TRUE(waitFor([&] { return metrics().ws_queued_bytes == 0; })) << "the budget is given back";
 }
 
 TEST_F(WebSocketServerTest, ClientThatReadsGetsEveryFloodMessage) {
