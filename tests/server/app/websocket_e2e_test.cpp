@@ -265,6 +265,65 @@ TEST_F(WebSocketE2E, DragIsCoalescedAndSettlesAtFullResolution) {
   EXPECT_EQ(extra, nullptr) << "an extra frame after settling, revision " << (extra ? extra->h.revision : 0);
 }
 
+// A drag slower than the settle time (a user dragging at 10 edits/s against a 40 ms settle here;
+// 5 edits/s against the default 150 ms in the load runs) counts as one drag: the settle window
+// stretches to 1.5 times the interval between its edits, so it gets previews and one full frame
+// at the end, not a full frame after every edit. Control: with max_settle = settle (no stretch)
+// the same drag gets a full frame between most of its edits, which is what the count would show
+// if the stretch broke.
+TEST(WebSocketDragSettle, ASlowDragGetsPreviewsAndOneFullFrameAtTheEnd) {
+  auto fullFramesDuringTheDrag = [](std::chrono::milliseconds max_settle, int* previews) -> int {
+    FixtureOptions fo;
+    fo.manager = [max_settle](ManagerOptions& mo) {
+      mo.settle = std::chrono::milliseconds(40);
+      mo.max_settle = max_settle;
+    };
+    ServerFixture f(fo);
+    RestSession s;
+    createRestSession(f.port(), &s, 8);
+    SessionWs ws;
+    join(ws, f.port(), s);
+    if (::testing::Test::HasFatalFailure()) return -1;
+    const size_t before = ws.log.size();
+    const json start = constraintBody(2)["image"];
+    const int moves = 12;
+    for (int k = 1; k <= moves; ++k) {
+      EXPECT_FALSE(ws.send({{"op", "move_constraint"},
+                            {"sticker", "s1"},
+                            {"constraint", s.constraints[2]},
+                            {"image", {start[0].get<double>() + 0.75 * k, start[1].get<double>() - 0.5 * k}},
+                            {"seq", k}}));
+      std::this_thread::sleep_for(100ms);
+    }
+    const uint64_t final_revision = s.revision + moves;
+    EXPECT_NE(ws.readUntil([&](const Msg& m) { return isFullAtlas(m, final_revision); }), nullptr)
+        << "no full frame of the drag's last revision " << final_revision;
+    int fulls = 0;
+    *previews = 0;
+    for (size_t i = before; i < ws.log.size(); ++i) {
+      const Msg& m = ws.log[i];
+      if (!isAtlas(m)) continue;
+      if (m.h.flags & 1)
+        ++*previews;
+      else if (m.h.revision < final_revision)
+        ++fulls;
+    }
+    return fulls;
+  };
+  int previews = 0, fixed_previews = 0;
+  const int stretched = fullFramesDuringTheDrag(std::chrono::milliseconds(1000), &previews);
+  const int fixed = fullFramesDuringTheDrag(std::chrono::milliseconds(40), &fixed_previews);
+  std::printf("[ e2e ] 12 edits 100 ms apart, settle 40 ms: %d full frames before the last edit with the stretch "
+              "(%d previews), %d without (%d previews)\n",
+              stretched, previews, fixed, fixed_previews);
+  EXPECT_GE(previews, 6) << "the drag's edits are shown as previews";
+  // The first gap of a drag is unknown (settle applies), and a loaded machine may delay a send
+  // past 1.5 intervals now and then: a few are allowed. Without the stretch nearly every edit
+  // settles (11 gaps of 100 ms > 40 ms).
+  EXPECT_LE(stretched, 3);
+  EXPECT_GE(fixed, 6) << "control: with the window fixed at 40 ms the drag should settle between its edits";
+}
+
 TEST_F(WebSocketE2E, SecondClientSeesTheFirstClientsEdits) {
   SessionWs a, b;
   ASSERT_NO_FATAL_FAILURE(join(a, f_.port(), s_));
