@@ -197,6 +197,25 @@ void MappingSolver::refreshWeights() {
   residual_.invalidate();
 }
 
+void MappingSolver::prepareImageMoves() {
+  if (!weights_valid_) return;
+  const Positions& V = topology_->welded.positions;
+  for (CachedAffine* c : {&affine_, &residual_})
+    if (c->valid && !c->cached) {
+      c->solver.rebuild(V, points_, weights_);
+      c->cached = true;
+    }
+}
+
+bool MappingSolver::imageMovesPrepared() const {
+  bool any = false;
+  for (const CachedAffine* c : {&affine_, &residual_}) {
+    if (c->valid && !c->cached) return false;
+    any = any || c->valid;
+  }
+  return weights_valid_ && any;
+}
+
 void MappingSolver::CachedAffine::update(const Positions& V, const ConstraintPoints& points,
                                          const WeightMatrix& weights, const ImagePoints& image) {
   if (!valid) {

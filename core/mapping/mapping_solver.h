@@ -80,6 +80,15 @@ class MappingSolver {
   /// auto: the one of affine, similarity and perspective with the least leave-one-out RMS error
   /// (stats.mode_used, stats.leave_one_out_rms).
   Expected<const Mapping*> solve(MappingMode mode);
+  /// Builds now what the first image-side move after the last solve would otherwise build: the
+  /// incremental coefficients of the affine MLS solves that solve used (O(#V n); on the demo's
+  /// mug, 14K welded vertices and 8 constraints, ~30 ms the first time, mostly first-touch page
+  /// faults of ~9 MB). For an interactive caller, off the interactive path: after a frame, so that
+  /// a drag's first step costs what its other steps cost. The mappings are the same either way.
+  void prepareImageMoves();
+  /// Whether the next image-side move finds those coefficients built (prepareImageMoves or an
+  /// earlier move since the weights last changed).
+  bool imageMovesPrepared() const;
 
   const std::vector<Constraint>& constraints() const { return constraints_; }
   int numConstraints() const { return static_cast<int>(constraints_.size()); }

@@ -229,6 +229,11 @@ Expected<AtlasFrame> TexturingEngine::render(std::span<const StickerSpec> sticke
   return frame;
 }
 
+void TexturingEngine::prepareDrags() {
+  for (auto& [id, e] : engines_)
+    if (e.solver && e.mapping) e.solver->prepareImageMoves();
+}
+
 Expected<Image8> TexturingEngine::fullAtlas(std::span<const StickerSpec> stickers) {
   if (!last_full_ || !std::equal(stickers.begin(), stickers.end(), last_full_specs_.begin(), last_full_specs_.end()))
     FLEXI_RETURN_IF_ERROR(render(stickers, false).status());

@@ -120,6 +120,10 @@ class TexturingEngine {
   /// Brings the engine in line with `stickers` (incrementally) and paints the atlas; `preview` at
   /// half resolution.
   Expected<AtlasFrame> render(std::span<const StickerSpec> stickers, bool preview = false);
+  /// Readies every sticker's solver for image-side drags (MappingSolver::prepareImageMoves): call
+  /// after a full frame, off the interactive path, so that the first preview of a drag does not pay
+  /// the solver's setup. Painting gives the same frames with or without it.
+  void prepareDrags();
 
   /// The full-resolution atlas of `stickers`: the last full render's when it painted exactly
   /// these, else painted now.

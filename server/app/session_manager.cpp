@@ -1055,7 +1055,14 @@ void LiveSession::paintPending() {
     }
   }
   // A full-resolution frame once the drag settles (unless an edit comes first).
-  if (dragging) manager_->requestRender(shared_from_this(), Clock::now() + settle);
+  if (dragging) {
+    manager_->requestRender(shared_from_this(), Clock::now() + settle);
+  } else {
+    // Sent: now ready the solvers for the next drag, so that its first preview costs what the
+    // others do (~30 ms of setup on the demo's mug otherwise, paid by the drag's first step).
+    std::lock_guard<std::mutex> engine(engine_mu_);
+    engine_->prepareDrags();
+  }
 }
 
 Expected<RenderedAtlas> LiveSession::renderNow() {

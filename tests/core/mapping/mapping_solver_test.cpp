@@ -142,6 +142,46 @@ TEST(MappingSolver, CachedDragUpdateEqualsFullRecompute) {
   }
 }
 
+// prepareImageMoves builds ahead what the first image-side move builds lazily: afterwards moves
+// find it built, and the mappings are the same bit for bit (same coefficients from the same
+// weights), in affine and in perspective (whose residual solve has its own coefficients). A
+// mesh-side move changes the weights and takes the preparation back.
+TEST(MappingSolver, PreparedImageMovesGiveTheMappingsOfLazyOnes) {
+  const PhotoScene scene = makePhotoScene();
+  for (const MappingMode mode : {MappingMode::kAffine, MappingMode::kPerspective}) {
+    SCOPED_TRACE(toString(mode));
+    auto lazy = MappingSolver::create(scene.model);
+    ASSERT_TRUE(lazy.hasValue());
+    MappingSolver prepared = lazy->fork();
+    ASSERT_TRUE(lazy->setConstraints(scene.constraints).isOk());
+    ASSERT_TRUE(prepared.setConstraints(scene.constraints).isOk());
+    EXPECT_FALSE(prepared.imageMovesPrepared()) << "nothing solved yet";
+    ASSERT_TRUE(lazy->solve(mode).hasValue());
+    ASSERT_TRUE(prepared.solve(mode).hasValue());
+    EXPECT_FALSE(prepared.imageMovesPrepared()) << "a solve alone builds no move coefficients";
+    prepared.prepareImageMoves();
+    EXPECT_TRUE(prepared.imageMovesPrepared());
+    EXPECT_FALSE(lazy->imageMovesPrepared());
+    for (int step = 1; step <= 3; ++step) {
+      const Eigen::Vector2d q = scene.constraints[3].image + Eigen::Vector2d(4.0 * step, -2.5 * step);
+      ASSERT_TRUE(lazy->moveImagePoint(3, q).isOk());
+      ASSERT_TRUE(prepared.moveImagePoint(3, q).isOk());
+      const Mapping a = **lazy->solve(mode);
+      const Mapping b = **prepared.solve(mode);
+      EXPECT_EQ(a.stats.mode_used, b.stats.mode_used);
+      ASSERT_TRUE(a.image == b.image) << "step " << step << ": max difference "
+                                      << (a.image - b.image).cwiseAbs().maxCoeff();
+      for (size_t v = 0; v < a.cameras.size(); ++v) {
+        ASSERT_TRUE(a.cameras[v].M == b.cameras[v].M && a.cameras[v].c == b.cameras[v].c) << "vertex " << v;
+      }
+    }
+    EXPECT_TRUE(lazy->imageMovesPrepared()) << "the first move built them";
+    ASSERT_TRUE(prepared.moveMeshPoint(3, SurfacePoint::inFace(100, Eigen::Vector3d(0.25, 0.25, 0.5))).isOk());
+    ASSERT_TRUE(prepared.solve(mode).hasValue());
+    EXPECT_FALSE(prepared.imageMovesPrepared()) << "new weights, new coefficients to build";
+  }
+}
+
 TEST(MappingSolver, AForkSharesTheFactorizationAndKeepsItsOwnConstraints) {
   const PhotoScene scene = makePhotoScene();
   auto solver = MappingSolver::create(scene.model);

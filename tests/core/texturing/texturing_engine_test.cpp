@@ -155,6 +155,24 @@ TEST(TexturingEngine, IncrementalEditsEqualAFreshSessionAndAvoidFullSolves) {
   EXPECT_EQ(differ, 0);
 }
 
+// prepareDrags readies the solvers after a full frame; the drag's previews are then the ones an
+// unprepared engine paints, bit for bit.
+TEST(TexturingEngine, PreparedDragsPaintTheSamePreviews) {
+  auto prepared = makeEngine(), lazy = makeEngine();
+  ASSERT_TRUE(prepared && lazy);
+  std::vector<StickerSpec> state = stickersWithConstraints(10);
+  ASSERT_TRUE(prepared->render(state).hasValue());
+  ASSERT_TRUE(lazy->render(state).hasValue());
+  prepared->prepareDrags();
+  for (int step = 1; step <= 3; ++step) {
+    state[0].constraints[4].constraint.image = Eigen::Vector2d(300.0 + 5 * step, 200.0);
+    auto a = prepared->render(state, true), b = lazy->render(state, true);
+    ASSERT_TRUE(a.hasValue() && b.hasValue());
+    ASSERT_TRUE(a->stickers[0].painted) << a->stickers[0].problem;
+    EXPECT_EQ(a->atlas.rgba, b->atlas.rgba) << "step " << step;
+  }
+}
+
 TEST(TexturingEngine, ASickStickerIsReportedAndTheOthersStillPaint) {
   auto engine = makeEngine();
   ASSERT_TRUE(engine);
