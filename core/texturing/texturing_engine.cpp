@@ -220,6 +220,7 @@ Expected<AtlasFrame> TexturingEngine::render(std::span<const StickerSpec> sticke
   frame.height = painted.atlas.height;
   frame.painted_texels = painted.painted_texels;
   frame.preview = preview && half_;
+  half_painted_ = half_painted_ || frame.preview;
   frame.atlas = std::move(painted.atlas);
   if (!frame.preview) {
     last_full_ = frame.atlas;
@@ -230,6 +231,10 @@ Expected<AtlasFrame> TexturingEngine::render(std::span<const StickerSpec> sticke
 }
 
 void TexturingEngine::prepareDrags() {
+  if (half_ && !half_painted_ && last_full_) {
+    const std::vector<StickerSpec> specs = last_full_specs_;
+    (void)render(specs, true);  // the same state: no solver changes, only the painter's buffers
+  }
   for (auto& [id, e] : engines_)
     if (e.solver && e.mapping) e.solver->prepareImageMoves();
 }

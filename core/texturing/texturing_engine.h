@@ -120,9 +120,12 @@ class TexturingEngine {
   /// Brings the engine in line with `stickers` (incrementally) and paints the atlas; `preview` at
   /// half resolution.
   Expected<AtlasFrame> render(std::span<const StickerSpec> stickers, bool preview = false);
-  /// Readies every sticker's solver for image-side drags (MappingSolver::prepareImageMoves): call
-  /// after a full frame, off the interactive path, so that the first preview of a drag does not pay
-  /// the solver's setup. Painting gives the same frames with or without it.
+  /// Readies the engine for image-side drags: every sticker's solver (MappingSolver::
+  /// prepareImageMoves) and, the first time, the preview painter (one preview of the last full
+  /// frame's stickers, thrown away: its per-frame buffers, ~4 MB on the demo's mug, are first
+  /// touched here). Call after a full frame, off the interactive path, so that the first preview
+  /// of a drag costs about what the others do (demo mug, wall time on 2 cores: 12 ms, the others
+  /// 9, and 40 ms without it). Painting gives the same frames with or without it.
   void prepareDrags();
 
   /// The full-resolution atlas of `stickers`: the last full render's when it painted exactly
@@ -172,6 +175,7 @@ class TexturingEngine {
   int64_t full_solves_ = 0;
   std::optional<Image8> last_full_;          // atlas of the last full-resolution render
   std::vector<StickerSpec> last_full_specs_;  // the stickers it was painted for
+  bool half_painted_ = false;                 // the preview painter has painted (its buffers exist)
 };
 
 /// What paintModel() made: the mesh, its atlas layout and the painted atlas with each sticker's

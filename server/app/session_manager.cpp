@@ -1058,8 +1058,8 @@ void LiveSession::paintPending() {
   if (dragging) {
     manager_->requestRender(shared_from_this(), Clock::now() + settle);
   } else {
-    // Sent: now ready the solvers for the next drag, so that its first preview costs what the
-    // others do (~30 ms of setup on the demo's mug otherwise, paid by the drag's first step).
+    // Sent: now ready the engine for the next drag, so that its first preview costs about what
+    // the others do (on the demo's mug 40 ms otherwise, paid by the drag's first step).
     std::lock_guard<std::mutex> engine(engine_mu_);
     engine_->prepareDrags();
   }

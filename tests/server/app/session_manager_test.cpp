@@ -408,6 +408,9 @@ class LoggingRenderer final : public render::Renderer {
 ManagerOptions logged(const std::shared_ptr<PaintLog>& log, int render_threads) {
   ManagerOptions o = small();
   o.render_threads = render_threads;
+  // Full frames only (these tests' edits are not drags): no preview painter, whose one warm-up
+  // paint after a session's first full frame (TexturingEngine::prepareDrags) would be logged too.
+  o.texturing.preview_half = false;
   o.texturing.make_renderer = [log](const render::RendererOptions& ro) -> Expected<std::unique_ptr<render::Renderer>> {
     FLEXI_ASSIGN_OR_RETURN(std::unique_ptr<render::Renderer> cpu, render::createRenderer(ro));
     std::string name;
