@@ -310,11 +310,17 @@ TEST(HardeningE2E, ClientsThatNeverReadCannotTakeTheServersMemory) {
   EXPECT_EQ(fds.size(), 400u);
   EXPECT_GT(probes, 10);
   EXPECT_EQ(healthz_failures, 0);
-  // Liveness never waits behind the joins' handlers (answered by the transport on its I/O thread).
-  EXPECT_LT(worst_healthz, 0.100) << "slowest /healthz during the storm: " << worst_healthz << " s";
+  // Liveness never waits behind the joins' handlers (answered by the transport on its I/O thread):
+  // behind them it would wait for 400 joins' frames, seconds. The bounds leave room for the shared
+  // 2-core CI machine's scheduler, which ctest -j2 keeps busy (p50 0.2 ms, p90 0.4 ms here; the
+  // worst of ~140 probes has been 86–100 ms, once just over a 100 ms bound).
+  ASSERT_FALSE(latencies.empty());
+  EXPECT_LT(latencies[latencies.size() * 9 / 10], 0.025) << "p90 of /healthz during the storm";
+  EXPECT_LT(worst_healthz, 0.500) << "slowest /healthz during the storm: " << worst_healthz << " s";
   // The budget held. It may be passed by the few messages accepted while the slowest readers'
-  // queues are being dropped on their own strands (a full 1024² frame here is about 1 MB).
-  EXPECT_LE(max_queued.load(), kBudget + (3u << 20)) << "queued " << max_queued << " bytes";
+  // queues are being dropped on their own strands (a full 1024² frame here is about 1 MB; over
+  // 12 runs on the 2-core VM the peak was 3.7–5.7 MB, where without the budget it is ~400 MB).
+  EXPECT_LE(max_queued.load(), kBudget + (4u << 20)) << "queued " << max_queued << " bytes";
   EXPECT_GT(m.budget_closes + m.rejected_503, 0u) << "the storm never reached the budget: the test proves nothing";
   EXPECT_LT(peakRss() - rss_before, kBudget + (96u << 20));
   // Everyone else is still served.
