@@ -220,7 +220,7 @@ Expected<AtlasFrame> TexturingEngine::render(std::span<const StickerSpec> sticke
   frame.height = painted.atlas.height;
   frame.painted_texels = painted.painted_texels;
   frame.preview = preview && half_;
-  half_painted_ = half_painted_ || frame.preview;
+  half_painted_ = half_painted_ || (frame.preview && !inputs.empty());  // a sticker's buffers exist
   frame.atlas = std::move(painted.atlas);
   if (!frame.preview) {
     last_full_ = frame.atlas;

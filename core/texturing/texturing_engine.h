@@ -175,7 +175,7 @@ class TexturingEngine {
   int64_t full_solves_ = 0;
   std::optional<Image8> last_full_;          // atlas of the last full-resolution render
   std::vector<StickerSpec> last_full_specs_;  // the stickers it was painted for
-  bool half_painted_ = false;                 // the preview painter has painted (its buffers exist)
+  bool half_painted_ = false;                 // the preview painter has painted a sticker (its buffers exist)
 };
 
 /// What paintModel() made: the mesh, its atlas layout and the painted atlas with each sticker's
