@@ -170,6 +170,23 @@ std::uint64_t revisionOf(std::uint16_t port, const std::string& id) {
   return jsonBody(res).value("revision", std::uint64_t{0});
 }
 
+/// Over the WebSocket, a move of the session's first constraint (with `seq`) is answered with an
+/// `error` of `status` carrying that seq, not an ack.
+void expectWebSocketEditRefused(std::uint16_t port, const RestSession& s, int status, int seq) {
+  SessionWs ws;
+  ASSERT_FALSE(ws.connect(port, s.id));
+  ASSERT_NE(ws.readOp("hello"), nullptr);
+  ASSERT_FALSE(ws.send({{"op", "move_constraint"}, {"sticker", s.sticker}, {"constraint", s.constraints[0]},
+                        {"image", {321.0, 42.0}}, {"seq", seq}}));
+  const SessionWs::Msg* e = ws.readUntil([](const SessionWs::Msg& m) {
+    return !m.binary && (m.j.value("op", "") == "error" || m.j.value("op", "") == "ack");
+  });
+  ASSERT_NE(e, nullptr);
+  EXPECT_EQ(e->j["op"], "error") << e->j.dump();
+  EXPECT_EQ(e->j["status"], status) << e->j.dump();
+  EXPECT_EQ(e->j["seq"], seq);
+}
+
 /// Waits until GET /readyz answers `status` (at most 5 s).
 bool readyzBecomes(std::uint16_t port, unsigned status) {
   const auto deadline = std::chrono::steady_clock::now() + 5s;
@@ -211,18 +228,7 @@ TEST(StorageFaultsE2E, AFullDiskRefusesEditsWith507AndTheServerRecoversWhenSpace
     }
     ASSERT_EQ(refused, 1) << "4000 edits on a full disk, and none was refused";
     // The WebSocket says the same, with the edit's seq; the connection stays usable.
-    SessionWs ws;
-    ASSERT_FALSE(ws.connect(port, s.id));
-    ASSERT_NE(ws.readOp("hello"), nullptr);
-    ASSERT_FALSE(ws.send({{"op", "move_constraint"}, {"sticker", s.sticker}, {"constraint", s.constraints[0]},
-                          {"image", {321.0, 42.0}}, {"seq", 7}}));
-    const SessionWs::Msg* e = ws.readUntil([](const SessionWs::Msg& m) {
-      return !m.binary && (m.j.value("op", "") == "error" || m.j.value("op", "") == "ack");
-    });
-    ASSERT_NE(e, nullptr);
-    EXPECT_EQ(e->j["op"], "error") << e->j.dump();
-    EXPECT_EQ(e->j["status"], 507) << e->j.dump();
-    EXPECT_EQ(e->j["seq"], 7);
+    ASSERT_NO_FATAL_FAILURE(expectWebSocketEditRefused(port, s, 507, 7));
     // Unready, while reading still works: the session is at its last acknowledged revision.
     EXPECT_TRUE(readyzBecomes(port, 503)) << describe(httpCall(port, http::verb::get, "/readyz"));
     EXPECT_TRUE(isProblem(httpCall(port, http::verb::get, "/readyz"), 503, "storage"));
@@ -272,18 +278,7 @@ TEST(StorageFaultsE2E, ADataDirectoryTurnedReadOnlyRefusesEditsWith503AndLosesNo
                                     "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
     EXPECT_TRUE(isProblem(create, 503, "read-only")) << "a new session on a read-only data directory";
     // The WebSocket answers an edit with the same status and the edit's seq.
-    SessionWs ws;
-    ASSERT_FALSE(ws.connect(port, s.id));
-    ASSERT_NE(ws.readOp("hello"), nullptr);
-    ASSERT_FALSE(ws.send({{"op", "move_constraint"}, {"sticker", s.sticker}, {"constraint", s.constraints[0]},
-                          {"image", {321.0, 42.0}}, {"seq", 9}}));
-    const SessionWs::Msg* e = ws.readUntil([](const SessionWs::Msg& m) {
-      return !m.binary && (m.j.value("op", "") == "error" || m.j.value("op", "") == "ack");
-    });
-    ASSERT_NE(e, nullptr);
-    EXPECT_EQ(e->j["op"], "error") << e->j.dump();
-    EXPECT_EQ(e->j["status"], 503) << e->j.dump();
-    EXPECT_EQ(e->j["seq"], 9);
+    ASSERT_NO_FATAL_FAILURE(expectWebSocketEditRefused(port, s, 503, 9));
     // Unready, alive, and what was acknowledged still reads back.
     EXPECT_TRUE(readyzBecomes(port, 503)) << describe(httpCall(port, http::verb::get, "/readyz"));
     EXPECT_TRUE(isProblem(httpCall(port, http::verb::get, "/readyz"), 503, "read-only"));
