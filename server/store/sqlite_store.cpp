@@ -943,18 +943,14 @@ class SqliteStore final : public SessionStore {
     FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
     FLEXI_RETURN_IF_ERROR(checkLeaseArgs(node_id, ttl));
     const std::string what = "claiming the lease of session " + quoteId(session_id);
-    std::lock_guard lock(write_mu_);
-    Transaction txn(*writer_);
-    FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
-    FLEXI_RETURN_IF_ERROR(lastRevision(session_id, what).status());  // kNotFound
-    const std::int64_t now = nowMs();
-    FLEXI_ASSIGN_OR_RETURN(const std::optional<SessionLease> current, leaseRow(session_id, now, what));
-    if (current && current->expires_ms > now && current->owner != node_id)
-      return leaseRefusal(session_id, LeaseFence{}, current, now);
-    SessionLease lease{node_id, current ? current->epoch + 1 : 1, now + ttl.count(), now};
-    FLEXI_RETURN_IF_ERROR(writeLease(session_id, lease, what));
-    FLEXI_RETURN_IF_ERROR(txn.commit(what));
-    return lease;
+    return leaseWrite(session_id, what, [&](const std::optional<SessionLease>& current,
+                                            std::int64_t now) -> Expected<SessionLease> {
+      if (current && current->expires_ms > now && current->owner != node_id)
+        return leaseRefusal(session_id, LeaseFence{}, current, now);
+      SessionLease lease{node_id, current ? current->epoch + 1 : 1, now + ttl.count(), now};
+      FLEXI_RETURN_IF_ERROR(writeLease(session_id, lease, what));
+      return lease;
+    });
   }
 
   Expected<SessionLease> renewLease(const std::string& session_id, const LeaseFence& fence,
@@ -963,34 +959,25 @@ class SqliteStore final : public SessionStore {
     FLEXI_RETURN_IF_ERROR(checkLeaseArgs(fence.owner, ttl));
     FLEXI_RETURN_IF_ERROR(checkFence(fence));
     const std::string what = "renewing the lease of session " + quoteId(session_id);
-    std::lock_guard lock(write_mu_);
-    Transaction txn(*writer_);
-    FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
-    FLEXI_RETURN_IF_ERROR(lastRevision(session_id, what).status());  // kNotFound
-    const std::int64_t now = nowMs();
-    FLEXI_ASSIGN_OR_RETURN(const std::optional<SessionLease> current, leaseRow(session_id, now, what));
-    // Also just after the expiry: the epoch is unchanged, so nobody wrote under another lease.
-    if (!isLeaseOf(current, fence)) return leaseRefusal(session_id, fence, current, now);
-    SessionLease lease{fence.owner, fence.epoch, now + ttl.count(), now};
-    FLEXI_RETURN_IF_ERROR(writeLease(session_id, lease, what));
-    FLEXI_RETURN_IF_ERROR(txn.commit(what));
-    return lease;
+    return leaseWrite(session_id, what, [&](const std::optional<SessionLease>& current,
+                                            std::int64_t now) -> Expected<SessionLease> {
+      // Also just after the expiry: the epoch is unchanged, so nobody wrote under another lease.
+      if (!isLeaseOf(current, fence)) return leaseRefusal(session_id, fence, current, now);
+      SessionLease lease{fence.owner, fence.epoch, now + ttl.count(), now};
+      FLEXI_RETURN_IF_ERROR(writeLease(session_id, lease, what));
+      return lease;
+    });
   }
 
   Status releaseLease(const std::string& session_id, const LeaseFence& fence) override {
     FLEXI_RETURN_IF_ERROR(checkSessionId(session_id));
     FLEXI_RETURN_IF_ERROR(checkFence(fence));
     const std::string what = "releasing the lease of session " + quoteId(session_id);
-    std::lock_guard lock(write_mu_);
-    Transaction txn(*writer_);
-    FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
-    FLEXI_RETURN_IF_ERROR(lastRevision(session_id, what).status());  // kNotFound
-    const std::int64_t now = nowMs();
-    FLEXI_ASSIGN_OR_RETURN(const std::optional<SessionLease> current, leaseRow(session_id, now, what));
-    if (!isLeaseOf(current, fence) || current->expires_ms <= now)
-      return Status::ok();  // lost or expired already: nothing to give up (rolls back the empty transaction)
-    FLEXI_RETURN_IF_ERROR(writeLease(session_id, SessionLease{fence.owner, fence.epoch, now, now}, what));
-    return txn.commit(what);
+    return leaseWrite(session_id, what, [&](const std::optional<SessionLease>& current, std::int64_t now) {
+      if (!isLeaseOf(current, fence) || current->expires_ms <= now)
+        return Status::ok();  // lost or expired already: nothing to give up
+      return writeLease(session_id, SessionLease{fence.owner, fence.epoch, now, now}, what);
+    });
   }
 
   Expected<std::optional<SessionLease>> currentLease(const std::string& session_id) override {
@@ -1004,6 +991,24 @@ class SqliteStore final : public SessionStore {
   }
 
  private:
+  /// A lease write: under the write lock, in an immediate transaction on an existing session
+  /// (else kNotFound), `body(current lease row or nullopt, the store's clock in ms)` returns a
+  /// Status or an Expected; the transaction commits when it is OK and rolls back otherwise.
+  template <class Body>
+  auto leaseWrite(const std::string& session_id, const std::string& what, Body&& body)
+      -> decltype(body(std::optional<SessionLease>{}, std::int64_t{})) {
+    std::lock_guard lock(write_mu_);
+    Transaction txn(*writer_);
+    FLEXI_RETURN_IF_ERROR(txn.begin(/*immediate=*/true, what));
+    FLEXI_RETURN_IF_ERROR(lastRevision(session_id, what).status());  // kNotFound
+    const std::int64_t now = nowMs();
+    FLEXI_ASSIGN_OR_RETURN(const std::optional<SessionLease> current, leaseRow(session_id, now, what));
+    auto result = body(current, now);
+    if (!result) return result;
+    FLEXI_RETURN_IF_ERROR(txn.commit(what));
+    return result;
+  }
+
   struct AssetRow {
     std::string media_type;
     std::uint64_t size = 0;
