@@ -22,6 +22,7 @@
 #include "server/app/session_manager.h"
 #include "server/store/sqlite_store.h"
 #include "tests/server/app/edit_script.h"
+#include "tests/server/app/forwarding_store.h"
 
 namespace flexi::server {
 namespace {
@@ -55,46 +56,20 @@ enum class Hold { kNone, kBeforeSnapshot, kBeforeCompaction, kAfterCompaction };
 
 // The child's store: the SQLite store, whose snapshot calls can hold the calling (snapshot) thread
 // at one point, once, after telling the parent.
-class HoldingSnapshots final : public SessionStore {
+class HoldingSnapshots final : public test::ForwardingStore {
  public:
   HoldingSnapshots(std::unique_ptr<SessionStore> inner, Hold hold, int nth, int fd)
-      : inner_(std::move(inner)), hold_(hold), nth_(nth), fd_(fd) {}
-  Expected<std::string> putAsset(std::string_view b, std::string_view t) override { return inner_->putAsset(b, t); }
-  Expected<Asset> getAsset(const std::string& id) override { return inner_->getAsset(id); }
-  bool hasAsset(const std::string& id) override { return inner_->hasAsset(id); }
-  Status createSession(const std::string& id, std::string_view m) override { return inner_->createSession(id, m); }
-  Expected<SessionRecord> loadSession(const std::string& id) override { return inner_->loadSession(id); }
-  Expected<std::vector<SessionSummary>> listSessions() override { return inner_->listSessions(); }
-  Status deleteSession(const std::string& id) override { return inner_->deleteSession(id); }
-  Status touch(const std::string& id) override { return inner_->touch(id); }
-  Status checkWritable() override { return inner_->checkWritable(); }
-  Status addAssetRefs(const std::string& id, const std::vector<std::string>& a) override {
-    return inner_->addAssetRefs(id, a);
-  }
-  Expected<SessionLease> claimLease(const std::string& id, const std::string& node,
-                                    std::chrono::milliseconds ttl) override {
-    return inner_->claimLease(id, node, ttl);
-  }
-  Expected<SessionLease> renewLease(const std::string& id, const LeaseFence& f, std::chrono::milliseconds ttl) override {
-    return inner_->renewLease(id, f, ttl);
-  }
-  Status releaseLease(const std::string& id, const LeaseFence& f) override { return inner_->releaseLease(id, f); }
-  Expected<std::optional<SessionLease>> currentLease(const std::string& id) override { return inner_->currentLease(id); }
-  Expected<std::vector<std::string>> assetRefs(const std::string& id) override { return inner_->assetRefs(id); }
-  Expected<std::uint64_t> append(const std::string& id, std::uint64_t e, std::string_view j,
-                                 const LeaseFence& f = {}) override {
-    return inner_->append(id, e, j, f);
-  }
+      : ForwardingStore(std::move(inner)), hold_(hold), nth_(nth), fd_(fd) {}
   Status putSnapshot(const std::string& id, std::uint64_t r, std::string_view s, const LeaseFence& f = {}) override {
     const bool hold = ++snapshots_ == nth_;
     if (hold && hold_ == Hold::kBeforeSnapshot) holdForever();
-    return inner_->putSnapshot(id, r, s, f);
+    return inner().putSnapshot(id, r, s, f);
   }
   Expected<std::uint64_t> compactJournal(const std::string& id, std::uint64_t through,
                                          const LeaseFence& f = {}) override {
     const bool hold = ++compactions_ == nth_;
     if (hold && hold_ == Hold::kBeforeCompaction) holdForever();
-    auto n = inner_->compactJournal(id, through, f);
+    auto n = inner().compactJournal(id, through, f);
     if (hold && hold_ == Hold::kAfterCompaction) holdForever();
     return n;
   }
@@ -104,7 +79,6 @@ class HoldingSnapshots final : public SessionStore {
     writeValue(fd_, kHeld);
     for (;;) std::this_thread::sleep_for(std::chrono::seconds(1));  // until SIGKILL
   }
-  std::unique_ptr<SessionStore> inner_;
   const Hold hold_;
   const int nth_;
   const int fd_;
