@@ -382,7 +382,7 @@ class PgConn {
 
   /// Runs a prepared statement (preparing it on first use); binary parameters and results.
   Expected<Rows> run(Sql sql, const Params& params, std::string_view what) {
-    last_sqlstate_.clear();
+    startStatement();
     const StatementDef& def = kStatements[sql];
     const std::string name = "flexi_" + std::to_string(sql);
     if (!prepared_[sql]) {
@@ -403,7 +403,7 @@ class PgConn {
 
   /// Runs SQL text without parameters (possibly several statements): BEGIN, COMMIT, SET, DDL.
   Status command(const char* sql, std::string_view what) {
-    last_sqlstate_.clear();
+    startStatement();
     PGresult* r = PQexec(conn_, sql);
     const ExecStatusType st = PQresultStatus(r);
     if (st != PGRES_COMMAND_OK && st != PGRES_TUPLES_OK) return fail(r, what);
@@ -414,7 +414,7 @@ class PgConn {
   /// Runs SQL text with text-format parameters; the result in text format (schema queries at open).
   Expected<std::vector<std::string>> queryColumn(const char* sql, const std::vector<std::string>& params,
                                                  std::string_view what) {
-    last_sqlstate_.clear();
+    startStatement();
     std::vector<const char*> values;
     for (const std::string& p : params) values.push_back(p.c_str());
     PGresult* r = PQexecParams(conn_, sql, static_cast<int>(values.size()), nullptr, values.data(), nullptr, nullptr,
@@ -436,7 +436,10 @@ class PgConn {
   /// True when the connection broke (the server went away, a network failure): it must not be reused.
   bool broken() const { return PQstatus(conn_) != CONNECTION_OK; }
   /// True when the last failure broke the connection or came from a server going away.
-  bool lost() const { return broken() || isConnectionLoss(last_sqlstate_); }
+  /// A failure without a SQLSTATE is libpq's own (the server sends one with every error): the
+  /// connection, e.g. "server closed the connection unexpectedly" found while the status still
+  /// reads CONNECTION_OK.
+  bool lost() const { return broken() || client_side_failure_ || isConnectionLoss(last_sqlstate_); }
   /// SQLSTATE of the last failed statement ("" when it succeeded or none was known).
   const std::string& lastSqlState() const { return last_sqlstate_; }
 
@@ -456,6 +459,7 @@ class PgConn {
   Status fail(PGresult* r, std::string_view what) {
     const char* state = r ? PQresultErrorField(r, PG_DIAG_SQLSTATE) : nullptr;
     last_sqlstate_ = state ? state : "";
+    client_side_failure_ = state == nullptr;
     std::string msg = trimmed(r && PQresultErrorMessage(r)[0] ? PQresultErrorMessage(r) : PQerrorMessage(conn_));
     if (r) PQclear(r);
     std::string out(what);
@@ -468,9 +472,15 @@ class PgConn {
     return {codeForSqlState(last_sqlstate_), std::move(out)};
   }
 
+  void startStatement() {
+    last_sqlstate_.clear();
+    client_side_failure_ = false;
+  }
+
   PGconn* conn_;
   std::bitset<kSqlCount> prepared_;
   std::string last_sqlstate_;
+  bool client_side_failure_ = false;  // the last failure had no SQLSTATE (see lost())
 };
 
 bool isOk(const Status& s) { return s.isOk(); }
